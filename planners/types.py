@@ -1,0 +1,259 @@
+"""Plain data passed into and out of the planner (DESIGN.md, "The one rule of the layout").
+
+Everything here is in the paper's ego vehicle axis system (ISO 8855, Sec. 2.1.1): the
+origin at the ego's centroid at t_0, x forward, y left, angles counter-clockwise, SI units.
+Nothing here knows about highway-env or gymnasium.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import radians
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Ego geometry and bounds, Sec. 4.1.3 (defaults are the paper's values)."""
+
+    l_f: float = 1.5  # front axle to centroid [m]
+    l_r: float = 1.4  # rear axle to centroid [m]
+    length: float = 4.7  # L_v [m]
+    width: float = 1.8  # W_v [m]
+    steer_max: float = radians(36.0)  # |delta| bound, (4c) [rad]
+    steer_rate_max: float = radians(10.0)  # |delta_dot| bound, (4b) [rad/s]
+    accel_min: float = -7.0  # (4b) [m/s^2]
+    accel_max: float = 3.0  # (4b) [m/s^2]
+    speed_max: float = 16.67  # (4c) [m/s]
+    lat_max: float = 0.6  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
+    xy_max: float = 150.0  # workspace bound on |x|, |y|, (4c) [m]
+
+    @property
+    def wheelbase(self) -> float:
+        return self.l_f + self.l_r
+
+    @property
+    def front_overhang(self) -> float:
+        """L_F of eq. (13): centroid to the front of the body [m]."""
+        return self.length / 2.0
+
+    @property
+    def rear_overhang(self) -> float:
+        """L_R of eq. (13): centroid to the back of the body [m]."""
+        return self.length / 2.0
+
+
+@dataclass(frozen=True)
+class Horizon:
+    """Time grid of the lower level, Sec. 4.1.1: m = 30 steps, 10 of 0.1 s then 20 of 0.2 s."""
+
+    dts: tuple[float, ...] = (0.1,) * 10 + (0.2,) * 20
+
+    @property
+    def m(self) -> int:
+        return len(self.dts)
+
+    @property
+    def times(self) -> np.ndarray:
+        """t_0 .. t_m, shape (m + 1,)."""
+        return np.concatenate(([0.0], np.cumsum(self.dts)))
+
+
+@dataclass(frozen=True)
+class EgoState:
+    """z_0 = [x, y, v, phi, delta, s] of Sec. 2.1.2; at t_0 x = y = phi = s = 0 by definition."""
+
+    v: float
+    delta: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    phi: float = 0.0
+    s: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.v, self.phi, self.delta, self.s], dtype=float)
+
+
+def ego_curvature(state: EgoState, params: VehicleParams) -> float:
+    """Curvature of the ego's path at its centroid, eq. (5): tan(delta_0) / (l_f + l_r)."""
+    return float(np.tan(state.delta) / params.wheelbase)
+
+
+@dataclass(frozen=True)
+class HumanInput:
+    """The human's current input u^h_0 = (v_dot^h_0, delta^h_0) of eq. (11)."""
+
+    accel: float = 0.0  # [m/s^2]
+    steer: float = 0.0  # steering angle [rad], positive to the left
+
+
+@dataclass(frozen=True)
+class ObstacleTrack:
+    """Surrounding vehicle i with its predicted states z^i_{0:m}, Sec. 2.1.3.
+
+    ``states[k] = (x, y, phi, v)`` at the horizon's time node t_k (``Horizon.times``).
+    Where no prediction is available the adapter repeats the current state.
+    """
+
+    ident: int
+    length: float
+    width: float
+    states: np.ndarray  # (m + 1, 4)
+
+    @property
+    def position(self) -> np.ndarray:
+        """Current position z^i_pos = (x^i_0, y^i_0), used by eq. (6)'s J_dynamic."""
+        return self.states[0, :2]
+
+
+@dataclass(frozen=True)
+class LaneView:
+    """One lane along the route ahead, sampled in the ego frame (Sec. 2.1.4, 3.1.1).
+
+    A lane view is a chain of consecutive lanes of the road network (through junctions too)
+    sampled every metre or so. ``station`` is the arc length along the route's reference
+    line (the chain the ego is on, ``RoadView.ego_lane``) of each sample, increasing; the
+    lattice places the endpoints of row q at station q * ds_c in every lane. The arrays all
+    have the same length n.
+    """
+
+    key: str  # unique within the view, e.g. "road/section/lane"
+    lane_id: int  # signed OpenDRIVE-style lane id, I_1 / I_2 of eq. (6)
+    station: np.ndarray  # (n,) [m], along the route's reference line
+    x: np.ndarray  # (n,) lane centre [m]
+    y: np.ndarray  # (n,)
+    heading: np.ndarray  # (n,) [rad], continuous (unwrapped)
+    kappa: np.ndarray  # (n,) curvature of the centre line [1/m], positive to the left
+    width: np.ndarray  # (n,) [m]
+    speed_limit: np.ndarray  # (n,) [m/s]
+    change_left: np.ndarray  # (n,) bool: may change into the left neighbour here
+    change_right: np.ndarray  # (n,) bool
+    left: np.ndarray  # (n,) int: index in RoadView.lanes of the left neighbour, -1 if none
+    right: np.ndarray  # (n,) int: index of the right neighbour, -1 if none
+
+    @property
+    def arc_length(self) -> np.ndarray:
+        """Arc length along this lane's own centre line, from its first sample."""
+        d = np.hypot(np.diff(self.x), np.diff(self.y))
+        return np.concatenate(([0.0], np.cumsum(d)))
+
+
+@dataclass(frozen=True)
+class RoadView:
+    """The driving area ahead as the planner sees it (Sec. 2.1.4).
+
+    ``lanes`` holds every lane of the ego's direction of travel along the route; whether the
+    ego may cross from one into another is given per sample by ``change_left`` /
+    ``change_right``: marks that forbid a change are boundaries of the driving area.
+    """
+
+    lanes: tuple[LaneView, ...]
+    ego_lane: int  # index of the route's lane, whose station is the reference
+    stop_station: float | None = None  # the ego must stop before this station (Sec. 3.1.4)
+
+
+@dataclass(frozen=True)
+class PlanningInput:
+    """Everything one planning cycle needs (DESIGN.md, "One control cycle")."""
+
+    ego: EgoState
+    road: RoadView
+    obstacles: tuple[ObstacleTrack, ...] = ()
+    human: HumanInput = field(default_factory=HumanInput)
+    time: float = 0.0  # simulation time of t_0 [s], for logging only
+
+
+@dataclass(frozen=True)
+class ReferencePath:
+    """The upper level's output, Sec. 3.1.3-3.1.4.
+
+    Piecewise polynomials of the path's arc length s_r for X, Y, Phi, B_l (> 0) and B_r (< 0):
+    on piece p, for s in [breaks[p], breaks[p + 1]], with u = s - breaks[p],
+    ``value = sum_j coeffs[row, p, j] * u**j`` (ascending powers); rows 0..4 are
+    X, Y, Phi, B_l, B_r. The path is valid on [breaks[0], breaks[-1]], which the upper level
+    makes long enough for the lower level's horizon (breaks[0] may be negative: a short straight
+    run behind the ego); outside it the end pieces are extrapolated. The number of pieces and
+    the order are fixed by the upper level's config so that the lower level's solver, which takes
+    the coefficients as parameters, is built once.
+    """
+
+    breaks: np.ndarray  # (P + 1,)
+    coeffs: np.ndarray  # (5, P, order + 1)
+    v_ref: float  # reference speed, Sec. 3.1.4 [m/s]
+    lane_ids: tuple[int, ...] = ()  # lane id of each lattice row on the chosen path
+    fit_error: float = 0.0  # max distance between fit and spiral path [m]
+    status: str = "ok"
+
+    ROWS = ("X", "Y", "Phi", "B_l", "B_r")
+
+    @property
+    def length(self) -> float:
+        return float(self.breaks[-1])
+
+    def evaluate(self, s: np.ndarray | float) -> np.ndarray:
+        """All five functions at s: array of shape (5,) + shape(s)."""
+        s = np.asarray(s, dtype=float)
+        p = np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.breaks) - 2)
+        u = s - self.breaks[p]
+        c = self.coeffs[:, p, :]  # (5, ..., order + 1)
+        out = np.zeros((5,) + s.shape)
+        for j in range(c.shape[-1] - 1, -1, -1):  # Horner
+            out = out * u + c[..., j]
+        return out
+
+    def derivative(self, s: np.ndarray | float) -> np.ndarray:
+        """d/ds of the five functions at s."""
+        s = np.asarray(s, dtype=float)
+        p = np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.breaks) - 2)
+        u = s - self.breaks[p]
+        c = self.coeffs[:, p, :]
+        out = np.zeros((5,) + s.shape)
+        for j in range(c.shape[-1] - 1, 0, -1):
+            out = out * u + j * c[..., j]
+        return out
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The lower level's output: the planned trajectory and how it was obtained.
+
+    ``u[k] = (delta_dot_k, v_dot_k)`` as in Sec. 2.1.2; ``z[k]`` as in :class:`EgoState`.
+    ``status`` is "ok" when the solver converged with slack below its threshold; otherwise it
+    names what happened ("fallback_shifted", "fallback_brake", ...), and ``command`` is still
+    finite.
+    """
+
+    times: np.ndarray  # (m + 1,)
+    z: np.ndarray  # (m + 1, 6)
+    u: np.ndarray  # (m, 2)
+    status: str = "ok"
+    solver_status: str = ""
+    iterations: int = 0
+    max_slack: float = 0.0
+    solve_ms: float = 0.0
+    cost: float = float("nan")
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def command(self, dt: float | None = None) -> tuple[float, float]:
+        """The vehicle command (acceleration, steering angle) for the first step.
+
+        The steering angle is delta_1 = delta_0 + delta_dot_0 * dt (the actuator reaches it
+        in dt because |delta_dot_0| respects the rate bound); dt defaults to the first step.
+        """
+        dt = float(self.times[1] - self.times[0]) if dt is None else dt
+        accel = float(self.u[0, 1])
+        steer = float(self.z[0, 4] + self.u[0, 0] * dt)
+        return accel, steer
+
+
+@dataclass(frozen=True)
+class CycleTimings:
+    """Per-stage wall times of one hierarchical cycle [ms]."""
+
+    upper_ms: float = 0.0
+    lower_ms: float = 0.0
+    total_ms: float = 0.0
+    stages: dict[str, float] = field(default_factory=dict)
