@@ -1,0 +1,162 @@
+"""Plan-view geometry of an OpenDRIVE road: line, arc, spiral, poly3, paramPoly3.
+
+Distances along every shape are arc length.
+
+Each shape answers in its own local frame (start at the origin, heading 0) for arrays of
+distances ``ds`` along it; :class:`PlanView` places the shapes and evaluates the reference
+line at arrays of s. Beyond a shape's length (a geometry shorter than the gap to the next one,
+or a road declared longer than its plan view) the reference line continues along the tangent.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Gauss-Legendre nodes and weights on [0, 1]
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W
+_MAX_PANEL_TURN = 0.25  # rad of heading change per quadrature panel
+
+
+def _integrate(f, t: np.ndarray, panels: int = 1, start: np.ndarray | float = 0.0) -> np.ndarray:
+    """∫ f over [start, start + t] for each t (vectorised), with equal Gauss-Legendre panels."""
+    k = np.arange(panels)[:, None]
+    nodes = ((k + _GL_X[None, :]) / panels).ravel()  # (panels * 12,) on [0, 1]
+    weights = np.tile(_GL_W, panels) / panels
+    u = np.asarray(start, dtype=float)[..., None] + t[:, None] * nodes[None, :]
+    return (f(u) * weights).sum(axis=1) * t
+
+
+@dataclass(frozen=True)
+class Line:
+    def local(self, ds: np.ndarray):
+        return ds, np.zeros_like(ds), np.zeros_like(ds)
+
+
+@dataclass(frozen=True)
+class Arc:
+    curvature: float
+
+    def local(self, ds: np.ndarray):
+        k = self.curvature
+        if abs(k) < 1e-12:
+            return Line().local(ds)
+        h = k * ds
+        return np.sin(h) / k, (1.0 - np.cos(h)) / k, h
+
+
+@dataclass(frozen=True)
+class Spiral:
+    """Clothoid: curvature linear in ds from ``curv_start`` to ``curv_end`` over ``length``.
+
+    Integrated by Gauss-Legendre quadrature with panels of at most 0.25 rad of turn: exact to
+    rounding for any curvature rate, including the near-zero rates where the Fresnel form
+    cancels catastrophically.
+    """
+
+    curv_start: float
+    curv_end: float
+    length: float
+
+    def local(self, ds: np.ndarray):
+        c0 = self.curv_start
+        rate = (self.curv_end - c0) / self.length if self.length > 0 else 0.0
+        turn = max(abs(c0), abs(self.curv_end)) * self.length
+        panels = max(1, int(np.ceil(turn / _MAX_PANEL_TURN)))
+
+        def heading(u):
+            return c0 * u + 0.5 * rate * u * u
+
+        x = _integrate(lambda u: np.cos(heading(u)), ds, panels)
+        y = _integrate(lambda u: np.sin(heading(u)), ds, panels)
+        return x, y, heading(ds)
+
+
+@dataclass(frozen=True)
+class ParamPoly3:
+    """u(p), v(p) cubics in the local frame, p over [0, length] (``arcLength``) or [0, 1]
+    (``normalized``). Distances along the geometry are true arc length (as in CARLA and
+    esmini): p is found from ds by Newton steps on the Gauss-Legendre arc-length integral.
+    """
+
+    u_coef: tuple[float, float, float, float]
+    v_coef: tuple[float, float, float, float]
+    normalized: bool
+    length: float
+
+    def _eval(self, p):
+        au, bu, cu, du = self.u_coef
+        av, bv, cv, dv = self.v_coef
+        return au + p * (bu + p * (cu + p * du)), av + p * (bv + p * (cv + p * dv))
+
+    def _tangent(self, p):
+        _, bu, cu, du = self.u_coef
+        _, bv, cv, dv = self.v_coef
+        return bu + p * (2.0 * cu + 3.0 * p * du), bv + p * (2.0 * cv + 3.0 * p * dv)
+
+    def _speed(self, p):
+        tu, tv = self._tangent(p)
+        return np.hypot(tu, tv)
+
+    def local(self, ds: np.ndarray):
+        p = ds / self.length if self.normalized else ds.copy()
+        for _ in range(4):
+            speed = np.maximum(self._speed(p), 1e-9)
+            p = p - (_integrate(self._speed, p, panels=4) - ds) / speed
+        u, v = self._eval(p)
+        tu, tv = self._tangent(p)
+        return u, v, np.arctan2(tv, tu)
+
+
+def poly3(a: float, b: float, c: float, d: float, length: float) -> ParamPoly3:
+    """The ``<poly3>`` shape v(u) = a + b u + c u^2 + d u^3: a paramPoly3 with u(p) = p."""
+    return ParamPoly3((0.0, 1.0, 0.0, 0.0), (a, b, c, d), False, length)
+
+
+Shape = Line | Arc | Spiral | ParamPoly3
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One ``<geometry>`` record: a shape placed at (x, y, hdg) from reference-line s."""
+
+    s: float
+    x: float
+    y: float
+    hdg: float
+    length: float
+    shape: Shape
+
+    def evaluate(self, ds: np.ndarray):
+        """Map-frame (x, y, heading) at distances ``ds`` from this segment's start."""
+        ds = np.asarray(ds, dtype=float)
+        inside = np.minimum(np.maximum(ds, 0.0), self.length)
+        lx, ly, lh = self.shape.local(inside)
+        extra = ds - inside  # tangent continuation beyond the ends
+        lx, ly = lx + extra * np.cos(lh), ly + extra * np.sin(lh)
+        c, s = np.cos(self.hdg), np.sin(self.hdg)
+        return self.x + c * lx - s * ly, self.y + s * lx + c * ly, self.hdg + lh
+
+
+@dataclass(frozen=True, eq=False)
+class PlanView:
+    """The reference line: segments sorted by s."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "_starts", np.array([g.s for g in self.segments]))
+
+    def evaluate(self, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, heading) of the reference line at s (any shape)."""
+        s = np.asarray(s, dtype=float)
+        flat = s.ravel()
+        idx = np.clip(np.searchsorted(self._starts, flat, side="right") - 1, 0, len(self.segments) - 1)
+        out = np.empty((3, flat.size))
+        for i in np.unique(idx):
+            m = idx == i
+            seg = self.segments[i]
+            out[:, m] = seg.evaluate(flat[m] - seg.s)
+        x, y, h = (o.reshape(s.shape) for o in out)
+        return x, y, h
