@@ -1,0 +1,22 @@
+"""Scenario envs; ids are registered with gymnasium on ``import hmpc_env``."""
+from __future__ import annotations
+
+ENVS = {
+    "HMPCOvertake-v0": "hmpc_env.envs.scenarios:OvertakeEnv",
+    "HMPCLeftTurn-v0": "hmpc_env.envs.scenarios:LeftTurnEnv",
+    "HMPCSharedControl-v0": "hmpc_env.envs.scenarios:SharedControlEnv",
+    "HMPCMultiLane-v0": "hmpc_env.envs.scenarios:MultiLaneEnv",
+    "HMPCGrid-v0": "hmpc_env.envs.scenarios:GridEnv",
+}
+
+
+def env_class(env_id: str):
+    """The env class registered under ``env_id`` (as named in a scenario file's ``env`` key)."""
+    from importlib import import_module
+
+    from hmpc_env.config import ConfigError
+
+    if env_id not in ENVS:
+        raise ConfigError(f"unknown env '{env_id}'; known: {', '.join(ENVS)}")
+    module, name = ENVS[env_id].split(":")
+    return getattr(import_module(module), name)

@@ -1,0 +1,302 @@
+"""The base of every hmpc scenario env: highway-env's AbstractEnv with the paper's ego.
+
+**Action**: ``Box([-7, -0.628], [3, 0.628])``, a vehicle command in physical units:
+acceleration [m/s^2] and steering angle [rad, positive left] (bounds of Sec. 4.1.3). The
+same kind of input a human gives, so humans, RL agents and the planner act in one space
+(wrap with ``gymnasium.wrappers.RescaleAction`` for a normalised [-1, 1] space).
+
+**Observation**: a flat float32 vector, cheap to build (no pandas):
+``[v, delta, a_cmd, lateral_offset, heading_error, lane_width, speed_limit, route_remaining]``
+of the ego (offsets to the route lane's centre, positive left), then for each of the
+``observed_vehicles`` nearest vehicles ``[present, x, y, vx, vy, heading]`` in the ego frame
+(ISO 8855: x forward, y left), zeros where absent.
+
+**Reward**: progress along the route per step divided by the distance at the speed limit
+(about 1 per step at the limit), -10 on collision, -5 on leaving the driving area.
+
+**Episode end**: terminated on collision, off-road (any body corner outside the driving area)
+or arrival (within ``arrive_margin`` of the route's end); truncated at ``duration``.
+
+**info**: the per-step metrics of DESIGN.md (``collided``, ``offroad``, ``arrived``,
+``boundary_margin_m``, ``clearance_m``, ``speed_mps``, ``lat_acc_mps2``, ...), the command
+actually applied (``applied_action``), the human's proposal for the next step
+(``human_action``) and the difference between applied and proposed (``intervention_*``).
+"""
+from __future__ import annotations
+
+import os
+from math import tan
+
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.envs.common.action import ActionType
+from highway_env.envs.common.observation import ObservationType
+from highway_env.road.road import Road
+
+from hmpc_env.config import ConfigError, ScenarioConfig, build_config, load_scenario
+from hmpc_env.frames import sim_to_ego
+from hmpc_env.humans import HUMANS, make_human
+from hmpc_env.metrics import clearance
+from hmpc_env.road.builders import BuiltRoad
+from hmpc_env.road.network import body_corners
+from hmpc_env.road.route import RouteTracker
+from hmpc_env.vehicles import ConstantSpeedVehicle, EgoVehicle, TrafficVehicle
+from planners.types import VehicleParams
+
+EGO_FEATURES = ("v", "delta", "a_cmd", "lateral_offset", "heading_error", "lane_width", "speed_limit", "route_remaining")
+VEHICLE_FEATURES = ("present", "x", "y", "vx", "vy", "heading")
+COLLISION_PENALTY, OFFROAD_PENALTY = 10.0, 5.0
+PERCEPTION_RADIUS = 80.0  # [m]
+
+
+class CommandAction(ActionType):
+    """(acceleration, steering angle) in physical units, applied to the ego's actuators."""
+
+    def space(self) -> spaces.Box:
+        p = self.env.params
+        return spaces.Box(np.array([p.accel_min, -p.steer_max], dtype=np.float32),
+                          np.array([p.accel_max, p.steer_max], dtype=np.float32), dtype=np.float32)
+
+    @property
+    def vehicle_class(self):
+        return EgoVehicle
+
+    def act(self, action) -> None:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be 2 finite numbers (acceleration, steering angle), got {action!r}")
+        self.controlled_vehicle.act({"acceleration": a[0], "steering": a[1]})
+
+
+class EgoObservation(ObservationType):
+    """See the module docstring."""
+
+    def space(self) -> spaces.Box:
+        n = len(EGO_FEATURES) + len(VEHICLE_FEATURES) * self.env.scenario.observed_vehicles
+        return spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+
+    def observe(self) -> np.ndarray:
+        env, ego = self.env, self.env.vehicle
+        pos = env.route_position
+        lane = env.road.network.lane(pos.index)
+        feats = [ego.speed, ego.delta, ego.command[0], pos.lateral_left, pos.heading_error,
+                 lane.width_at(pos.longitudinal), lane.speed_limit, env.tracker.length - pos.progress]
+        n = env.scenario.observed_vehicles
+        table = np.zeros((n, len(VEHICLE_FEATURES)))
+        if n:
+            others = env.nearby_vehicles(PERCEPTION_RADIUS)[:n]
+            pose = (ego.position[0], ego.position[1], ego.heading)
+            for row, v in zip(table, others):
+                x, y, h = sim_to_ego(v.position[0], v.position[1], v.heading, pose)
+                speed = getattr(v, "speed", 0.0)
+                row[:] = (1.0, x, y, speed * np.cos(h), speed * np.sin(h), h)
+        return np.concatenate([np.asarray(feats, dtype=float), table.ravel()]).astype(np.float32)
+
+
+class HMPCEnv(AbstractEnv):
+    """Base env; a scenario sets ``Config``, ``SCENARIO`` and implements ``_build_road`` and
+    ``_populate``. ``gym.make(id, config={...})`` overrides keys of the scenario's YAML file."""
+
+    Config = ScenarioConfig
+    SCENARIO = ""  # name of the YAML file in scenarios/
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None, scenario: str | None = None):
+        self.scenario = load_scenario(scenario or self.SCENARIO, self.Config)
+        if self.scenario.human not in HUMANS:
+            raise ConfigError(f"{scenario or self.SCENARIO}: key 'human' = {self.scenario.human!r} is not a "
+                              f"driver; known: {', '.join(sorted(HUMANS))}")
+        self.params = VehicleParams()
+        self._built: BuiltRoad | None = None
+        self._built_key = None
+        self.tracker: RouteTracker | None = None
+        self.route_position = None
+        self.human = None
+        self._human_action = np.zeros(2)
+        if render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
+            # highway-env draws nothing under the dummy driver; the offscreen driver renders
+            os.environ["SDL_VIDEODRIVER"] = "offscreen"
+        super().__init__(config=config, render_mode=render_mode)
+
+    # ---- configuration -------------------------------------------------------------------
+    @classmethod
+    def default_config(cls) -> dict:
+        cfg = super().default_config()
+        cfg.update({"screen_width": 800, "screen_height": 600, "scaling": 5.0, "centering_position": [0.35, 0.5],
+                    "observation": {"type": "hmpc"}, "action": {"type": "hmpc"}})
+        return cfg
+
+    def configure(self, config: dict | None) -> None:
+        if config:
+            if "hmpc" in config or "observation" in config:  # a highway-env style dict
+                raise ConfigError("config override: pass scenario keys directly, e.g. config={'ego_speed': 6}")
+            self.scenario = build_config(self.Config, dict(config), "config override", base=self.scenario)
+            if self.scenario.human not in HUMANS:
+                raise ConfigError(f"config override: key 'human' = {self.scenario.human!r} is not a driver; "
+                                  f"known: {', '.join(sorted(HUMANS))}")
+        super().configure(None)
+        self.config["policy_frequency"] = self.scenario.policy_frequency
+        self.config["simulation_frequency"] = self.scenario.simulation_frequency
+
+    def define_spaces(self) -> None:
+        self.observation_type = EgoObservation(self)
+        self.action_type = CommandAction(self)
+        self.observation_space = self.observation_type.space()
+        self.action_space = self.action_type.space()
+
+    # ---- scenario hooks --------------------------------------------------------------
+    def _road_key(self) -> tuple:
+        """The config values the road depends on: the road is rebuilt only when they change."""
+        return ()
+
+    def _build_road(self) -> BuiltRoad:
+        raise NotImplementedError
+
+    def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
+        """Create the ego (``self.vehicle``) and the other vehicles; return the ego's route."""
+        raise NotImplementedError
+
+    # ---- reset / step ----------------------------------------------------------------
+    def _reset(self) -> None:
+        key = self._road_key()
+        if self._built is None or key != self._built_key:
+            self._built, self._built_key = self._build_road(), key
+        self.road = Road(network=self._built.network, np_random=self.np_random, record_history=False)
+        rng = np.random.default_rng(self.np_random.integers(2**63))
+        route = self._populate(self._built, rng)
+        self.route = route
+        self.route_for_chain = [tuple(r) for r in route]
+        self.tracker = RouteTracker(self._built.network, route)
+        self.area = self._built.network.driving_area(route)
+        self._update_route_position()
+        self._prev_progress = self.route_position.progress
+        self._prev_accel = 0.0
+        self.human = make_human(self.scenario.human, self.scenario)
+        self.human.reset(self, rng)
+        self._human_action = self.human.act(self)
+
+    def _update_route_position(self) -> None:
+        self.route_position = self.tracker.update(self.vehicle.position, self.vehicle.heading)
+
+    def step(self, action):
+        action = np.asarray(action, dtype=float).reshape(-1)
+        human_now = self._human_action
+        obs, reward, terminated, truncated, info = super().step(action)
+        info["intervention_accel"] = float(self.vehicle.command[0] - human_now[0])
+        info["intervention_steer"] = float(self.vehicle.command[1] - human_now[1])
+        return obs, reward, terminated, truncated, info
+
+    def _simulate(self, action=None) -> None:
+        super()._simulate(action)
+        self._despawn()
+        self._update_route_position()
+        self._step_metrics = self._measure()
+        self._human_action = self.human.act(self)
+
+    def _despawn(self) -> None:
+        """Remove other vehicles that drove off the end of a lane with no successor."""
+        net = self.road.network
+        keep = []
+        for v in self.road.vehicles:
+            if v is not self.vehicle and v.lane_index is not None and not net.successors(v.lane_index):
+                lon, _ = v.lane.local_coordinates(v.position)
+                if lon > v.lane.length + v.LENGTH:
+                    continue
+            keep.append(v)
+        self.road.vehicles = keep
+
+    def nearby_vehicles(self, radius: float) -> list:
+        ego = self.vehicle
+        others = [v for v in self.road.vehicles + self.road.objects if v is not ego]
+        d = [np.hypot(*(v.position - ego.position)) for v in others]
+        return [v for _, v in sorted(zip(d, others), key=lambda t: t[0]) if _ <= radius]
+
+    # ---- metrics, reward, termination ------------------------------------------------
+    def _measure(self) -> dict:
+        ego = self.vehicle
+        margin = float(np.min(self.area.margins(body_corners(ego.position, ego.heading, ego.LENGTH, ego.WIDTH))))
+        accel = float(ego.command[0])
+        dt = 1.0 / self.scenario.policy_frequency
+        m = {
+            "collided": bool(ego.crashed),
+            "offroad": bool(margin < 0.0),
+            "arrived": bool(self.route_position.progress >= self.tracker.length - self.scenario.arrive_margin),
+            "boundary_margin_m": margin,
+            "clearance_m": clearance(ego, self.road.vehicles + self.road.objects),
+            "speed_mps": float(ego.speed),
+            "lat_acc_mps2": float(ego.speed ** 2 * tan(ego.delta) / ego.params.wheelbase),
+            "jerk_mps3": (accel - self._prev_accel) * self.scenario.policy_frequency,
+            "progress_m": float(self.route_position.progress),
+            "applied_accel": accel,
+            "applied_steer": float(ego.command[1]),
+            "steer_angle": float(ego.delta),
+            "time_s": float(self.time),
+        }
+        m["progress_reward"] = (self.route_position.progress - self._prev_progress) / max(
+            self.road.network.lane(self.route_position.index).speed_limit * dt, 1e-6)
+        self._prev_progress, self._prev_accel = self.route_position.progress, accel
+        return m
+
+    def _rewards(self, action) -> dict[str, float]:
+        m = getattr(self, "_step_metrics", None) or {}
+        return {"progress": m.get("progress_reward", 0.0), "collision": float(m.get("collided", False)),
+                "offroad": float(m.get("offroad", False))}
+
+    def _reward(self, action) -> float:
+        r = self._rewards(action)
+        return float(r["progress"] - COLLISION_PENALTY * r["collision"] - OFFROAD_PENALTY * r["offroad"])
+
+    def _is_terminated(self) -> bool:
+        m = self._step_metrics
+        return bool(m["collided"] or m["offroad"] or m["arrived"])
+
+    def _is_truncated(self) -> bool:
+        return bool(self.time >= self.scenario.duration - 1e-9)
+
+    def _info(self, obs, action=None) -> dict:
+        if not hasattr(self, "_step_metrics") or self.steps == 0:
+            self._step_metrics = self._measure()
+        info = dict(self._step_metrics)
+        info["applied_action"] = self.vehicle.command.copy()
+        info["human_action"] = np.asarray(self._human_action, dtype=np.float32).copy()
+        info["rewards"] = self._rewards(action)
+        return info
+
+    # ---- helpers for scenarios ------------------------------------------------------
+    def _make_ego(self, lane_index, longitudinal: float, speed: float, lateral_left: float = 0.0) -> EgoVehicle:
+        lane = self.road.network.lane(lane_index)
+        pos = lane.position(longitudinal, -lateral_left)
+        ego = EgoVehicle(self.road, pos, lane.heading_at(longitudinal), speed, params=self.params,
+                         command_period=1.0 / self.scenario.policy_frequency)
+        ego.command = np.array([0.0, 0.0])
+        self.road.vehicles.append(ego)
+        self.vehicle = ego
+        return ego
+
+    def _add_vehicle(self, cls, lane_index, longitudinal: float, speed: float, route=None):
+        lane = self.road.network.lane(lane_index)
+        v = cls(self.road, lane.position(longitudinal, 0.0), lane.heading_at(longitudinal), speed)
+        v.target_lane_index = lane_index
+        v.lane_index, v.lane = lane_index, lane
+        if route is not None:
+            v.route = [tuple(r) for r in route]
+        self.road.vehicles.append(v)
+        return v
+
+    def _spawn_traffic(self, count: int, lanes: list, rng: np.random.Generator, min_gap: float = 12.0) -> None:
+        """``count`` IDM vehicles on random positions of ``lanes``, at least ``min_gap`` apart."""
+        placed, tries = 0, 0
+        while placed < count and tries < 50 * max(count, 1):
+            tries += 1
+            index = lanes[int(rng.integers(len(lanes)))]
+            lane = self.road.network.lane(index)
+            lon = float(rng.uniform(0.0, max(lane.length - 5.0, 0.0)))
+            pos = lane.position(lon, 0.0)
+            if any(np.hypot(*(v.position - pos)) < min_gap for v in self.road.vehicles):
+                continue
+            self._add_vehicle(TrafficVehicle, index, lon, float(rng.uniform(0.5, 0.8)) * lane.speed_limit)
+            placed += 1
+
+    def _add_stationary(self, lane_index, longitudinal: float):
+        return self._add_vehicle(ConstantSpeedVehicle, lane_index, longitudinal, 0.0)

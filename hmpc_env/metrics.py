@@ -1,0 +1,98 @@
+"""The metrics of DESIGN.md ("Metrics: one definition everywhere"): per step and per episode."""
+from __future__ import annotations
+
+from collections import Counter
+import numpy as np
+
+from hmpc_env.road.network import body_corners
+
+STEER_INTERVENTION_DEG = 1.0  # a step counts as an intervention above this |d delta|
+
+
+def _segment_point_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distance of points p (..., 2) to segments a-b (..., 2), broadcasting."""
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
+
+
+def _overlap(ca: np.ndarray, cb: np.ndarray) -> bool:
+    """Separating-axis test of two convex quadrilaterals."""
+    for poly in (ca, cb):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for n in np.column_stack([-edges[:, 1], edges[:, 0]]):
+            pa, pb = ca @ n, cb @ n
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def body_distance(ca: np.ndarray, cb: np.ndarray) -> float:
+    """Distance between two rectangles given by their corners (4, 2); 0 when they touch."""
+    if _overlap(ca, cb):
+        return 0.0
+    ea, eb = np.roll(ca, -1, axis=0), np.roll(cb, -1, axis=0)
+    d1 = _segment_point_distance(ca[:, None, :], ea[:, None, :], cb[None, :, :])
+    d2 = _segment_point_distance(cb[:, None, :], eb[:, None, :], ca[None, :, :])
+    return float(min(d1.min(), d2.min()))
+
+
+def clearance(ego, others, radius: float = 40.0) -> float:
+    """Smallest distance from the ego's body to any other body within ``radius`` (inf if none)."""
+    ce = body_corners(ego.position, ego.heading, ego.LENGTH, ego.WIDTH)
+    best = np.inf
+    for v in others:
+        if v is ego or np.hypot(*(v.position - ego.position)) > radius:
+            continue
+        best = min(best, body_distance(ce, body_corners(v.position, v.heading, v.LENGTH, v.WIDTH)))
+    return best
+
+
+def summarize(steps: list[dict], dt: float) -> dict:
+    """Episode metrics from the per-step ``info`` dicts of an env (and a policy's, when merged)."""
+    if not steps:
+        return {}
+
+    def col(key, default=np.nan):
+        return np.array([s.get(key, default) for s in steps], dtype=float)
+
+    speed = col("speed_mps")
+    accel = col("applied_accel")
+    jerk = np.diff(accel) / dt if len(accel) > 1 else np.zeros(1)
+    d_steer = np.degrees(col("intervention_steer"))
+    d_accel = col("intervention_accel")
+    arrived = bool(steps[-1].get("arrived", False))
+    out = {
+        "steps": len(steps),
+        "collided": bool(any(s.get("collided", False) for s in steps)),
+        "offroad": bool(any(s.get("offroad", False) for s in steps)),
+        "arrived": arrived,
+        "min_boundary_margin_m": float(np.nanmin(col("boundary_margin_m"))),
+        "min_clearance_m": float(np.nanmin(col("clearance_m", np.inf))),
+        "mean_speed_mps": float(np.nanmean(speed)),
+        "time_to_goal_s": float(len(steps) * dt) if arrived else float("nan"),
+        "max_lat_acc_mps2": float(np.nanmax(np.abs(col("lat_acc_mps2")))),
+        "jerk_rms": float(np.sqrt(np.nanmean(jerk ** 2))),
+        "intervention_steer_mean_deg": float(np.nanmean(np.abs(d_steer))),
+        "intervention_steer_max_deg": float(np.nanmax(np.abs(d_steer))),
+        "intervention_accel_mean": float(np.nanmean(np.abs(d_accel))),
+        "intervention_accel_max": float(np.nanmax(np.abs(d_accel))),
+        "intervention_share": float(np.nanmean(np.abs(d_steer) > STEER_INTERVENTION_DEG)),
+    }
+    cycle = col("cycle_ms")
+    if np.isfinite(cycle).any():
+        for stage in ("upper", "lower", ""):
+            values = col(f"cycle_{stage}_ms" if stage else "cycle_ms")
+            values = values[np.isfinite(values)]
+            key = f"cycle_{stage}_ms" if stage else "cycle_ms"
+            if values.size:
+                out[f"{key}_p50"] = float(np.percentile(values, 50))
+                out[f"{key}_p99"] = float(np.percentile(values, 99))
+                out[f"{key}_max"] = float(values.max())
+    statuses = Counter(s["plan_status"] for s in steps if "plan_status" in s)
+    if statuses:
+        out["solver_status"] = dict(statuses)
+        out["fallbacks"] = int(sum(n for k, n in statuses.items() if k != "ok"))
+    else:
+        out["fallbacks"] = 0
+    return out

@@ -1,0 +1,136 @@
+"""The paper's ego vehicle and the other vehicles of the scenarios.
+
+The ego integrates eq. (1) with RK4 (eqs. 2-3) in the map frame and shows highway-env its
+mirrored pose. Its command is ``(acceleration, steering angle)``, the same kind of input a
+human gives (u^h of eq. 11); a steering actuator moves delta towards the commanded angle at a
+constant rate over one policy step, never faster than the steering-rate bound, so the
+planner's first input delta_dot_0 maps onto a command exactly (DESIGN.md).
+"""
+from __future__ import annotations
+
+from math import atan, cos, sin, tan
+
+import numpy as np
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
+
+from planners.types import VehicleParams
+
+
+def bicycle_rhs(z, u, p: VehicleParams):
+    """Eq. (1): z = (x, y, v, phi, delta, s), u = (delta_dot, v_dot); returns dz/dt (floats)."""
+    x, y, v, phi, delta, s = z
+    beta = atan(p.l_r * tan(delta) / p.wheelbase)
+    return (v * cos(phi + beta), v * sin(phi + beta), u[1], v * tan(delta) / p.wheelbase, u[0], v)
+
+
+def rk4(z, u, dt: float, p: VehicleParams):
+    """Eqs. (2)-(3): one RK4 step of eq. (1) with the input held over dt."""
+    k1 = bicycle_rhs(z, u, p)
+    k2 = bicycle_rhs([a + 0.5 * dt * b for a, b in zip(z, k1)], u, p)
+    k3 = bicycle_rhs([a + 0.5 * dt * b for a, b in zip(z, k2)], u, p)
+    k4 = bicycle_rhs([a + dt * b for a, b in zip(z, k3)], u, p)
+    return [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(z, k1, k2, k3, k4)]
+
+
+class EgoVehicle(Vehicle):
+    """Kinematic bicycle of Sec. 2.1.2 with the bounds of Sec. 4.1.3 and a steering actuator."""
+
+    def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0,
+                 params: VehicleParams | None = None, command_period: float = 0.1):
+        self.params = params or VehicleParams()
+        self.LENGTH, self.WIDTH = self.params.length, self.params.width
+        super().__init__(road, position, heading, speed)
+        self.delta = 0.0
+        self.s = 0.0
+        self.accel = 0.0
+        self.steer_rate = 0.0
+        self.command = np.zeros(2)  # (acceleration, steering angle) last commanded
+        self.command_period = command_period
+        self.action = {"acceleration": 0.0, "steering": 0.0}
+
+    # map-frame state z = (x, y, v, phi, delta, s) of the paper
+    @property
+    def state(self) -> np.ndarray:
+        return np.array([self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s])
+
+    @property
+    def yaw_rate(self) -> float:
+        """Map-frame yaw rate v tan(delta) / (l_f + l_r) of eq. (1)."""
+        return self.speed * tan(self.delta) / self.params.wheelbase
+
+    def act(self, action: dict | None = None) -> None:
+        """Take a command {"acceleration": m/s^2, "steering": rad (positive left)}."""
+        if not action:
+            return
+        p = self.params
+        a = min(max(float(action["acceleration"]), p.accel_min), p.accel_max)
+        steer = min(max(float(action["steering"]), -p.steer_max), p.steer_max)
+        self.command = np.array([a, steer])
+        self.action = {"acceleration": a, "steering": steer}
+        rate = (steer - self.delta) / self.command_period
+        self.steer_rate = min(max(rate, -p.steer_rate_max), p.steer_rate_max)
+        self.accel = a
+
+    def step(self, dt: float) -> None:
+        p = self.params
+        if self.crashed:
+            self.accel, self.steer_rate = p.accel_min, 0.0
+        # stop the actuator at the commanded angle
+        rate = self.steer_rate
+        remaining = self.command[1] - self.delta
+        if rate * dt > 0 and abs(rate * dt) > abs(remaining):
+            rate = remaining / dt
+        accel = self.accel
+        if self.speed + accel * dt < 0.0:
+            accel = -self.speed / dt
+        elif self.speed + accel * dt > p.speed_max:
+            accel = (p.speed_max - self.speed) / dt
+        z = [self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s]
+        x, y, v, phi, delta, s = rk4(z, (rate, accel), dt, p)
+        self.position = np.array([x, -y])
+        self.speed = min(max(v, 0.0), p.speed_max)
+        self.heading = -phi
+        self.delta = min(max(delta, -p.steer_max), p.steer_max)
+        self.s = s
+        self.on_state_update()
+
+    def on_state_update(self) -> None:
+        if self.road:
+            self.lane_index = self.road.network.get_closest_lane_index(self.position, self.heading)
+            self.lane = self.road.network.get_lane(self.lane_index)
+
+
+class ConstantSpeedVehicle(IDMVehicle):
+    """Follows its lane and route at its initial speed (the paper's surrounding vehicles).
+
+    It keeps its speed whatever is ahead (Sec. 4.3: "goes straight ... at a constant speed"),
+    never changes lane, and a speed of 0 makes it a stationary vehicle (Sec. 4.2).
+    """
+
+    LENGTH, WIDTH = VehicleParams.length, VehicleParams.width
+
+    def __init__(self, road, position, heading=0.0, speed=0.0, target_lane_index=None, target_speed=None,
+                 route=None, enable_lane_change=False, timer=None):
+        super().__init__(road, position, heading, speed, target_lane_index, speed if target_speed is None else target_speed,
+                         route, enable_lane_change=False, timer=timer)
+
+    def act(self, action=None):
+        if self.crashed:
+            return
+        self.follow_road()
+        steering = self.steering_control(self.target_lane_index)
+        steering = float(np.clip(steering, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
+        accel = 2.0 * (self.target_speed - self.speed)
+        Vehicle.act(self, {"steering": steering, "acceleration": accel})
+
+    def step(self, dt: float) -> None:
+        if self.target_speed <= 0.0 and self.speed <= 0.0:
+            return  # stationary: nothing moves, the lane lookup stays valid
+        super().step(dt)
+
+
+class TrafficVehicle(IDMVehicle):
+    """highway-env's IDM + MOBIL vehicle with the paper's body size."""
+
+    LENGTH, WIDTH = VehicleParams.length, VehicleParams.width
