@@ -10,6 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# lane types a vehicle may drive on (OpenDRIVE 1.4-1.7 names)
+DRIVABLE = frozenset({"driving", "entry", "exit", "onRamp", "offRamp", "connectingRamp", "bidirectional"})
+
 MPS_PER_UNIT = {"m/s": 1.0, "km/h": 1.0 / 3.6, "kmh": 1.0 / 3.6, "mph": 0.44704}
 
 # mark lines a lane may cross / may not cross when no laneChange attribute says otherwise
