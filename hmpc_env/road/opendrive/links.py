@@ -59,7 +59,7 @@ class _Builder:
     def __init__(self, m: OpenDriveMap):
         self.m = m
         self.contacts: set[tuple[End, End]] = set()
-        self.linked: set[End] = set()  # ends that took part in an explicit link
+        self.linked: set[tuple[End, str]] = set()  # (lane end, road) pairs joined by an explicit link
         self.groups: list[tuple[tuple[str, int, str], tuple[str, int, str]]] = []  # for inference
 
     # ---- helpers ------------------------------------------------------------------------
@@ -74,13 +74,14 @@ class _Builder:
         x, y, h = road.plan_view.evaluate(s)
         return np.array([x[0] - t[0] * np.sin(h[0]), y[0] + t[0] * np.cos(h[0])]), float(w[0])
 
-    def check_lane(self, road: Road, k: int, lane_id: int, el_line, owner: Road, owner_lane: int) -> bool:
+    def check_lane(self, road: Road, k: int, lane_id: int, el_line, owner: Road, owner_lane: int,
+                   element: str = "link") -> bool:
         """Does the linked lane exist? A dangling lane link is skipped with a warning (real maps
         have them), or raises in strict mode."""
         if lane_id in road.lanes.sections[k].lanes:
             return True
         err = self.m.error(f"lane link to lane {lane_id}, which road {road.id} does not have in the section "
-                           f"at s={road.lanes.sections[k].s0}", element="link", road=owner.id, lane=owner_lane,
+                           f"at s={road.lanes.sections[k].s0}", element=element, road=owner.id, lane=owner_lane,
                            line=el_line)
         if self.m.strict:
             raise err
@@ -91,7 +92,7 @@ class _Builder:
         if a[0].lane == 0 or b[0].lane == 0:
             return
         self.contacts.add((a, b) if a <= b else (b, a))
-        self.linked.update((a, b))
+        self.linked.update(((a, b[0].road), (b, a[0].road)))
 
     # ---- contacts -----------------------------------------------------------------------
     def sections(self, road: Road) -> None:
@@ -147,7 +148,8 @@ class _Builder:
                 end = ends[0]
                 k, kc = self.section_at(inc, end), self.section_at(con, c.contact)
                 for f, t in c.lane_links:
-                    if self.check_lane(inc, k, f, c.line, inc, f) and self.check_lane(con, kc, t, c.line, inc, f):
+                    if self.check_lane(inc, k, f, c.line, inc, f, "laneLink") and \
+                            self.check_lane(con, kc, t, c.line, inc, f, "laneLink"):
                         self.add((LaneRef(inc.id, k, f), end), (LaneRef(con.id, kc, t), c.contact))
                 self.groups.append(((inc.id, k, end), (con.id, kc, c.contact)))
         for road in self.m.roads.values():
@@ -159,10 +161,11 @@ class _Builder:
                                        line=link.line)
 
     def infer(self) -> None:
-        """Join unlinked lane ends to the lanes whose centres meet them across a link."""
+        """Across each road/junction link, join lane ends that have no explicit link to the other
+        road to the lanes whose centres meet them."""
         for (ra, ka, ea), (rb, kb, eb) in self.groups:
-            side_a = self.open_ends(ra, ka, ea)
-            side_b = self.open_ends(rb, kb, eb)
+            side_a = self.open_ends(ra, ka, ea, rb)
+            side_b = self.open_ends(rb, kb, eb, ra)
             if not side_a or not side_b:
                 continue
             for a, (pa, wa) in side_a.items():
@@ -170,12 +173,13 @@ class _Builder:
                     if np.hypot(*(pa - pb)) < max(0.1, min(wa, wb) / 3.0):
                         self.contacts.add((a, b) if a <= b else (b, a))
 
-    def open_ends(self, rid: str, k: int, end: str) -> dict[End, tuple[np.ndarray, float]]:
+    def open_ends(self, rid: str, k: int, end: str, other: str) -> dict[End, tuple[np.ndarray, float]]:
+        """Lane ends of a section end with no explicit link to road ``other``."""
         sec = self.m.roads[rid].lanes.sections[k]
         out = {}
         for lid in sec.ids:
             e = (LaneRef(rid, k, lid), end)
-            if e not in self.linked:
+            if (e, other) not in self.linked:
                 out[e] = self.end_point(*e)
         return out
 
