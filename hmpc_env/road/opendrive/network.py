@@ -61,8 +61,11 @@ def _steps_along(ref_starts, values, s_samples, arc, direction: int) -> Steps:
         la, lb = np.interp([a, b], s_samples, arc)
         pieces.append((la if direction > 0 else length - lb, bool(v)))
     pieces.sort()
-    starts = [0.0] + [p[0] for p in pieces[1:]]
-    return Steps(tuple(float(x) for x in starts), tuple(p[1] for p in pieces))
+    merged = [(0.0, pieces[0][1])]
+    for start, value in pieces[1:]:
+        if value != merged[-1][1]:
+            merged.append((float(start), value))
+    return Steps(tuple(p[0] for p in merged), tuple(p[1] for p in merged))
 
 
 def _line_types(m: OpenDriveMap, ref: LaneRef, direction: int):

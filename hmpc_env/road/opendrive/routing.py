@@ -38,6 +38,18 @@ class Route:
     def lanes(self) -> tuple[LaneRef, ...]:
         return tuple(step.lane for step in self.steps)
 
+    def lane_indices(self, network) -> list[tuple]:
+        """The route as highway-env lane indices of ``m.to_network()``: one per edge, lane None
+        where the route changes lanes within the edge."""
+        out: list[tuple] = []
+        for step in self.steps:
+            f, t, i = network.opendrive_lanes[step.lane]
+            if out and out[-1][:2] == (f, t):
+                out[-1] = (f, t, None)
+            else:
+                out.append((f, t, i))
+        return out
+
     def turns(self, m: OpenDriveMap) -> tuple[str, ...]:
         """Turn kind of each junction entered, in order."""
         out, inside = [], False
