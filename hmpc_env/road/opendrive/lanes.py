@@ -6,6 +6,7 @@ indexed by ``ds``, the distance from the section start; road-level ones by road 
 """
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +37,13 @@ class Cubic:
         i = np.clip(np.searchsorted(self.starts, s, side="right") - 1, 0, len(self.starts) - 1)
         ds = s - self.starts[i]
         a, b, c, d = np.moveaxis(self.coef[i], -1, 0)
+        return a + ds * (b + ds * (c + ds * d))
+
+    def at(self, s: float) -> float:
+        """Scalar evaluation in plain Python (cheaper than numpy for one point)."""
+        i = max(bisect_right(self.starts.tolist(), s) - 1, 0)
+        ds = s - float(self.starts[i])
+        a, b, c, d = self.coef[i].tolist()
         return a + ds * (b + ds * (c + ds * d))
 
 
@@ -101,6 +109,24 @@ class LaneModel:
                 inner = inner + lane.width(ds)
         width = sec.lanes[lane_id].width(ds)
         return self.offset(s) + side * (inner + 0.5 * width), width
+
+
+    def layout(self, section: int, s: float) -> dict[int, tuple[float, float]]:
+        """Every lane's (centre offset, width) at one road s of a section, in one pass."""
+        sec = self.sections[section]
+        ds = s - sec.s0
+        base = self.offset.at(s)
+        out = {}
+        for side in (1, -1):
+            edge = 0.0
+            for k in range(1, max((abs(i) for i in sec.lanes if i * side > 0), default=0) + 1):
+                lane = sec.lanes.get(side * k)
+                if lane is None:
+                    continue
+                w = lane.width.at(ds)
+                out[side * k] = (base + side * (edge + 0.5 * w), w)
+                edge += w
+        return out
 
 
 def mark_at(lane: Lane | None, ds: float) -> RoadMark | None:

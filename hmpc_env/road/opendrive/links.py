@@ -61,18 +61,23 @@ class _Builder:
         self.contacts: set[tuple[End, End]] = set()
         self.linked: set[tuple[End, str]] = set()  # (lane end, road) pairs joined by an explicit link
         self.groups: list[tuple[tuple[str, int, str], tuple[str, int, str]]] = []  # for inference
+        self._ends: dict = {}
 
     # ---- helpers ------------------------------------------------------------------------
     def section_at(self, road: Road, end: str) -> int:
         return 0 if end == "start" else len(road.lanes.sections) - 1
 
-    def end_point(self, ref: LaneRef, end: str) -> tuple[np.ndarray, float]:
-        road = self.m.roads[ref.road]
-        sec = road.lanes.sections[ref.section]
-        s = np.array([sec.s0 if end == "start" else sec.s1])
-        t, w = road.lanes.centre_t(ref.section, ref.lane, s)
-        x, y, h = road.plan_view.evaluate(s)
-        return np.array([x[0] - t[0] * np.sin(h[0]), y[0] + t[0] * np.cos(h[0])]), float(w[0])
+    def end_points(self, rid: str, k: int, end: str) -> dict[int, tuple[np.ndarray, float]]:
+        """Centre point and width of every lane at one end of a section (cached)."""
+        key = (rid, k, end)
+        if key not in self._ends:
+            road = self.m.roads[rid]
+            sec = road.lanes.sections[k]
+            s = sec.s0 if end == "start" else sec.s1
+            x, y, h = (float(v) for v in road.plan_view.evaluate(s))
+            self._ends[key] = {lid: (np.array([x - t * math.sin(h), y + t * math.cos(h)]), w)
+                               for lid, (t, w) in road.lanes.layout(k, s).items()}
+        return self._ends[key]
 
     def check_lane(self, road: Road, k: int, lane_id: int, el_line, owner: Road, owner_lane: int,
                    element: str = "link") -> bool:
@@ -175,13 +180,8 @@ class _Builder:
 
     def open_ends(self, rid: str, k: int, end: str, other: str) -> dict[End, tuple[np.ndarray, float]]:
         """Lane ends of a section end with no explicit link to road ``other``."""
-        sec = self.m.roads[rid].lanes.sections[k]
-        out = {}
-        for lid in sec.ids:
-            e = (LaneRef(rid, k, lid), end)
-            if (e, other) not in self.linked:
-                out[e] = self.end_point(*e)
-        return out
+        return {(LaneRef(rid, k, lid), end): pw for lid, pw in self.end_points(rid, k, end).items()
+                if ((LaneRef(rid, k, lid), end), other) not in self.linked}
 
     # ---- graph --------------------------------------------------------------------------
     def graph(self) -> LaneGraph:
