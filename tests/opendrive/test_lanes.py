@@ -58,11 +58,11 @@ def test_lane_speed_overrides_road_type(tmp_path):
     assert math.isnan(bare.speed_limit("1", -1, 0.0))
 
 
-def marked_road(tmp_path, centre, inner, rule=None, infer=True):
+def marked_road(tmp_path, centre, inner, rule=None, lane_change_rule="attribute"):
     """Lanes 1 | 0 | -1 | -2 with ``centre`` on the centre line and ``inner`` between -1 and -2."""
     sec = section(left=lane(1, marks=mark("solid")), right=lane(-1, marks=inner) + lane(-2, marks=mark("solid")),
                   centre_marks=centre)
-    return load_xodr(write(tmp_path, document(road("1", 100, LINE, sec, rule=rule))), infer_lane_change=infer)
+    return load_xodr(write(tmp_path, document(road("1", 100, LINE, sec, rule=rule))), lane_change_rule=lane_change_rule)
 
 
 @pytest.mark.parametrize("kind, from_minus1, from_minus2", [
@@ -109,9 +109,13 @@ def test_marks_change_along_the_lane_with_s_offset(tmp_path):
     assert [m.lane_change("1", -1, s)[1] for s in (10.0, 50.0, 80.0)] == [False, True, False]
 
 
-def test_standard_default_without_mark_inference(tmp_path):
-    m = marked_road(tmp_path, mark("solid"), mark("solid"), infer=False)
+def test_standard_rule_defaults_to_both_and_type_rule_ignores_attributes(tmp_path):
+    m = marked_road(tmp_path, mark("solid"), mark("solid"), lane_change_rule="standard")
     assert m.lane_change("1", -1, 10.0) == (True, True)
+    m = marked_road(tmp_path, mark("solid"), mark("broken", change="none"), lane_change_rule="type")
+    assert m.lane_change("1", -1, 10.0) == (False, True)
+    with pytest.raises(ValueError, match="lane_change_rule"):
+        marked_road(tmp_path, mark("solid"), mark("solid"), lane_change_rule="paint")
 
 
 def test_left_hand_traffic_swaps_directions_and_sides(tmp_path):

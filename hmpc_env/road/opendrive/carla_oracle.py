@@ -22,7 +22,7 @@ class CarlaComparison:
     centre_p99_m: float
     centre_max_m: float
     width_max_m: float
-    change_mismatches_standard: int  # with infer_lane_change=False (CARLA's reading)
+    change_mismatches_standard: int  # with lane_change_rule="standard" (CARLA's reading)
     change_mismatches_attributed: int  # default reading, where the marks carry laneChange
     change_compared_attributed: int
     topology: set  # CARLA's driving-lane successor pairs, ((road, section, lane), (...))
@@ -46,7 +46,7 @@ def compare_with_carla(path: str | Path, spacing: float = 1.0) -> CarlaCompariso
     text = Path(path).read_text()
     cmap = carla.Map(Path(path).stem, text)
     wps = cmap.generate_waypoints(spacing)
-    standard = load_xodr(path, infer_lane_change=False)
+    standard = load_xodr(path, lane_change_rule="standard")
     default = load_xodr(path)
     rows = [(str(w.road_id), w.lane_id, w.s, w.transform.location.x, -w.transform.location.y, w.lane_width,
              _FLAGS[str(w.lane_change)]) for w in wps]

@@ -140,22 +140,29 @@ def mark_at(lane: Lane | None, ds: float) -> RoadMark | None:
     return current
 
 
-def may_cross(mark: RoadMark | None, owner: int, upward: bool, from_marks: bool = True) -> bool:
+LANE_CHANGE_RULES = ("attribute", "type", "standard")
+
+
+def may_cross(mark: RoadMark | None, owner: int, upward: bool, rule: str = "attribute") -> bool:
     """May a vehicle cross ``mark`` (on the outer border of lane ``owner``; 0 = centre line)?
 
-    ``upward``: the crossing goes to the higher lane id. The laneChange attribute decides when
-    present ("increase" permits moving to the higher id). Otherwise, with ``from_marks``, the
-    line on the crossing vehicle's side decides: broken allows, solid forbids. Double types
-    list their lines from the inside out, and the centre line's from left to right, so for a
-    mark on a right lane or the centre the first line borders the higher-id lane, and for a
-    left lane it borders the lower-id lane. Without a mark, or without ``from_marks``, the
-    standard's default "both" holds.
+    ``upward``: the crossing goes to the higher lane id. ``rule`` says what decides:
+
+    - "attribute": the laneChange attribute ("increase" permits moving to the higher id),
+      else the mark type;
+    - "type": the mark type alone (for maps whose attributes contradict their paint);
+    - "standard": the attribute, else the standard's default "both" (CARLA's reading).
+
+    By type, the line on the crossing vehicle's side decides: broken allows, solid forbids.
+    Double types list their lines from the inside out, and the centre line's from left to
+    right, so for a mark on a right lane or the centre the first line borders the higher-id
+    lane, and for a left lane the lower-id lane. No mark at all allows the change.
     """
     if mark is None:
         return True
-    if mark.lane_change is not None:
+    if mark.lane_change is not None and rule != "type":
         return mark.lane_change == "both" or mark.lane_change == ("increase" if upward else "decrease")
-    if not from_marks:
+    if rule == "standard":
         return True
     words = mark.type.split()
     if len(words) == 2 and all(w in ("solid", "broken") for w in words):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_env.road.opendrive.errors import OpenDriveError
-from hmpc_env.road.opendrive.lanes import mark_at, mark_owner, may_cross
+from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES, mark_at, mark_owner, may_cross
 from hmpc_env.road.opendrive.links import LaneGraph, LaneRef, build_lane_graph
 from hmpc_env.road.opendrive.parser import Connection, OpenDriveDocument, Road, parse_xodr
 
@@ -28,20 +28,23 @@ class OpenDriveMap:
 
     Queries take a road id (a string, as in the file), a signed lane id and reference-line s
     (a float or an array; results have the shape of s). At a lane-section boundary the later
-    section answers. ``infer_lane_change``: when a road mark has no laneChange attribute, read
-    the permission from its type (solid forbids, broken allows); ``False`` follows the
-    standard's default "both", as CARLA does. ``strict``: a lane link to a lane that does not
+    section answers. ``lane_change_rule`` says what grants a lane change (see
+    :func:`~hmpc_env.road.opendrive.lanes.may_cross`): "attribute" (the marks' laneChange
+    attribute, else their type: solid forbids, broken allows), "type" (the type alone), or
+    "standard" (the attribute, else "both", as CARLA reads it). ``strict``: a lane link to a lane that does not
     exist raises instead of being skipped (links to missing roads or junctions always raise);
     what was skipped is listed in ``warnings``.
     """
 
-    def __init__(self, document: OpenDriveDocument, infer_lane_change: bool = True, strict: bool = False):
+    def __init__(self, document: OpenDriveDocument, lane_change_rule: str = "attribute", strict: bool = False):
+        if lane_change_rule not in LANE_CHANGE_RULES:
+            raise ValueError(f"lane_change_rule must be one of {LANE_CHANGE_RULES}, got {lane_change_rule!r}")
         self.file = document.file
         self.strict = strict
         self.warnings: list[str] = []
         self.roads: dict[str, Road] = document.roads
         self.junctions: dict[str, tuple[Connection, ...]] = document.junctions
-        self.infer_lane_change = infer_lane_change
+        self.lane_change_rule = lane_change_rule
         self.graph: LaneGraph = build_lane_graph(self)
 
     # ---- lookup -------------------------------------------------------------------------
@@ -142,7 +145,7 @@ class OpenDriveMap:
         perm = {}
         for upward in (True, False):
             owner = mark_owner(lane_id, upward)
-            perm[upward] = may_cross(mark_at(sec.lanes.get(owner), ds), owner, upward, self.infer_lane_change)
+            perm[upward] = may_cross(mark_at(sec.lanes.get(owner), ds), owner, upward, self.lane_change_rule)
         if self.direction(road_id, lane_id) > 0:
             return perm[True], perm[False]
         return perm[False], perm[True]
@@ -201,11 +204,11 @@ class OpenDriveMap:
         return OpenDriveError(problem, file=self.file, **where)
 
 
-def load_xodr(path: str | Path, text: str | None = None, *, infer_lane_change: bool = True,
+def load_xodr(path: str | Path, text: str | None = None, *, lane_change_rule: str = "attribute",
               strict: bool = False) -> OpenDriveMap:
     """Load a .xodr file (or its ``text``, then ``path`` only names it) as an :class:`OpenDriveMap`.
 
     Raises :class:`~hmpc_env.road.opendrive.errors.OpenDriveError` (a ValueError) naming the
     file, element, road, lane and line of anything it cannot use.
     """
-    return OpenDriveMap(parse_xodr(path, text), infer_lane_change=infer_lane_change, strict=strict)
+    return OpenDriveMap(parse_xodr(path, text), lane_change_rule=lane_change_rule, strict=strict)
