@@ -48,6 +48,7 @@ EGO_FEATURES = ("v", "delta", "a_cmd", "lateral_offset", "heading_error", "lane_
 VEHICLE_FEATURES = ("present", "x", "y", "vx", "vy", "heading")
 COLLISION_PENALTY, OFFROAD_PENALTY = 10.0, 5.0
 PERCEPTION_RADIUS = 80.0  # [m]
+OBS_BOUND = 1e4  # every feature is clipped to +/- this
 
 
 class CommandAction(ActionType):
@@ -74,7 +75,7 @@ class EgoObservation(ObservationType):
 
     def space(self) -> spaces.Box:
         n = len(EGO_FEATURES) + len(VEHICLE_FEATURES) * self.env.scenario.observed_vehicles
-        return spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float32)
 
     def observe(self) -> np.ndarray:
         env, ego = self.env, self.env.vehicle
@@ -91,7 +92,8 @@ class EgoObservation(ObservationType):
                 x, y, h = sim_to_ego(v.position[0], v.position[1], v.heading, pose)
                 speed = getattr(v, "speed", 0.0)
                 row[:] = (1.0, x, y, speed * np.cos(h), speed * np.sin(h), h)
-        return np.concatenate([np.asarray(feats, dtype=float), table.ravel()]).astype(np.float32)
+        obs = np.concatenate([np.asarray(feats, dtype=float), table.ravel()])
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
 
 class HMPCEnv(AbstractEnv):
