@@ -40,10 +40,13 @@ def body_distance(ca: np.ndarray, cb: np.ndarray) -> float:
 def clearance(ego, others, radius: float = 40.0) -> float:
     """Smallest distance from the ego's body to any other body within ``radius`` (inf if none)."""
     ce = body_corners(ego.position, ego.heading, ego.LENGTH, ego.WIDTH)
+    near = sorted((float(np.hypot(*(v.position - ego.position))), k) for k, v in enumerate(others) if v is not ego)
     best = np.inf
-    for v in others:
-        if v is ego or np.hypot(*(v.position - ego.position)) > radius:
-            continue
+    for d, k in near:
+        v = others[k]
+        # centre distance minus both half-diagonals bounds the body distance from below
+        if d > radius or d - 0.5 * (np.hypot(ego.LENGTH, ego.WIDTH) + np.hypot(v.LENGTH, v.WIDTH)) >= best:
+            break
         best = min(best, body_distance(ce, body_corners(v.position, v.heading, v.LENGTH, v.WIDTH)))
     return best
 

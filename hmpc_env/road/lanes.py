@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from bisect import bisect_right
 from dataclasses import dataclass
-from math import cos, sin
+from math import cos, pi, sin
 
 import numpy as np
 from highway_env.road.lane import AbstractLane, LineType
@@ -97,6 +97,8 @@ class SampledLane(AbstractLane):
         self._x_list, self._y_list = self._xy[:, 0].tolist(), self._xy[:, 1].tolist()
         self._h_list = self._heading.tolist()
         self._w_list = width.tolist()
+        self._s_inner = self._s_list[1:-1]
+        self._width_const = float(width[0]) if np.ptp(width) == 0.0 else None
         # heading at each sample (mean of the adjacent chords; the end chords extrapolated half a
         # step so arcs keep their true end headings) and curvature in the map frame (positive left)
         h = self._heading
@@ -116,7 +118,8 @@ class SampledLane(AbstractLane):
 
     # ---- highway-env lane interface (sim frame) -------------------------------------------
     def _locate(self, s: float) -> int:
-        return min(max(bisect_right(self._s_list, s) - 1, 0), len(self._s_list) - 2)
+        """Index of the segment holding s (the end segments extend to infinity)."""
+        return bisect_right(self._s_inner, s)
 
     def position(self, longitudinal: float, lateral: float) -> np.ndarray:
         i = self._locate(longitudinal)
@@ -135,6 +138,8 @@ class SampledLane(AbstractLane):
         return self._hs_list[i] + t * (self._hs_list[i + 1] - self._hs_list[i])
 
     def width_at(self, longitudinal: float) -> float:
+        if self._width_const is not None:
+            return self._width_const
         i = self._locate(longitudinal)
         s0, s1 = self._s_list[i], self._s_list[i + 1]
         t = min(max((longitudinal - s0) / (s1 - s0), 0.0), 1.0)
@@ -157,6 +162,20 @@ class SampledLane(AbstractLane):
         c, s = cos(h), sin(h)
         dx, dy = px - self._x_list[i], py - self._y_list[i]
         return self._s_list[i] + dx * c + dy * s, -dx * s + dy * c
+
+    def on_lane(self, position, longitudinal=None, lateral=None, margin: float = 0) -> bool:
+        if longitudinal is None or lateral is None:
+            longitudinal, lateral = self.local_coordinates(position)
+        return (abs(lateral) <= self.width_at(longitudinal) / 2 + margin
+                and -self.VEHICLE_LENGTH <= longitudinal < self.length + self.VEHICLE_LENGTH)
+
+    def distance_with_heading(self, position, heading: float | None, heading_weight: float = 1.0) -> float:
+        s, r = self.local_coordinates(position)
+        d = abs(r) + max(s - self.length, 0.0) + max(-s, 0.0)
+        if heading is None:
+            return d
+        a = (heading - self.heading_at(s) + pi) % (2 * pi) - pi
+        return d + heading_weight * abs(a)
 
     def local_coordinates_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`local_coordinates` for (N, 2) sim-frame points."""
