@@ -1,0 +1,170 @@
+"""Builds the planner's plain input from an hmpc env (DESIGN.md, "One control cycle").
+
+The ego state goes into the ego vehicle axis system (Sec. 2.1.1); the lanes ahead along the
+route become :class:`planners.types.LaneView` samples with their metadata; every other vehicle
+within range gets a constant-velocity, lane-following prediction over the horizon (Sec.
+2.1.3: where no prediction is given, other vehicles move at constant velocity along their lane).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmpc_env.frames import map_to_ego, sim_to_map
+from hmpc_env.road.network import LaneNetwork, LaneSpan
+from planners.types import EgoState, Horizon, HumanInput, LaneView, ObstacleTrack, PlanningInput, RoadView
+
+
+@dataclass(frozen=True)
+class AdapterConfig:
+    lookahead: float = 110.0  # road ahead of the ego in the view [m]; covers 5 s at 16.67 m/s + lattice
+    behind: float = 10.0  # road behind the ego in the view [m]
+    spacing: float = 1.0  # sample spacing of the lane views [m]
+    perception: float = 100.0  # other vehicles farther than this are not passed on [m]
+    max_obstacles: int = 6  # nearest first
+
+
+def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
+    """Map-frame samples along a chain of lane spans, with per-sample lane metadata."""
+    cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane")}
+    for k, span in enumerate(spans):
+        n = max(int(np.ceil((span.s_to - span.s_from) / spacing)), 1)
+        last = k == len(spans) - 1
+        s = np.linspace(span.s_from, span.s_to, n + 1)
+        s = s if last else s[:-1]
+        lane = net.lane(span.index)
+        pts = lane.map_points(s)
+        has_left = net.neighbour(span.index, "left") is not None
+        has_right = net.neighbour(span.index, "right") is not None
+        cols["x"].append(pts[:, 0])
+        cols["y"].append(pts[:, 1])
+        cols["h"].append(lane.map_heading(s))
+        cols["kappa"].append(lane.curvature_at(s))
+        cols["w"].append(lane.widths(s))
+        cols["v"].append(np.full(len(s), lane.speed_limit))
+        cols["cl"].append(lane.meta.change_left.sample(s).astype(bool) & has_left)
+        cols["cr"].append(lane.meta.change_right.sample(s).astype(bool) & has_right)
+        cols["lane"].append([span.index] * len(s))
+    out = {k: np.concatenate(v) if k != "lane" else sum(v, []) for k, v in cols.items()}
+    out["h"] = np.unwrap(out["h"])
+    return out
+
+
+def _project(px, py, rx, ry, rs):
+    """Arc length along the polyline (rx, ry, rs) of each point (px, py), vectorised."""
+    d2 = (px[:, None] - rx[None, :]) ** 2 + (py[:, None] - ry[None, :]) ** 2
+    k = np.clip(np.argmin(d2, axis=1), 0, len(rx) - 2)
+    dx, dy = rx[k + 1] - rx[k], ry[k + 1] - ry[k]
+    seg = np.maximum(np.hypot(dx, dy), 1e-9)
+    t = ((px - rx[k]) * dx + (py - ry[k]) * dy) / seg
+    return rs[k] + t
+
+
+class PlannerAdapter:
+    """Reads an :class:`hmpc_env.envs.base.HMPCEnv` and returns :class:`PlanningInput`."""
+
+    def __init__(self, env, horizon: Horizon | None = None, config: AdapterConfig | None = None):
+        self.env = env.unwrapped
+        self.horizon = horizon or Horizon()
+        self.config = config or AdapterConfig()
+
+    @property
+    def ego_pose(self) -> tuple[float, float, float]:
+        """The ego's map-frame pose (x, y, phi): the origin of the ego axis system."""
+        v = self.env.vehicle
+        return tuple(float(a) for a in sim_to_map(v.position[0], v.position[1], v.heading))
+
+    def planning_input(self, human_action=None) -> PlanningInput:
+        env = self.env
+        ego = env.vehicle
+        human = np.zeros(2) if human_action is None else np.asarray(human_action, dtype=float)
+        return PlanningInput(
+            ego=EgoState(v=float(ego.speed), delta=float(ego.delta)),
+            road=self.road_view(),
+            obstacles=self.obstacles(),
+            human=HumanInput(accel=float(human[0]), steer=float(human[1])),
+            time=float(env.time),
+        )
+
+    # ---- road ----------------------------------------------------------------------
+    def road_view(self) -> RoadView:
+        env, cfg = self.env, self.config
+        net: LaneNetwork = env.road.network
+        pose = self.ego_pose
+        pos = env.route_position
+        route = env.route_for_chain
+        # the ego's lane and the lanes of its edge reachable through the driving area
+        f, t, _ = pos.index
+        edge = [(f, t, i) for i in range(len(net.graph[f][t])) if (f, t, i) in env.area.lanes]
+        ego_xy = env.vehicle.position
+        chains = []
+        for index in edge:
+            lon, _ = net.lane(index).local_coordinates(ego_xy)
+            spans = net.chain_ahead(index, lon, cfg.lookahead, route, behind=cfg.behind)
+            chains.append((index, _sample_chain(net, spans, cfg.spacing)))
+        ego_k = edge.index(pos.index)
+        ref = chains[ego_k][1]
+        rx, ry, _ = map_to_ego(ref["x"], ref["y"], ref["h"], pose)
+        rs = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(rx), np.diff(ry)))))
+        rs -= _project(np.zeros(1), np.zeros(1), rx, ry, rs)[0]  # station 0 at the ego
+        position = {index: k for k, (index, _) in enumerate(chains)}
+        views = []
+        for k, (index, c) in enumerate(chains):
+            x, y, h = map_to_ego(c["x"], c["y"], c["h"], pose)
+            station = rs if k == ego_k else np.maximum.accumulate(_project(x, y, rx, ry, rs))
+            # neighbours by their place in the ego's edge, where the sample's lane has one
+            f_, t_, i_ = index
+            left = np.full(len(x), position.get((f_, t_, i_ - 1), -1), dtype=int)
+            right = np.full(len(x), position.get((f_, t_, i_ + 1), -1), dtype=int)
+            left[[net.neighbour(li, "left") is None for li in c["lane"]]] = -1
+            right[[net.neighbour(li, "right") is None for li in c["lane"]]] = -1
+            meta = net.lane(index).meta
+            views.append(LaneView(
+                key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
+                x=x, y=y, heading=h, kappa=c["kappa"], width=c["w"], speed_limit=c["v"],
+                change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right))
+        remaining = env.tracker.length - pos.progress
+        stop = remaining if remaining < cfg.lookahead else None
+        return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop)
+
+    # ---- other vehicles ----------------------------------------------------------------
+    def obstacles(self) -> tuple[ObstacleTrack, ...]:
+        env, cfg = self.env, self.config
+        pose = self.ego_pose
+        times = self.horizon.times
+        tracks = []
+        for ident, v in enumerate(env.nearby_vehicles(cfg.perception)[: cfg.max_obstacles]):
+            states = self.predict(v, times)
+            x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
+            tracks.append(ObstacleTrack(ident=ident, length=float(v.LENGTH), width=float(v.WIDTH),
+                                        states=np.column_stack([x, y, h, states[:, 3]])))
+        return tuple(tracks)
+
+    def predict(self, vehicle, times: np.ndarray) -> np.ndarray:
+        """Map-frame (x, y, heading, v) at ``times``: constant speed along the vehicle's lane
+        (and its route, when it has one), keeping its lateral offset."""
+        net: LaneNetwork = self.env.road.network
+        speed = float(getattr(vehicle, "speed", 0.0))
+        x0, y0, h0 = sim_to_map(vehicle.position[0], vehicle.position[1], vehicle.heading)
+        index = getattr(vehicle, "lane_index", None)
+        if index is None or speed <= 0.0:
+            return np.tile([float(x0), float(y0), float(h0), speed], (len(times), 1))
+        lane = net.lane(index)
+        lon, lat = lane.local_coordinates(vehicle.position)
+        route = getattr(vehicle, "route", None)
+        spans = net.chain_ahead(index, lon, speed * times[-1] + 1.0, route)
+        offsets = np.concatenate(([0.0], np.cumsum([sp.s_to - sp.s_from for sp in spans])))
+        dist = speed * times
+        out = np.empty((len(times), 4))
+        for k, sp in enumerate(spans):
+            sel = (dist >= offsets[k]) & ((dist < offsets[k + 1]) | (k == len(spans) - 1))
+            if not sel.any():
+                continue
+            s = sp.s_from + dist[sel] - offsets[k]
+            ln = net.lane(sp.index)
+            out[sel, :2] = ln.map_points(s, -lat)
+            out[sel, 2] = ln.map_heading(s)
+        out[:, 3] = speed
+        out[:, 2] = np.unwrap(out[:, 2])
+        return out
