@@ -1,0 +1,168 @@
+"""The ``hmpc`` command: ``hmpc eval SCENARIO ...`` runs closed-loop episodes and reports them.
+
+Examples::
+
+    hmpc list
+    hmpc eval left-turn --episodes 5 --seed 100 --json out/left.json --plot out/
+    hmpc eval shared-control --controller human --set step_angle_deg=-30
+    hmpc eval overtake --set planner.beta42=3 --video out/overtake.gif
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from hmpc_env.config import ConfigError
+
+TABLE_KEYS = ("seed", "collided", "offroad", "arrived", "min_boundary_margin_m", "min_clearance_m",
+              "mean_speed_mps", "max_lat_acc_mps2", "intervention_steer_max_deg", "cycle_ms_p50",
+              "cycle_ms_p99", "fallbacks")
+SHORT = {"min_boundary_margin_m": "margin_m", "min_clearance_m": "clear_m", "mean_speed_mps": "v_mean",
+         "max_lat_acc_mps2": "lat_acc", "intervention_steer_max_deg": "d_steer_max", "cycle_ms_p50": "ms_p50",
+         "cycle_ms_p99": "ms_p99"}
+
+
+def parse_sets(items: list[str]) -> dict:
+    """``key=value`` pairs (values read as YAML); ``planner.key=value`` goes to the planner section."""
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        if key.startswith("planner."):
+            out.setdefault("planner", {})[key.split(".", 1)[1]] = value
+        else:
+            out[key] = value
+    return out
+
+
+def _make_env(scenario: str, overrides: dict, render: bool):
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401  (registers the envs)
+    from hmpc_env.config import load_scenario, read_yaml
+    from hmpc_env.envs import env_class
+    from scenarios import scenario_path
+
+    data = read_yaml(scenario_path(scenario))
+    env_id = data.get("env", "")
+    cls = env_class(env_id)
+    base = load_scenario(scenario, cls.Config)  # validates the file
+    if "planner" in overrides:
+        overrides = {**overrides, "planner": {**base.planner, **overrides["planner"]}}
+    return gym.make(env_id, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
+
+
+def _format(value) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "-"
+    if isinstance(value, float):
+        return f"{value:.2f}" if np.isfinite(value) else "nan" if value != value else "inf"
+    return str(value)
+
+
+def print_table(rows: list[dict], file=sys.stdout) -> None:
+    keys = [k for k in TABLE_KEYS if any(k in r for r in rows)]
+    heads = [SHORT.get(k, k) for k in keys]
+    cells = [[_format(r.get(k, "")) for k in keys] for r in rows]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
+    print("  ".join(h.rjust(w) for h, w in zip(heads, widths)), file=file)
+    for c in cells:
+        print("  ".join(v.rjust(w) for v, w in zip(c, widths)), file=file)
+
+
+def cmd_eval(args) -> int:
+    from tqdm import tqdm
+
+    from hmpc_env.controllers import make_controller
+    from hmpc_env.runner import run_episode, summary_over
+
+    overrides = parse_sets(args.set)
+    if args.human:
+        overrides["human"] = args.human
+    env = _make_env(args.scenario, overrides, render=bool(args.video))
+    controller = make_controller(args.controller, env)
+    episodes = []
+    frames: list | None = [] if args.video else None
+    for k in tqdm(range(args.episodes), desc=f"{args.scenario} [{args.controller}]", unit="ep",
+                  disable=args.episodes < 2 and not sys.stderr.isatty()):
+        episodes.append(run_episode(env, controller, args.seed + k, frames=frames if k == 0 else None))
+    rows = [e.metrics for e in episodes]
+    summary = summary_over(episodes)
+    print_table(rows)
+    print("summary: " + ", ".join(f"{k}={_format(v)}" for k, v in summary.items()))
+    base = env.unwrapped
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"scenario": args.scenario, "controller": args.controller,
+                                    "human": base.scenario.human, "episodes": rows, "summary": summary},
+                                   indent=2, default=float))
+        print(f"wrote {path}")
+    if args.plot:
+        from hmpc_env.plots import plot_cycle_times, plot_steering, plot_trajectory
+
+        out = Path(args.plot)
+        name = Path(args.scenario).stem
+        written = [plot_trajectory(env, episodes[0], out / f"{name}-{args.controller}-trajectory.png"),
+                   plot_steering(env, episodes[0], out / f"{name}-{args.controller}-steering.png")]
+        cyc = plot_cycle_times({name: episodes}, out / f"{name}-{args.controller}-cycle-times.png")
+        written += [cyc] if cyc else []
+        print("wrote " + ", ".join(str(w) for w in written))
+    if args.video and frames:
+        from hmpc_env.video import write_video
+
+        print(f"wrote {write_video(frames, args.video, fps=base.scenario.policy_frequency)}")
+    return 0
+
+
+def cmd_list(args) -> int:
+    from hmpc_env.config import read_yaml
+    from scenarios import scenario_names, scenario_path
+
+    for name in scenario_names():
+        data = read_yaml(scenario_path(name))
+        print(f"{name:<16} {data.get('env', ''):<22} {data.get('description', '')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hmpc", description="Hierarchical MPC shared control on highway-env.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    ev = sub.add_parser("eval", help="run closed-loop episodes of a scenario and report their metrics")
+    ev.add_argument("scenario", help="a scenario name (see `hmpc list`) or a YAML path")
+    ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
+    ev.add_argument("--episodes", type=int, default=1)
+    ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
+    ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key (planner.KEY for planner settings)")
+    ev.add_argument("--json", help="write per-episode metrics and the summary to this file")
+    ev.add_argument("--plot", help="write the figures into this folder")
+    ev.add_argument("--video", help="write a GIF or MP4 of the first episode")
+    ev.set_defaults(func=cmd_eval)
+    ls = sub.add_parser("list", help="list the scenarios")
+    ls.set_defaults(func=cmd_list)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"hmpc: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,17 @@
+"""Controllers by name for closed-loop runs: the human alone, or the planner in a mode."""
+from __future__ import annotations
+
+from hmpc_env.runner import HumanController
+
+PLANNER_MODES = ("hmpc", "auto", "blend")
+
+
+def make_controller(name: str, env):
+    """``human`` passes the human's input through; ``hmpc``, ``auto`` and ``blend`` run the planner."""
+    if name == "human":
+        return HumanController()
+    if name in PLANNER_MODES:
+        from hmpc_env.shared_control import PlannerController
+
+        return PlannerController(env, mode=name)
+    raise ValueError(f"unknown controller '{name}'; known: human, {', '.join(PLANNER_MODES)}")

@@ -1,0 +1,112 @@
+"""Figures like the paper's: trajectory by speed over the driving area (Figs. 9-10), human
+against applied steering angle (Fig. 11b), and cycle time per step (Fig. 12)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
+
+from hmpc_env.road.network import body_corners  # noqa: E402
+
+
+def _lane_polygons(net, lanes) -> list[np.ndarray]:
+    polys = []
+    for idx in lanes:
+        lane = net.lane(idx)
+        s = np.linspace(0.0, lane.length, max(int(lane.length / 1.0), 2))
+        w = 0.5 * lane.widths(s)
+        polys.append(np.vstack([lane.map_points(s, w), lane.map_points(s[::-1], -w[::-1])]))
+    return polys
+
+
+def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
+    """Ego bodies every 0.2 s coloured by speed, other vehicles fading, over the road."""
+    base = env.unwrapped
+    net = base.road.network
+    fig, ax = plt.subplots(figsize=(9, 7))
+    ax.add_collection(PolyCollection(_lane_polygons(net, net.lane_indices), facecolor="0.88", edgecolor="none"))
+    ax.add_collection(PolyCollection(_lane_polygons(net, sorted(base.area.lanes)), facecolor="#bfe3f5",
+                                     edgecolor="none", label="driving area"))
+    ego = np.array(episode.ego)
+    every = max(int(round(0.2 * base.scenario.policy_frequency)), 1)
+    vmax = max(float(ego[:, 4].max()), 1.0)
+    cmap = plt.get_cmap("viridis")
+    p = base.params
+    for row in ego[::every]:
+        corners = body_corners(row[1:3], row[3], p.length, p.width)
+        ax.add_patch(plt.Polygon(corners, closed=True, facecolor=cmap(row[4] / vmax), edgecolor="k", lw=0.3, alpha=0.8))
+    for track in episode.others.values():
+        tr = np.array(track)
+        for j, row in enumerate(tr[::every * 2]):
+            corners = body_corners(row[1:3], row[3], p.length, p.width)
+            alpha = 0.25 + 0.6 * (1 - j / max(len(tr[::every * 2]) - 1, 1))
+            ax.add_patch(plt.Polygon(corners, closed=True, facecolor="tab:green", edgecolor="none", alpha=alpha * 0.6))
+    for plan in episode.plans[:: max(len(episode.plans) // 12, 1)]:
+        if "reference" in plan:
+            ax.plot(*plan["reference"].T, color="tab:orange", lw=0.8, alpha=0.6)
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, vmax))
+    fig.colorbar(sm, ax=ax, label="ego speed [m/s]", shrink=0.8)
+    pad = 15.0
+    xs = np.concatenate([ego[:, 1]] + [np.array(t)[:, 1] for t in episode.others.values()])
+    ys = np.concatenate([ego[:, 2]] + [np.array(t)[:, 2] for t in episode.others.values()])
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    m = episode.metrics
+    ax.set_title(title or f"seed {episode.seed}: collided={m.get('collided')} offroad={m.get('offroad')} "
+                          f"arrived={m.get('arrived')}")
+    return _save(fig, path)
+
+
+def plot_steering(env, episode, path: str | Path) -> Path:
+    """Fig. 11(b): the human's steering angle against the applied one."""
+    ego = np.array(episode.ego)
+    t = np.array([s["time_s"] for s in episode.steps])
+    human = np.degrees([s["human_steer"] for s in episode.steps])
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, np.concatenate(([human[0]], human[:-1])), label="human input", color="tab:red", ls="--")
+    ax.plot(ego[:, 0], np.degrees(ego[:, 5]), label="applied (ego delta)", color="tab:blue")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("steering angle [deg]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path) -> Path | None:
+    """Fig. 12: cycle time per step, per scenario, with the paper's 60 ms mean and 120 ms max."""
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    drawn = False
+    for name, episodes in episodes_by_name.items():
+        for ep in episodes[:1]:
+            ms = [s.get("cycle_ms", np.nan) for s in ep.steps]
+            if np.isfinite(ms).any():
+                ax.plot(np.arange(len(ms)) * 0.1, ms, label=name, lw=0.9)
+                drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.axhline(60, color="0.5", ls=":", label="paper mean (60 ms)")
+    ax.axhline(120, color="0.3", ls="--", label="paper max (120 ms)")
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("cycle time [ms]")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
