@@ -85,6 +85,7 @@ class PlannerAdapter:
             obstacles=self.obstacles(),
             human=HumanInput(accel=float(human[0]), steer=float(human[1])),
             time=float(env.time),
+            world_pose=self.ego_pose,
         )
 
     # ---- road ----------------------------------------------------------------------

@@ -161,6 +161,8 @@ class PlanningInput:
     obstacles: tuple[ObstacleTrack, ...] = ()
     human: HumanInput = field(default_factory=HumanInput)
     time: float = 0.0  # simulation time of t_0 [s], for logging only
+    world_pose: tuple[float, float, float] | None = None  # ego (x, y, phi) in a fixed world frame,
+    # when known: lets the planner carry its last reference path into the next cycle's ego frame
 
 
 @dataclass(frozen=True)

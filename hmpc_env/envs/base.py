@@ -115,6 +115,7 @@ class HMPCEnv(AbstractEnv):
         self.tracker: RouteTracker | None = None
         self.route_position = None
         self.human = None
+        self.overlay = None  # callable(surface) drawn over each rendered frame
         self._human_action = np.zeros(2)
         if render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
             # highway-env draws nothing under the dummy driver; the offscreen driver renders
@@ -207,6 +208,20 @@ class HMPCEnv(AbstractEnv):
                     continue
             keep.append(v)
         self.road.vehicles = keep
+
+    def render(self):
+        """highway-env's rendering, with ``self.overlay(surface)`` (e.g. the planner's paths) on top."""
+        frame = super().render()
+        overlay = getattr(self, "overlay", None)
+        if overlay is None or self.viewer is None or not self.viewer.enabled:
+            return frame
+        overlay(self.viewer.sim_surface)
+        if not self.viewer.offscreen:
+            import pygame
+
+            self.viewer.screen.blit(self.viewer.sim_surface, (0, 0))
+            pygame.display.flip()
+        return self.viewer.get_image() if self.render_mode == "rgb_array" else None
 
     def nearby_vehicles(self, radius: float) -> list:
         ego = self.vehicle

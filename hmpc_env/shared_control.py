@@ -1,0 +1,73 @@
+"""The planner in the loop: a controller for closed-loop runs, and what it draws over the scene."""
+from __future__ import annotations
+
+import numpy as np
+
+from hmpc_env.frames import ego_to_map, map_to_sim
+from planners.policy import HMPCPolicy
+
+
+def _to_map(x, y, pose):
+    mx, my, _ = ego_to_map(x, y, np.zeros_like(np.asarray(x, dtype=float)), pose)
+    return np.column_stack([mx, my])
+
+
+def plan_drawing(policy: HMPCPolicy, pose) -> dict:
+    """The last cycle's reference path, plan and obstacle ellipses in the map frame."""
+    out = {}
+    res = policy.last
+    if res is None or res.path is None:
+        return out
+    s = np.linspace(max(res.path.breaks[0], 0.0), res.path.breaks[-1], 80)
+    ref = res.path.evaluate(s)
+    out["reference"] = _to_map(ref[0], ref[1], pose)
+    if res.plan is not None:
+        out["plan"] = _to_map(res.plan.z[:, 0], res.plan.z[:, 1], pose)
+    inp = policy.last_input
+    if inp is not None:
+        out["obstacles"] = [_to_map(o.states[:, 0], o.states[:, 1], pose) for o in inp.obstacles]
+    return out
+
+
+class PlannerController:
+    """Runs :class:`planners.policy.HMPCPolicy` on the human's proposal every step."""
+
+    def __init__(self, env, mode: str = "hmpc"):
+        self.name = mode
+        self.env = env
+        self.policy = HMPCPolicy.from_env(env, mode=mode)
+
+    def reset(self, env) -> None:
+        self.policy.reset()
+        env.unwrapped.overlay = self.draw
+
+    def act(self, obs, info) -> tuple[np.ndarray, dict]:
+        pose = self.policy.observe.__self__.ego_pose if hasattr(self.policy.observe, "__self__") else None
+        action, _ = self.policy.predict(obs, human_action=info["human_action"])
+        res = self.policy.last
+        extra = {"cycle_ms": res.timings.total_ms, "cycle_upper_ms": res.timings.upper_ms,
+                 "cycle_lower_ms": res.timings.lower_ms, "plan_status": res.status}
+        if res.plan is not None:
+            extra.update({"plan_slack": res.plan.max_slack, "plan_iterations": res.plan.iterations,
+                          "solver_status": res.plan.solver_status})
+        if res.path is not None:
+            extra["v_ref"] = res.path.v_ref
+        if pose is not None:
+            self._drawing = plan_drawing(self.policy, pose)
+            extra["_plan_map"] = self._drawing
+        return action, extra
+
+    def draw(self, surface) -> None:
+        """Reference path (orange), plan (blue) and predicted obstacles (red) on highway-env's surface."""
+        import pygame
+
+        drawing = getattr(self, "_drawing", None) or {}
+        for key, colour, width in (("reference", (255, 140, 0), 2), ("plan", (30, 90, 255), 3)):
+            pts = drawing.get(key)
+            if pts is not None and len(pts) > 1:
+                sx, sy = map_to_sim(pts[:, 0], pts[:, 1])
+                pygame.draw.lines(surface, colour, False, [surface.pos2pix(a, b) for a, b in zip(sx, sy)], width)
+        for track in drawing.get("obstacles", []):
+            sx, sy = map_to_sim(track[:, 0], track[:, 1])
+            for a, b in list(zip(sx, sy))[::5]:
+                pygame.draw.circle(surface, (220, 40, 40), surface.pos2pix(a, b), max(surface.pix(1.0), 2), 1)

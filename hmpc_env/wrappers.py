@@ -1,0 +1,39 @@
+"""Gymnasium wrappers around the hmpc envs."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+
+class SharedControl(gym.Wrapper):
+    """The agent drives as the human; the planner's command is what the car receives.
+
+    The wrapped env's action (the human's input u^h, same space) goes through the policy's
+    ``predict(obs, human_action=...)``; ``info`` gains ``human_input`` (what the agent gave),
+    ``planner_status`` and ``cycle_ms``. Any agent, an SB3 one included, can train or be
+    evaluated "under the planner" this way.
+    """
+
+    def __init__(self, env: gym.Env, policy=None, mode: str = "hmpc"):
+        super().__init__(env)
+        if policy is None:
+            from planners.policy import HMPCPolicy
+
+            policy = HMPCPolicy.from_env(env, mode=mode)
+        self.policy = policy
+        self._obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.policy.reset()
+        self._obs = obs
+        return obs, info
+
+    def step(self, action):
+        human = np.asarray(action, dtype=np.float32)
+        command, _ = self.policy.predict(self._obs, human_action=human)
+        obs, reward, terminated, truncated, info = self.env.step(command)
+        self._obs = obs
+        res = self.policy.last
+        info = dict(info, human_input=human, planner_status=res.status, cycle_ms=res.timings.total_ms)
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,162 @@
+"""One hierarchical planning cycle (Fig. 4): the upper level's reference path, then the MPCC.
+
+The upper level runs every ``replan_period`` cycles; in between, the last reference path is
+moved into the new ego frame (a rigid transform of its polynomials) and reused.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
+from planners.types import CycleTimings, EgoState, Plan, PlanningInput, ReferencePath
+from planners.upper.planner import UpperConfig, plan_reference
+
+MODES = ("hmpc", "auto", "human", "blend")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The whole planner. ``mode``: ``hmpc`` shared control with Table 2's weights; ``auto``
+    full automation (beta41 = beta42 = 0, Sec. 3.2.1); ``human`` the human's input unchanged;
+    ``blend`` the linear blend u = lambda u_h + (1 - lambda) u_auto of refs. [22-26]."""
+
+    upper: UpperConfig = field(default_factory=UpperConfig)
+    lower: MPCCConfig = field(default_factory=MPCCConfig)
+    mode: str = "hmpc"
+    blend_lambda: float = 0.5
+    replan_period: int = 1  # upper-level runs every N cycles
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
+        if not 0.0 <= self.blend_lambda <= 1.0:
+            raise ValueError(f"PlannerConfig.blend_lambda must be in [0, 1], got {self.blend_lambda!r}")
+        if not isinstance(self.replan_period, int) or self.replan_period < 1:
+            raise ValueError(f"PlannerConfig.replan_period must be an integer >= 1, got {self.replan_period!r}")
+
+    @classmethod
+    def from_dict(cls, values: dict, where: str = "planner") -> PlannerConfig:
+        """From a scenario's ``planner:`` section: ``mode``, ``blend_lambda``, ``replan_period``,
+        the betas of Table 2 by name (``beta41: 2``), and ``upper`` / ``lower`` sub-mappings of
+        :class:`UpperConfig` / :class:`MPCCConfig` fields. Errors name the key."""
+        values = dict(values or {})
+        weights = {k: values.pop(k) for k in list(values) if k in MPCCWeights.__dataclass_fields__}
+        upper = values.pop("upper", {}) or {}
+        lower = values.pop("lower", {}) or {}
+        top = {f.name for f in dataclasses.fields(cls)} - {"upper", "lower"}
+        for key in values:
+            if key not in top:
+                known = sorted(top | set(MPCCWeights.__dataclass_fields__) | {"upper", "lower"})
+                raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(known)}")
+        try:
+            up = _replace(UpperConfig(), upper, f"{where}.upper")
+            low = _replace(MPCCConfig(), lower, f"{where}.lower")
+            if weights:
+                low = dataclasses.replace(low, weights=dataclasses.replace(low.weights, **weights))
+            return cls(upper=up, lower=low, **values)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{where}: {err}") from None
+
+
+def _replace(obj, values: dict, where: str):
+    names = {f.name for f in dataclasses.fields(obj)}
+    for key in values:
+        if key not in names:
+            raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(sorted(names))}")
+    return dataclasses.replace(obj, **values)
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """What one cycle produced: the path, the plan, the command applied, timings."""
+
+    path: ReferencePath | None
+    plan: Plan | None
+    command: tuple[float, float]  # (acceleration, steering angle)
+    status: str
+    timings: CycleTimings
+    replanned: bool = True
+
+
+def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> ReferencePath:
+    """Express a reference path in a frame whose origin is (dx, dy) and heading dphi in the
+    path's current frame: X' = c (X - dx) + s (Y - dy), Y' = -s (X - dx) + c (Y - dy),
+    Phi' = Phi - dphi; B_l and B_r are unchanged."""
+    c, s = math.cos(dphi), math.sin(dphi)
+    coeffs = path.coeffs.copy()
+    x, y = path.coeffs[0].copy(), path.coeffs[1].copy()
+    x[:, 0] -= dx
+    y[:, 0] -= dy
+    coeffs[0], coeffs[1] = c * x + s * y, -s * x + c * y
+    coeffs[2, :, 0] -= dphi
+    return dataclasses.replace(path, coeffs=coeffs)
+
+
+def project_origin(path: ReferencePath, samples: int = 400) -> float:
+    """Arc length of the point of the path nearest to the origin (the ego)."""
+    s = np.linspace(path.breaks[0], path.breaks[-1], samples)
+    xy = path.evaluate(s)[:2]
+    return float(s[int(np.argmin(xy[0] ** 2 + xy[1] ** 2))])
+
+
+class HierarchicalPlanner:
+    """Upper level, then lower level, with per-stage timings (Sec. 3, Fig. 4)."""
+
+    def __init__(self, config: PlannerConfig | None = None):
+        self.config = config or PlannerConfig()
+        self.mpcc = MPCC(self.config.lower)
+        self._auto_weights = dataclasses.replace(self.config.lower.weights, beta41=0.0, beta42=0.0)
+        self.reset()
+
+    def reset(self) -> None:
+        self.mpcc.reset()
+        self._path: ReferencePath | None = None
+        self._pose = None
+        self._cycle = 0
+
+    def _reference(self, inp: PlanningInput, stages: dict) -> tuple[ReferencePath, float, bool]:
+        """The reference path in the current ego frame and the ego's arc length on it."""
+        cfg = self.config
+        reuse = (self._path is not None and self._pose is not None and inp.world_pose is not None
+                 and self._cycle % cfg.replan_period != 0 and self._path.status == "ok")
+        if reuse:
+            x0, y0, p0 = self._pose
+            x1, y1, p1 = inp.world_pose
+            c, s = math.cos(p0), math.sin(p0)
+            dx, dy = c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0)
+            path = move_path(self._path, dx, dy, p1 - p0)
+            return path, project_origin(path), False
+        upper: dict[str, float] = {}
+        path = plan_reference(inp, cfg.upper, self._path, timings=upper)
+        stages.update({f"upper_{k}": v for k, v in upper.items()})
+        self._path, self._pose = path, inp.world_pose
+        return path, 0.0, True
+
+    def plan(self, inp: PlanningInput) -> CycleResult:
+        cfg = self.config
+        t0 = time.perf_counter()
+        human = (inp.human.accel, inp.human.steer)
+        if cfg.mode == "human":
+            ms = 1e3 * (time.perf_counter() - t0)
+            return CycleResult(None, None, human, "human", CycleTimings(0.0, 0.0, ms), replanned=False)
+        stages: dict[str, float] = {}
+        path, s0, replanned = self._reference(inp, stages)
+        t1 = time.perf_counter()
+        ego = inp.ego if s0 == 0.0 else EgoState(v=inp.ego.v, delta=inp.ego.delta, s=max(s0, 0.0))
+        weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
+        plan = self.mpcc.solve(ego, path, inp.obstacles, inp.human, weights=weights)
+        t2 = time.perf_counter()
+        accel, steer = plan.command()
+        if cfg.mode == "blend":
+            lam = cfg.blend_lambda
+            accel = lam * human[0] + (1 - lam) * accel
+            steer = lam * human[1] + (1 - lam) * steer
+        self._cycle += 1
+        timings = CycleTimings(upper_ms=1e3 * (t1 - t0), lower_ms=1e3 * (t2 - t1), total_ms=1e3 * (t2 - t0),
+                               stages=stages)
+        return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned)

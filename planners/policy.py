@@ -1,0 +1,67 @@
+"""The planner as a policy: (observation, human action) -> vehicle command.
+
+It follows stable-baselines3's ``predict`` convention (returns ``(action, state)``) so that it
+drops into code written for SB3 policies. What the planner needs beyond the observation (the
+road ahead, the other vehicles' predictions) comes from an ``observe`` callable that returns a
+:class:`planners.types.PlanningInput`; :meth:`HMPCPolicy.from_env` wires it to an hmpc env.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from planners.hierarchical import CycleResult, HierarchicalPlanner, PlannerConfig
+from planners.types import PlanningInput
+
+
+class HMPCPolicy:
+    """Shared-control policy around :class:`HierarchicalPlanner`.
+
+    :param observe: ``observe(human_action) -> PlanningInput`` for the current state.
+    :param config: the planner's config (its ``mode`` picks hmpc / auto / human / blend).
+    :param low, high: the action space's bounds; the command is clipped to them.
+    """
+
+    def __init__(self, observe: Callable[[np.ndarray | None], PlanningInput], config: PlannerConfig | None = None,
+                 low=None, high=None):
+        self.observe = observe
+        self.planner = HierarchicalPlanner(config)
+        self.low = None if low is None else np.asarray(low, dtype=np.float32)
+        self.high = None if high is None else np.asarray(high, dtype=np.float32)
+        self.last: CycleResult | None = None
+        self.last_input: PlanningInput | None = None
+
+    @classmethod
+    def from_env(cls, env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
+        """Build for an hmpc env; the planner config comes from the scenario's ``planner:``
+        section unless given, with ``mode`` on top."""
+        from hmpc_env.adapter import PlannerAdapter  # the simulator side, imported only here
+
+        base = env.unwrapped
+        if config is None:
+            config = PlannerConfig.from_dict(base.scenario.planner, where="scenario key 'planner'")
+        if mode is not None:
+            import dataclasses
+
+            config = dataclasses.replace(config, mode=mode)
+        adapter = PlannerAdapter(env, horizon=config.lower.horizon)
+        return cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
+
+    def reset(self) -> None:
+        self.planner.reset()
+        self.last = None
+
+    def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True,
+                human_action=None) -> tuple[np.ndarray, None]:
+        """The command for the current step. ``human_action`` is the human's proposal
+        (``info["human_action"]``); without it the human is taken to give no input."""
+        if episode_start is not None and np.any(episode_start):
+            self.reset()
+        inp = self.observe(human_action)
+        self.last_input = inp
+        self.last = self.planner.plan(inp)
+        action = np.asarray(self.last.command, dtype=np.float32)
+        if self.low is not None:
+            action = np.clip(action, self.low, self.high)
+        return action, None
