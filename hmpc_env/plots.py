@@ -28,11 +28,15 @@ def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
     """Ego bodies every 0.2 s coloured by speed, other vehicles fading, over the road."""
     base = env.unwrapped
     net = base.road.network
-    fig, ax = plt.subplots(figsize=(9, 7))
+    ego = np.array(episode.ego)
+    xs = np.concatenate([ego[:, 1]] + [np.array(t)[:, 1] for t in episode.others.values()])
+    ys = np.concatenate([ego[:, 2]] + [np.array(t)[:, 2] for t in episode.others.values()])
+    pad = 15.0
+    span_x, span_y = np.ptp(xs) + 2 * pad, np.ptp(ys) + 2 * pad
+    fig, ax = plt.subplots(figsize=(11, float(np.clip(11 * span_y / span_x, 3.5, 11))))
     ax.add_collection(PolyCollection(_lane_polygons(net, net.lane_indices), facecolor="0.88", edgecolor="none"))
     ax.add_collection(PolyCollection(_lane_polygons(net, sorted(base.area.lanes)), facecolor="#bfe3f5",
                                      edgecolor="none", label="driving area"))
-    ego = np.array(episode.ego)
     every = max(int(round(0.2 * base.scenario.policy_frequency)), 1)
     vmax = max(float(ego[:, 4].max()), 1.0)
     cmap = plt.get_cmap("viridis")
@@ -50,10 +54,7 @@ def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
         if "reference" in plan:
             ax.plot(*plan["reference"].T, color="tab:orange", lw=0.8, alpha=0.6)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, vmax))
-    fig.colorbar(sm, ax=ax, label="ego speed [m/s]", shrink=0.8)
-    pad = 15.0
-    xs = np.concatenate([ego[:, 1]] + [np.array(t)[:, 1] for t in episode.others.values()])
-    ys = np.concatenate([ego[:, 2]] + [np.array(t)[:, 2] for t in episode.others.values()])
+    fig.colorbar(sm, ax=ax, label="ego speed [m/s]", shrink=0.8, pad=0.01)
     ax.set_xlim(xs.min() - pad, xs.max() + pad)
     ax.set_ylim(ys.min() - pad, ys.max() + pad)
     ax.set_aspect("equal")

@@ -64,14 +64,14 @@ def overtake_road(lane_width: float = 3.75, speed_limit: float = 12.0, sharp_rad
     """Two lanes, lane change allowed, a gentle S-bend, then a sharp 90-degree turn."""
     k_gentle, k_sharp = 1.0 / 120.0, 1.0 / sharp_radius
     segments = [
-        ("line", 70.0),
+        ("line", 60.0),
         ("spiral", 15.0, 0.0, k_gentle), ("arc", 25.0, k_gentle), ("spiral", 15.0, k_gentle, 0.0),
         ("spiral", 15.0, 0.0, -k_gentle), ("arc", 25.0, -k_gentle), ("spiral", 15.0, -k_gentle, 0.0),
-        ("line", 50.0),
+        ("line", 30.0),
         ("spiral", 10.0, 0.0, k_sharp),
         ("arc", pi / 2 / k_sharp - 10.0, k_sharp),  # the two 10 m spirals turn 10 * k_sharp rad
         ("spiral", 10.0, k_sharp, 0.0),
-        ("line", 80.0),
+        ("line", 40.0),
     ]
     ref = reference_line(segments, step=0.5)
     net = LaneNetwork()
