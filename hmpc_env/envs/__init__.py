@@ -7,6 +7,7 @@ ENVS = {
     "HMPCSharedControl-v0": "hmpc_env.envs.scenarios:SharedControlEnv",
     "HMPCMultiLane-v0": "hmpc_env.envs.scenarios:MultiLaneEnv",
     "HMPCGrid-v0": "hmpc_env.envs.scenarios:GridEnv",
+    "HMPCMap-v0": "hmpc_env.envs.map_env:MapEnv",
 }
 
 

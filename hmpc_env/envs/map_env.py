@@ -1,0 +1,107 @@
+"""Scenarios on real OpenDRIVE maps: the ego starts at (road, lane, s) and follows a lane-level
+route, given as turns at the next junctions or as a goal road, among IDM traffic."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.envs.base import HMPCEnv
+from hmpc_env.frames import map_to_sim
+from hmpc_env.road.builders import BuiltRoad
+from hmpc_env.road.opendrive import OpenDriveError, load_xodr
+from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
+from hmpc_env.road.opendrive.routing import TURNS
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def resolve_map(name: str) -> Path:
+    """A map path as given (absolute or relative to the working directory), else the file of
+    that name in ``$HMPC_MAPS_DIR`` or ``<repo>/../shared/maps``."""
+    if not name:
+        raise ConfigError("key 'map' is empty: give a .xodr path")
+    candidates = [Path(name)]
+    for folder in (os.environ.get("HMPC_MAPS_DIR"), REPO.parent / "shared" / "maps"):
+        if folder:
+            candidates.append(Path(folder) / name)
+    for path in candidates:
+        if path.is_file():
+            return path.resolve()
+    raise ConfigError(f"key 'map' = {name!r}: no such file (looked in the working directory, $HMPC_MAPS_DIR and "
+                      f"{REPO.parent / 'shared' / 'maps'})")
+
+
+@dataclass(frozen=True)
+class MapConfig(ScenarioConfig):
+    map: str = option("multi_intersections.xodr", "OpenDRIVE map: a path, or a file name in $HMPC_MAPS_DIR or "
+                      "<repo>/../shared/maps")
+    start_road: str = option("196", "road id of the ego's start")
+    start_lane: int = option(-1, "lane id of the ego's start (OpenDRIVE's signed id)", min=-50, max=50)
+    start_s: float = option(60.0, "reference-line s of the ego's start [m]", min=0.0, max=1e6)
+    turns: list = option(["left"], "turns at the next junctions in order (left / straight / right); empty: "
+                         "drive to goal_road")
+    goal_road: str = option("", "road to reach when no turns are given ('' = the start road)")
+    goal_lane: int = option(0, "lane id to reach on goal_road (0 = any lane)", min=-50, max=50)
+    lane_change_rule: str = option("attribute", "what grants a lane change: the marks' laneChange attribute "
+                                   "else their type, the type alone, or the standard's default",
+                                   choices=LANE_CHANGE_RULES)
+    default_speed_limit: float = option(13.89, "speed limit of lanes whose map gives none [m/s]", min=1.0, max=40.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        bad = [t for t in self.turns if t not in TURNS]
+        if bad:
+            raise ConfigError(f"key 'turns' must list turns among {list(TURNS)}, got {bad}")
+
+
+class MapEnv(HMPCEnv):
+    """An OpenDRIVE map (``map``) as the road. The route is the shortest lane-level one that
+    takes ``turns`` at the next junctions (or reaches ``goal_road``/``goal_lane``), lane
+    changes included where the marks permit them. Randomised per seed: traffic positions
+    and speeds (50-80 % of the limit) on the route's edges and the edges leading into them.
+    """
+
+    Config = MapConfig
+    SCENARIO = "map-left-turn"
+
+    def _road_key(self):
+        c = self.scenario
+        return (str(resolve_map(c.map)), c.lane_change_rule, c.default_speed_limit, c.start_road, c.start_lane,
+                c.start_s, tuple(c.turns), c.goal_road, c.goal_lane)
+
+    def _build_road(self) -> BuiltRoad:
+        c = self.scenario
+        path = resolve_map(c.map)
+        try:
+            self.map = load_xodr(path, lane_change_rule=c.lane_change_rule)
+            start = (c.start_road, c.start_lane, c.start_s)
+            if c.turns:
+                route = self.map.route_turns(start, c.turns)
+            else:
+                route = self.map.route(start, (c.goal_road or c.start_road, c.goal_lane or None, None))
+        except (OpenDriveError, KeyError, LookupError) as err:
+            raise ConfigError(f"{self.SCENARIO}: map {path.name}: {err}") from None
+        net = self.map.to_network(default_speed=c.default_speed_limit)
+        self.map_route = route
+        return BuiltRoad(net, {"main": route.lane_indices(net)})
+
+    def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
+        c = self.scenario
+        net = built.network
+        start = net.opendrive_lanes[self.map.lane_at(c.start_road, c.start_lane, c.start_s)]
+        x, y = self.map.lane_position(c.start_road, c.start_lane, c.start_s)
+        lon, _ = net.lane(start).local_coordinates(np.array(map_to_sim(x, y)))
+        self._make_ego(start, float(lon), c.ego_speed)
+        route = built.routes["main"]
+        edges = {r[:2] for r in route}
+        for f, t, _ in route:
+            for i in range(len(net.graph[f][t])):
+                edges.update(p[:2] for p in net.predecessors((f, t, i)))
+        lanes = [(f, t, i) for f, t in sorted(edges) for i, lane in enumerate(net.graph[f][t])
+                 if lane.meta.drivable and lane.meta.junction is None]
+        self._spawn_traffic(c.traffic, lanes, rng, min_gap=15.0)
+        return route
