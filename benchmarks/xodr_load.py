@@ -10,19 +10,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import time
 from pathlib import Path
 
 from hmpc_env.road.opendrive import load_xodr
+from hmpc_env.road.opendrive.samples import map_folders
 
 
 def default_maps_dir() -> Path:
-    repo = Path(__file__).resolve().parents[1]
-    for cand in (os.environ.get("HMPC_MAPS_DIR"), repo.parent / "shared" / "maps", "/work/shared/maps"):
-        if cand and Path(cand).is_dir():
-            return Path(cand)
+    folders = map_folders() + [Path("/work/shared/maps")]
+    for folder in folders:
+        if folder.is_dir():
+            return folder
     raise SystemExit("no maps folder: pass --maps or set HMPC_MAPS_DIR")
 
 
@@ -53,7 +53,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--json", default="out/xodr_load.json")
     args = ap.parse_args(argv)
     try:
-        import carla  # noqa: F401
+        import carla
         with_carla = True
     except ImportError:
         with_carla = False

@@ -2,7 +2,6 @@
 route, given as turns at the next junctions or as a goal road, among IDM traffic."""
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,24 +14,18 @@ from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.road.opendrive import OpenDriveError, load_xodr
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
 from hmpc_env.road.opendrive.routing import TURNS
-
-REPO = Path(__file__).resolve().parents[2]
+from hmpc_env.road.opendrive.samples import find_map, map_folders
 
 
 def resolve_map(name: str) -> Path:
-    """A map path as given (absolute or relative to the working directory), else the file of
-    that name in ``$HMPC_MAPS_DIR`` or ``<repo>/../shared/maps``."""
+    """The map file a scenario names (see :func:`~hmpc_env.road.opendrive.samples.find_map`)."""
     if not name:
         raise ConfigError("key 'map' is empty: give a .xodr path")
-    candidates = [Path(name)]
-    for folder in (os.environ.get("HMPC_MAPS_DIR"), REPO.parent / "shared" / "maps"):
-        if folder:
-            candidates.append(Path(folder) / name)
-    for path in candidates:
-        if path.is_file():
-            return path.resolve()
-    raise ConfigError(f"key 'map' = {name!r}: no such file (looked in the working directory, $HMPC_MAPS_DIR and "
-                      f"{REPO.parent / 'shared' / 'maps'})")
+    path = find_map(name)
+    if path is None:
+        raise ConfigError(f"key 'map' = {name!r}: no such file (looked in the working directory and "
+                          f"{', '.join(map(str, map_folders())) or '$HMPC_MAPS_DIR, <repo>/../shared/maps (absent)'})")
+    return path
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,11 @@
 """Every sample map against carla.Map: lane centres (p99 <= 1 cm at 1 m), widths, flags, links."""
 import pytest
-
 from xodr_samples import maps_dir, sample_maps
 
 carla = pytest.importorskip("carla")
 
-from hmpc_env.road.opendrive import load_xodr  # noqa: E402
-from hmpc_env.road.opendrive.carla_oracle import compare_with_carla, driving_successor_pairs  # noqa: E402
+from hmpc_env.road.opendrive import load_xodr
+from hmpc_env.road.opendrive.carla_oracle import compare_with_carla, driving_successor_pairs
 
 MAPS = sample_maps()
 pytestmark = pytest.mark.skipif(not MAPS, reason="shared sample maps not found (set HMPC_MAPS_DIR)")

@@ -1,8 +1,8 @@
 """Bad input raises OpenDriveError (a ValueError) naming the file, element, road, lane and line."""
 import pytest
+from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 from hmpc_env.road.opendrive import OpenDriveError, load_xodr
-from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 LINE = geometry("<line/>", 100)
 

@@ -4,9 +4,9 @@ from math import atan, cos, pi, sin, sqrt
 import numpy as np
 import pytest
 from scipy.special import fresnel
+from xodr_samples import document, geometry, road, write
 
 from hmpc_env.road.opendrive import load_xodr
-from xodr_samples import document, geometry, road, write
 
 
 def one_road(tmp_path, shape, length, **kw):

@@ -3,9 +3,9 @@ import math
 
 import numpy as np
 import pytest
+from xodr_samples import document, geometry, lane, road, section, write
 
 from hmpc_env.road.opendrive import load_xodr
-from xodr_samples import document, geometry, lane, road, section, write
 
 LINE = geometry("<line/>", 100)
 

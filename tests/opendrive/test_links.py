@@ -2,9 +2,9 @@
 import math
 
 import pytest
+from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 from hmpc_env.road.opendrive import LaneRef, classify_turn, load_xodr
-from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 
 def refs(*items):

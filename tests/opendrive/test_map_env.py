@@ -2,10 +2,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import hmpc_env  # noqa: F401
-from hmpc_env.config import ConfigError
 from xodr_samples import maps_dir
+
+import hmpc_env
+from hmpc_env.config import ConfigError
 
 pytestmark = pytest.mark.skipif(maps_dir() is None, reason="shared sample maps not found (set HMPC_MAPS_DIR)")
 

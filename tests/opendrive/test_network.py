@@ -3,9 +3,9 @@ import math
 
 import numpy as np
 import pytest
+from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 from hmpc_env.road.opendrive import LaneRef, load_xodr
-from xodr_samples import document, geometry, lane, road, section, tee_junction, write
 
 
 @pytest.fixture

@@ -3,9 +3,9 @@ import time
 
 import numpy as np
 import pytest
+from xodr_samples import maps_dir, sample_maps
 
 from hmpc_env.road.opendrive import load_xodr
-from xodr_samples import maps_dir, sample_maps
 
 MAPS = sample_maps()
 pytestmark = pytest.mark.skipif(not MAPS, reason="shared sample maps not found (set HMPC_MAPS_DIR)")

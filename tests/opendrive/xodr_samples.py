@@ -1,17 +1,16 @@
 """Small .xodr documents written by the tests themselves, and where the shared sample maps are."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+from hmpc_env.road.opendrive.samples import map_folders
 
 
 def maps_dir() -> Path | None:
     """$HMPC_MAPS_DIR, else <repo>/../shared/maps, else /work/shared/maps (None when absent)."""
-    for cand in (os.environ.get("HMPC_MAPS_DIR"), REPO.parent / "shared" / "maps", "/work/shared/maps"):
-        if cand and Path(cand).is_dir() and any(Path(cand).glob("*.xodr")):
-            return Path(cand)
+    for folder in map_folders() + [Path("/work/shared/maps")]:
+        if folder.is_dir() and any(folder.glob("*.xodr")):
+            return folder
     return None
 
 

@@ -1,6 +1,29 @@
-"""OpenDRIVE (.xodr) reader: lane queries in the map frame, a lane graph, routes, a LaneNetwork."""
+"""OpenDRIVE (.xodr) reader: lane queries in the map frame, a lane graph, routes, a LaneNetwork.
+
+::
+
+    from hmpc_env.road.opendrive import load_xodr
+
+    m = load_xodr("multi_intersections.xodr")       # OpenDriveError (a ValueError) on bad input
+    x, y = m.lane_position("196", -1, 60.0)          # lane centre, x east / y north
+    m.lane_width("196", -1, s_array)                 # queries take scalars or arrays of s
+    m.lane_change("196", -1, 60.0)                   # (left, right) in the driving direction
+    m.successors("196", -1, 60.0)                    # [LaneRef(road, section, lane), ...]
+    route = m.route_turns(("196", -1, 60.0), ["left"])
+    net = m.to_network()                             # hmpc_env.road.LaneNetwork
+    route.lane_indices(net)                          # the route as highway-env lane indices
+
+Covered: line, arc, spiral, poly3, paramPoly3 (both pRange kinds, by true arc length);
+laneOffset, lane sections, width polynomials, lane types, road marks with sOffset (laneChange
+attribute, else the paint), lane and road-type speeds with units, lane/road/junction links
+(inferred from geometry where missing), turn kinds, right- and left-hand traffic. Not read:
+elevation and superelevation (positions are 2-D), ``<border>`` lanes (rejected), direct
+junctions (``linkedRoad``), signals and objects.
+"""
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.road.opendrive.links import LaneRef, classify_turn
 from hmpc_env.road.opendrive.map import JunctionLane, OpenDriveMap, load_xodr
+from hmpc_env.road.opendrive.routing import Route, RouteStep
 
-__all__ = ["JunctionLane", "LaneRef", "OpenDriveError", "OpenDriveMap", "classify_turn", "load_xodr"]
+__all__ = ["JunctionLane", "LaneRef", "OpenDriveError", "OpenDriveMap", "Route", "RouteStep", "classify_turn",
+           "load_xodr"]

@@ -16,8 +16,7 @@ DRIVABLE = frozenset({"driving", "entry", "exit", "onRamp", "offRamp", "connecti
 
 MPS_PER_UNIT = {"m/s": 1.0, "km/h": 1.0 / 3.6, "kmh": 1.0 / 3.6, "mph": 0.44704}
 
-# mark lines a lane may cross / may not cross when no laneChange attribute says otherwise
-_CROSSABLE = {"broken", "none", "botts dots", "bottsdots"}
+# mark types no lane change may cross when read from the paint
 _UNCROSSABLE = {"solid", "curb", "grass", "edge", "barrier"}
 
 
@@ -170,9 +169,7 @@ def may_cross(mark: RoadMark | None, owner: int, upward: bool, rule: str = "attr
         from_higher = not upward  # the vehicle starts in the higher-id lane
         near = words[0] if first_borders_higher == from_higher else words[1]
         return near == "broken"
-    if mark.type in _UNCROSSABLE:
-        return False
-    return True  # broken, none, botts dots, custom
+    return mark.type not in _UNCROSSABLE  # broken, none, botts dots and custom types allow it
 
 
 def mark_owner(lane_id: int, upward: bool) -> int:

@@ -36,7 +36,7 @@ def sample_lane(m: OpenDriveMap, ref: LaneRef, spacing: float = 1.0, max_turn: f
     """
     road = m.road(ref.road)
     s0, s1 = m.section_range(ref)
-    n = max(2, int(math.ceil((s1 - s0) / (0.5 * spacing))) + 1)
+    n = max(2, math.ceil((s1 - s0) / (0.5 * spacing)) + 1)
     for _ in range(3):
         s = np.linspace(s0, s1, n)
         t, w = road.lanes.centre_t(ref.section, ref.lane, s)
@@ -48,7 +48,7 @@ def sample_lane(m: OpenDriveMap, ref: LaneRef, spacing: float = 1.0, max_turn: f
         factor = max(chord.max() / spacing, turn.max(initial=0.0) / max_turn)
         if factor <= 1.0:
             break
-        n = int(math.ceil((n - 1) * factor * 1.1)) + 1
+        n = math.ceil((n - 1) * factor * 1.1) + 1
     return pts, w, s
 
 

@@ -13,6 +13,7 @@ from hmpc_env.road.opendrive.geometry import Arc, Line, ParamPoly3, PlanView, Se
 from hmpc_env.road.opendrive.lanes import MPS_PER_UNIT, Cubic, Lane, LaneModel, LaneSection, RoadMark
 
 _REQUIRED = object()
+_ANNOTATIONS = {"userData", "include", "dataQuality"}  # children any element may carry
 _NEGATIVE_WIDTH_TOL = 1e-3  # m; tapering lanes often end a hair below zero
 
 
@@ -171,7 +172,7 @@ class _Reader:
         s, x, y, hdg, length = (self.num(g, k, road=rid) for k in ("s", "x", "y", "hdg", "length"))
         if length < 0:
             raise self.error(f"negative geometry length {length}", g, rid)
-        shapes = [c for c in g if isinstance(c.tag, str)]
+        shapes = [c for c in g if isinstance(c.tag, str) and c.tag not in _ANNOTATIONS]
         if len(shapes) != 1:
             raise self.error(f"<geometry> must hold exactly one shape, found {[c.tag for c in shapes]}", g, rid)
         c = shapes[0]
