@@ -53,6 +53,14 @@ def test_nan_width(tmp_path):
     assert err.lane == -2
 
 
+def test_lane_without_width_is_zero_wide_or_strict(tmp_path):
+    sec = section(right=lane(-1) + lane(-2, width=""))
+    m = load_xodr(write(tmp_path, document(road("5", 100, LINE, sec)), "bad.xodr"))
+    assert m.lane_width("5", -2, 10.0) == 0.0 and "missing <width>" in m.warnings[0]
+    fails(tmp_path, document(road("5", 100, LINE, sec)), "missing <width>", "<lane>", "road 5", "lane -2",
+          strict=True)
+
+
 def test_negative_width(tmp_path):
     sec = section(right=lane(-1, '<width sOffset="0" a="3" b="-0.1" c="0" d="0"/>'))
     fails(tmp_path, document(road("5", 100, LINE, sec)), "width is negative", "<width>", "road 5", "lane -1")

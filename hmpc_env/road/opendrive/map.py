@@ -31,9 +31,9 @@ class OpenDriveMap:
     section answers. ``lane_change_rule`` says what grants a lane change (see
     :func:`~hmpc_env.road.opendrive.lanes.may_cross`): "attribute" (the marks' laneChange
     attribute, else their type: solid forbids, broken allows), "type" (the type alone), or
-    "standard" (the attribute, else "both", as CARLA reads it). ``strict``: a lane link to a lane that does not
-    exist raises instead of being skipped (links to missing roads or junctions always raise);
-    what was skipped is listed in ``warnings``.
+    "standard" (the attribute, else "both", as CARLA reads it). ``strict``: what real maps get
+    away with (a lane link to a lane that does not exist, a lane without width) raises instead
+    of being skipped and listed in ``warnings``; links to missing roads or junctions always raise.
     """
 
     def __init__(self, document: OpenDriveDocument, lane_change_rule: str = "attribute", strict: bool = False):
@@ -41,7 +41,7 @@ class OpenDriveMap:
             raise ValueError(f"lane_change_rule must be one of {LANE_CHANGE_RULES}, got {lane_change_rule!r}")
         self.file = document.file
         self.strict = strict
-        self.warnings: list[str] = []
+        self.warnings: list[str] = list(document.warnings)
         self.roads: dict[str, Road] = document.roads
         self.junctions: dict[str, tuple[Connection, ...]] = document.junctions
         self.lane_change_rule = lane_change_rule
@@ -211,4 +211,4 @@ def load_xodr(path: str | Path, text: str | None = None, *, lane_change_rule: st
     Raises :class:`~hmpc_env.road.opendrive.errors.OpenDriveError` (a ValueError) naming the
     file, element, road, lane and line of anything it cannot use.
     """
-    return OpenDriveMap(parse_xodr(path, text), lane_change_rule=lane_change_rule, strict=strict)
+    return OpenDriveMap(parse_xodr(path, text, strict), lane_change_rule=lane_change_rule, strict=strict)

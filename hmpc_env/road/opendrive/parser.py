@@ -14,7 +14,7 @@ from hmpc_env.road.opendrive.lanes import MPS_PER_UNIT, Cubic, Lane, LaneModel, 
 
 _REQUIRED = object()
 _ANNOTATIONS = {"userData", "include", "dataQuality"}  # children any element may carry
-_NEGATIVE_WIDTH_TOL = 1e-3  # m; tapering lanes often end a hair below zero
+_NEGATIVE_WIDTH_TOL = 0.05  # m; cubic tapers of real maps overshoot zero by a little
 
 
 @dataclass(frozen=True)
@@ -60,13 +60,16 @@ class OpenDriveDocument:
     file: str
     roads: dict[str, Road]
     junctions: dict[str, tuple[Connection, ...]]
+    warnings: tuple[str, ...] = ()
 
 
 class _Reader:
     """Parsing state: the file name for messages."""
 
-    def __init__(self, file: str):
+    def __init__(self, file: str, strict: bool = False):
         self.file = file
+        self.strict = strict
+        self.warnings: list[str] = []
 
     def error(self, problem: str, el=None, road: str | None = None, lane: int | None = None):
         return OpenDriveError(problem, file=self.file, element=None if el is None else el.tag,
@@ -230,8 +233,12 @@ class _Reader:
         lid = self.integer(el, "id", rid)
         widths = el.findall("width")
         if lid != 0 and not widths:
-            what = "<border> lanes are not supported" if el.find("border") is not None else "missing <width>"
-            raise self.error(what, el, rid, lid)
+            if el.find("border") is not None:
+                raise self.error("<border> lanes are not supported", el, rid, lid)
+            err = self.error("missing <width>: taken as 0", el, rid, lid)
+            if self.strict:
+                raise err
+            self.warnings.append(str(err))
         width = self.cubic(widths, "sOffset", rid, lid)
         if lid != 0:
             self.check_width(width, widths, rid, lid, sec_length)
@@ -283,10 +290,14 @@ class _Reader:
         return jid, tuple(conns)
 
 
-def parse_xodr(source: str | Path, text: str | bytes | None = None) -> OpenDriveDocument:
-    """Parse a .xodr file (or ``text`` given for it, ``source`` then only names it)."""
+def parse_xodr(source: str | Path, text: str | bytes | None = None, strict: bool = False) -> OpenDriveDocument:
+    """Parse a .xodr file (or ``text`` given for it, ``source`` then only names it).
+
+    ``strict``: what real maps get away with (a lane without width) raises instead of being
+    listed in ``warnings``.
+    """
     file = str(source)
-    reader = _Reader(Path(file).name)
+    reader = _Reader(Path(file).name, strict)
     parser = etree.XMLParser(remove_comments=True, huge_tree=True, resolve_entities=False)
     try:
         if text is None:
@@ -309,4 +320,4 @@ def parse_xodr(source: str | Path, text: str | bytes | None = None) -> OpenDrive
     if not roads:
         raise reader.error("no <road>", root)
     junctions = dict(reader.junction(el) for el in root.findall("junction"))
-    return OpenDriveDocument(reader.file, roads, junctions)
+    return OpenDriveDocument(reader.file, roads, junctions, tuple(reader.warnings))
