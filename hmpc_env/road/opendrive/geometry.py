@@ -78,6 +78,8 @@ class ParamPoly3:
     """u(p), v(p) cubics in the local frame, p over [0, length] (``arcLength``) or [0, 1]
     (``normalized``). Distances along the geometry are true arc length (as in CARLA and
     esmini): p is found from ds by Newton steps on the Gauss-Legendre arc-length integral.
+    Where the curve over its p range is shorter than the declared length, the rest continues
+    along the end tangent (as CARLA's table lookup does).
     """
 
     u_coef: tuple[float, float, float, float]
@@ -100,13 +102,18 @@ class ParamPoly3:
         return np.hypot(tu, tv)
 
     def local(self, ds: np.ndarray):
-        p = ds / self.length if self.normalized else ds.copy()
+        p_end = 1.0 if self.normalized else self.length
+        arc_end = float(_integrate(self._speed, np.array([p_end]), panels=8)[0])
+        target = np.minimum(ds, arc_end)  # a curve shorter than declared continues straight
+        p = target * (p_end / arc_end) if arc_end > 0 else np.zeros_like(ds)
         for _ in range(4):
             speed = np.maximum(self._speed(p), 1e-9)
-            p = p - (_integrate(self._speed, p, panels=4) - ds) / speed
+            p = np.clip(p - (_integrate(self._speed, p, panels=4) - target) / speed, 0.0, p_end)
         u, v = self._eval(p)
         tu, tv = self._tangent(p)
-        return u, v, np.arctan2(tv, tu)
+        h = np.arctan2(tv, tu)
+        extra = ds - target
+        return u + extra * np.cos(h), v + extra * np.sin(h), h
 
 
 def poly3(a: float, b: float, c: float, d: float, length: float) -> ParamPoly3:
