@@ -46,7 +46,7 @@ def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
         cols["cl"].append(lane.meta.change_left.sample(s).astype(bool) & has_left)
         cols["cr"].append(lane.meta.change_right.sample(s).astype(bool) & has_right)
         cols["lane"].append([span.index] * len(s))
-    out = {k: np.concatenate(v) if k != "lane" else sum(v, []) for k, v in cols.items()}
+    out = {k: np.concatenate(v) if k != "lane" else [i for part in v for i in part] for k, v in cols.items()}
     out["h"] = np.unwrap(out["h"])
     return out
 

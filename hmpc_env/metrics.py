@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections import Counter
+
 import numpy as np
 
 from hmpc_env.road.network import body_corners

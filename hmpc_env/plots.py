@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import PolyCollection
 
-from hmpc_env.road.network import body_corners  # noqa: E402
+from hmpc_env.road.network import body_corners
 
 
 def _lane_polygons(net, lanes) -> list[np.ndarray]:

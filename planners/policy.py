@@ -7,7 +7,7 @@ road ahead, the other vehicles' predictions) comes from an ``observe`` callable 
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -1,6 +1,6 @@
 """The one frame conversion module, checked on a left turn (DESIGN.md, "Frames and units")."""
-import numpy as np
 import gymnasium as gym
+import numpy as np
 
 import hmpc_env  # noqa: F401
 from hmpc_env.frames import ego_to_map, ego_to_sim, map_to_ego, sim_to_ego, sim_to_map, wrap_angle

@@ -2,11 +2,11 @@
 from math import radians
 
 import numpy as np
+from highway_env.road.road import Road
 from scipy.integrate import solve_ivp
 
 from hmpc_env.road import builders
 from hmpc_env.vehicles import EgoVehicle, bicycle_rhs, rk4
-from highway_env.road.road import Road
 from planners.types import VehicleParams
 
 P = VehicleParams()

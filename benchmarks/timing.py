@@ -1,0 +1,68 @@
+"""Full hierarchical cycle time per scenario, closed loop (the paper's Fig. 12).
+
+The paper reports 60 ms mean and 120 ms worst per cycle (MATLAB + FORCESpro, AMD 5600X). Our
+goal on a 2-core machine: median <= 8 ms, p99 <= 20 ms. The first cycle of a process, which
+builds (or loads from the disk cache) the compiled solver, is reported apart.
+Run: ``python benchmarks/timing.py [--seeds N] [--json PATH] [--plot PATH]``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_env.cli import _make_env
+from hmpc_env.controllers import make_controller
+from hmpc_env.plots import plot_cycle_times
+from hmpc_env.runner import run_episode
+
+SCENARIOS = ("overtake", "left-turn", "shared-control")
+
+
+def _stats(ms: np.ndarray) -> dict:
+    return {"n": int(ms.size), "mean": float(ms.mean()), "p50": float(np.percentile(ms, 50)),
+            "p99": float(np.percentile(ms, 99)), "max": float(ms.max())}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--json", default="out/timing.json")
+    ap.add_argument("--plot", default="out/timing.png")
+    args = ap.parse_args(argv)
+    result, episodes, first = {}, {}, None
+    for name in SCENARIOS:
+        env = _make_env(name, {}, render=False)
+        controller = make_controller("hmpc", env)
+        eps = [run_episode(env, controller, args.seed + k) for k in range(args.seeds)]
+        episodes[name] = eps
+        if first is None:
+            first = float(eps[0].steps[0]["cycle_ms"])
+            eps[0].steps[0]["cycle_ms"] = np.nan  # solver build or cache load, reported apart
+        stage = {}
+        for label, key in (("upper", "cycle_upper_ms"), ("lower", "cycle_lower_ms"), ("total", "cycle_ms")):
+            ms = np.array([s[key] for ep in eps for s in ep.steps], dtype=float)
+            stage[label] = _stats(ms[np.isfinite(ms)])
+        result[name] = stage
+    all_ms = np.array([s["cycle_ms"] for eps in episodes.values() for ep in eps for s in ep.steps], dtype=float)
+    result["all"] = {"total": _stats(all_ms[np.isfinite(all_ms)])}
+    result["first_cycle_ms"] = first
+    print(f"{'scenario':<16}{'stage':<8}{'n':>6}{'mean':>8}{'p50':>8}{'p99':>8}{'max':>8}  [ms]")
+    for name, stages in result.items():
+        if not isinstance(stages, dict):
+            continue
+        for stage, st in stages.items():
+            print(f"{name:<16}{stage:<8}{st['n']:>6}{st['mean']:>8.2f}{st['p50']:>8.2f}{st['p99']:>8.2f}{st['max']:>8.2f}")
+    print(f"first cycle (solver build / cache load): {first:.0f} ms; goals: p50 <= 8 ms, p99 <= 20 ms; "
+          f"paper: 60 ms mean, 120 ms max")
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(result, indent=2))
+    plot_cycle_times(episodes, args.plot)
+    return result
+
+
+if __name__ == "__main__":
+    main()
