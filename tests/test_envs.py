@@ -88,3 +88,12 @@ def test_overrides_apply_and_reset_options():
     assert np.isclose(info["speed_mps"], 3.0)
     obs, info = env.reset(seed=0, options={"config": {"ego_speed": 4.0}})
     assert np.isclose(info["speed_mps"], 4.0)
+
+
+def test_human_render_mode_runs_headless(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = gym.make("HMPCSharedControl-v0", render_mode="human")
+    obs, info = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_, info = env.step(info["human_action"])
+    env.close()

@@ -56,6 +56,8 @@ def test_driving_area_excludes_oncoming_lane(roads):
     assert np.allclose(m[:3], [2.5, 0.1, -0.1], atol=1e-6)
     assert m[3] < 0  # centre of the oncoming lane: not our driving area
     assert not area.contains(np.array([own.position(30.0, -5.0)]))[0]
+    left, right = area.boundary_distances(np.array([own.position(30.0, 1.0)]))  # 1 m right of centre
+    assert np.allclose([left[0], right[0]], [3.5, 1.5])
 
 
 def test_driving_area_spans_lanes_with_broken_marks(roads):

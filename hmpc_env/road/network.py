@@ -200,23 +200,32 @@ class DrivingArea:
         self.network = network
         self.lanes = lanes
 
-    def margins(self, points: np.ndarray) -> np.ndarray:
-        """Signed lateral distance of each sim-frame point to the area's boundary (> 0 inside)."""
+    def boundary_distances(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed lateral distances of sim-frame points to the left and right boundaries of the
+        area (> 0 inside), measured in the lane holding each point; -inf where no area lane is
+        near. Along a path this gives the B_l / B_r of Sec. 3.1.3 as the road sees them."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        out = np.full(len(pts), -np.inf)
+        left_d, right_d = np.full(len(pts), -np.inf), np.full(len(pts), -np.inf)
         for k, p in enumerate(pts):
-            cands = [c for c in self.network.candidates(p) if c in self.lanes]
-            for idx in cands:
+            best = -np.inf
+            for idx in self.network.candidates(p):
+                if idx not in self.lanes:
+                    continue
                 lane = self.network.get_lane(idx)
                 lon, lat = lane.local_coordinates(p)
                 if lon < -0.5 or lon > lane.length + 0.5:
                     continue
                 half = 0.5 * lane.width_at(lon)
                 # lat > 0 is to the driver's right; extend across permitted neighbours
-                left = half + self._extent(idx, "left", lon)
-                right = half + self._extent(idx, "right", lon)
-                out[k] = max(out[k], min(left + lat, right - lat))
-        return out
+                left = half + self._extent(idx, "left", lon) + lat
+                right = half + self._extent(idx, "right", lon) - lat
+                if min(left, right) > best:
+                    best, left_d[k], right_d[k] = min(left, right), left, right
+        return left_d, right_d
+
+    def margins(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of each sim-frame point to the nearest boundary (> 0 inside)."""
+        return np.minimum(*self.boundary_distances(points))
 
     def _extent(self, index: LaneIndex, side: str, s: float) -> float:
         width, cur = 0.0, index
