@@ -4,8 +4,9 @@ import pytest
 
 carla = pytest.importorskip("carla")
 
-from hmpc_env.road.opendrive.carla_oracle import compare_with_carla  # noqa: E402
-from xodr_samples import document, geometry, lane, road, section, write  # noqa: E402
+from xodr_samples import document, geometry, lane, road, section, write
+
+from hmpc_env.road.opendrive.carla_oracle import compare_with_carla
 
 # "increase"/"decrease" are left out: CARLA maps them to driver sides inconsistently
 CHANGES = ("both", "none", None)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from xodr_samples import maps_dir
 
-import hmpc_env
+import hmpc_env  # noqa: F401  (registers the envs)
 from hmpc_env.config import ConfigError
 
 pytestmark = pytest.mark.skipif(maps_dir() is None, reason="shared sample maps not found (set HMPC_MAPS_DIR)")
