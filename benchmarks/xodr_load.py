@@ -9,6 +9,7 @@ Prints a table and writes JSON. Run:
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import statistics
 import time
@@ -52,11 +53,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", default="out/xodr_load.json")
     args = ap.parse_args(argv)
-    try:
-        import carla
-        with_carla = True
-    except ImportError:
-        with_carla = False
+    with_carla = importlib.util.find_spec("carla") is not None
     maps = sorted((args.maps or default_maps_dir()).glob("*.xodr"))
     rows = [measure(p, args.repeat, with_carla) for p in maps]
     head = f"{'map':34s} {'kB':>6s} {'roads':>5s} {'load ms':>8s} {'net ms':>7s} {'lanes':>5s}"
