@@ -106,3 +106,19 @@ def test_zero_length_geometry_is_skipped(tmp_path):
     geo = geometry("<line/>", 0.0, x=99, y=99) + geometry("<line/>", 10.0, x=0, y=0)
     m = load_xodr(write(tmp_path, document(road("1", 10, geo))))
     assert m.reference("1", 5.0)[:2] == pytest.approx((5.0, 0.0))
+
+
+def test_spiral_winding_many_times_is_fast_and_exact(monkeypatch):
+    import time
+
+    from hmpc_env.road.opendrive import geometry
+
+    spiral = geometry.Spiral(0.2, 0.3, 1000.0)  # 250 rad of turn: the Fresnel form
+    ds = np.linspace(0, 1000, 1001)
+    t0 = time.perf_counter()
+    x, y, h = spiral.local(ds)
+    assert time.perf_counter() - t0 < 0.5
+    monkeypatch.setattr(geometry, "_FRESNEL_TURN", np.inf)  # the quadrature, as a reference
+    xq, yq, hq = spiral.local(ds)
+    np.testing.assert_allclose(np.hypot(x - xq, y - yq), 0.0, atol=1e-8)
+    np.testing.assert_allclose(h, hq)

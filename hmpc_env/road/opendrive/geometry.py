@@ -12,11 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import fresnel
 
 # Gauss-Legendre nodes and weights on [0, 1]
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
 _GL_X, _GL_W = 0.5 * (_GL_X + 1.0), 0.5 * _GL_W
 _MAX_PANEL_TURN = 0.25  # rad of heading change per quadrature panel
+_MAX_NODES = 1 << 20  # quadrature nodes evaluated at once
+_FRESNEL_TURN = 50.0  # rad: spirals winding more than this use the Fresnel closed form
 
 
 def _integrate(f, t: np.ndarray, panels: int = 1, start: np.ndarray | float = 0.0) -> np.ndarray:
@@ -24,8 +27,13 @@ def _integrate(f, t: np.ndarray, panels: int = 1, start: np.ndarray | float = 0.
     k = np.arange(panels)[:, None]
     nodes = ((k + _GL_X[None, :]) / panels).ravel()  # (panels * 12,) on [0, 1]
     weights = np.tile(_GL_W, panels) / panels
-    u = np.asarray(start, dtype=float)[..., None] + t[:, None] * nodes[None, :]
-    return (f(u) * weights).sum(axis=1) * t
+    start = np.broadcast_to(np.asarray(start, dtype=float), t.shape)
+    out = np.empty(t.shape)
+    chunk = max(1, _MAX_NODES // nodes.size)  # bound the memory of long, winding shapes
+    for i in range(0, t.size, chunk):
+        ti, si = t[i:i + chunk], start[i:i + chunk]
+        out[i:i + chunk] = (f(si[:, None] + ti[:, None] * nodes[None, :]) * weights).sum(axis=1) * ti
+    return out
 
 
 @dataclass(frozen=True)
@@ -52,7 +60,7 @@ class Spiral:
 
     Integrated by Gauss-Legendre quadrature with panels of at most 0.25 rad of turn: exact to
     rounding for any curvature rate, including the near-zero rates where the Fresnel form
-    cancels catastrophically.
+    cancels catastrophically. Spirals winding more than 50 rad use the Fresnel form.
     """
 
     curv_start: float
@@ -63,6 +71,8 @@ class Spiral:
         c0 = self.curv_start
         rate = (self.curv_end - c0) / self.length if self.length > 0 else 0.0
         turn = max(abs(c0), abs(self.curv_end)) * self.length
+        if turn > _FRESNEL_TURN and rate != 0.0:
+            return self._fresnel(ds, c0, rate)
         panels = max(1, int(np.ceil(turn / _MAX_PANEL_TURN)))
 
         def heading(u):
@@ -71,6 +81,19 @@ class Spiral:
         x = _integrate(lambda u: np.cos(heading(u)), ds, panels)
         y = _integrate(lambda u: np.sin(heading(u)), ds, panels)
         return x, y, heading(ds)
+
+    @staticmethod
+    def _fresnel(ds: np.ndarray, c0: float, rate: float):
+        """Closed form through the Fresnel integrals, for spirals that wind many times."""
+        sign, scale = np.sign(rate), np.sqrt(np.pi / abs(rate))
+        phi = -0.5 * c0 * c0 / rate  # heading = phi + rate / 2 (ds + c0 / rate)^2
+        w0 = c0 / rate / scale
+        s0, k0 = fresnel(w0)
+        s1, k1 = fresnel((ds + c0 / rate) / scale)
+        dc, dsn = k1 - k0, s1 - s0
+        x = scale * (np.cos(phi) * dc - sign * np.sin(phi) * dsn)
+        y = scale * (np.sin(phi) * dc + sign * np.cos(phi) * dsn)
+        return x, y, c0 * ds + 0.5 * rate * ds * ds
 
 
 @dataclass(frozen=True)
