@@ -21,6 +21,8 @@ from highway_env.road.lane import AbstractLane, LineType
 from hmpc_env.frames import map_to_sim
 
 DRIVING = "driving"
+# OpenDRIVE lane types a car may drive in (and change into)
+DRIVABLE = frozenset({"driving", "entry", "exit", "onRamp", "offRamp", "connectingRamp", "bidirectional"})
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class LaneMeta:
 
     @property
     def drivable(self) -> bool:
-        return self.lane_type == DRIVING
+        return self.lane_type in DRIVABLE
 
 
 class SampledLane(AbstractLane):

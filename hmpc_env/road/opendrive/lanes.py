@@ -11,8 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# lane types a vehicle may drive on (OpenDRIVE 1.4-1.7 names)
-DRIVABLE = frozenset({"driving", "entry", "exit", "onRamp", "offRamp", "connectingRamp", "bidirectional"})
+from hmpc_env.road.lanes import DRIVABLE  # lane types a vehicle may drive on, one definition for both
 
 MPS_PER_UNIT = {"m/s": 1.0, "km/h": 1.0 / 3.6, "kmh": 1.0 / 3.6, "mph": 0.44704}
 
