@@ -11,8 +11,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hmpc_env.road.lanes import DRIVABLE  # lane types a vehicle may drive on, one definition for both
-
 MPS_PER_UNIT = {"m/s": 1.0, "km/h": 1.0 / 3.6, "kmh": 1.0 / 3.6, "mph": 0.44704}
 
 # mark types no lane change may cross when read from the paint
