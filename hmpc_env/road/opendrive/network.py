@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from highway_env.road.lane import LineType
 
-from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
+from hmpc_env.road.lanes import DRIVABLE, LaneMeta, SampledLane, Steps
 from hmpc_env.road.network import LaneNetwork
-from hmpc_env.road.opendrive.lanes import DRIVABLE, mark_at, mark_owner
+from hmpc_env.road.opendrive.lanes import mark_at, mark_owner
 from hmpc_env.road.opendrive.links import LaneRef
 
 if TYPE_CHECKING:

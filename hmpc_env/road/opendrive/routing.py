@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hmpc_env.road.opendrive.lanes import DRIVABLE
+from hmpc_env.road.lanes import DRIVABLE
 from hmpc_env.road.opendrive.links import LaneRef
 
 if TYPE_CHECKING:
