@@ -1,0 +1,56 @@
+"""Piecewise polynomial fits of the reference path, Sec. 3.1.3 and Remark 3.3.
+
+X(s_r), Y(s_r), Phi(s_r), B_l(s_r), B_r(s_r) are fitted by linear least squares on a fixed
+number of equal pieces with a fixed order k, as a B-spline with simple interior knots, so the
+pieces join with C^{k-1} continuity. P = 1, k = 8 is Remark 3.3's single eighth-order
+polynomial. The samples are taken at fixed fractions of the fitted interval, so the whole fit is
+one precomputed matrix product: coefficients = Op(P, k, n) @ samples.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+
+@lru_cache(maxsize=32)
+def fit_operator(pieces: int, order: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(Op, Hat) for samples at tau_i = pieces * i / (n - 1), tau in piece units.
+
+    Op (pieces * (order + 1), n) maps sample values to power coefficients of each piece in the
+    normalised variable (tau - p); Hat (n, n) maps samples to the fit's values at the samples.
+    """
+    if pieces < 1 or order < 1:
+        raise ValueError(f"fit_operator: pieces and order must be >= 1, got {pieces}, {order}")
+    nb = pieces + order
+    if n < 2 * nb:
+        raise ValueError(f"fit_operator: need at least {2 * nb} samples for {nb} coefficients, got {n}")
+    knots = np.concatenate([np.zeros(order), np.arange(pieces + 1, dtype=float), np.full(order, float(pieces))])
+    tau = np.linspace(0.0, pieces, n)
+    a = BSpline.design_matrix(tau, knots, order).toarray()  # (n, nb)
+    pinv = np.linalg.pinv(a)
+    # Power coefficients of every basis function on every piece, from k+1 interior points.
+    u = (np.arange(order + 1) + 0.5) / (order + 1)
+    vinv = np.linalg.inv(np.vander(u, order + 1, increasing=True))
+    t = np.zeros((pieces * (order + 1), nb))
+    for p in range(pieces):
+        vals = BSpline.design_matrix(p + u, knots, order).toarray()  # (order+1, nb)
+        t[p * (order + 1):(p + 1) * (order + 1)] = vinv @ vals
+    return t @ pinv, a @ pinv
+
+
+def fit_piecewise(s0: float, s1: float, values: np.ndarray, pieces: int, order: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit ``values`` (n, R), sampled at n equally spaced s in [s0, s1].
+
+    Returns (breaks (P + 1,), coeffs (R, P, order + 1) in ascending powers of s - breaks[p],
+    fitted values at the samples (n, R)).
+    """
+    values = np.asarray(values, dtype=float)
+    n, r = values.shape
+    op, hat = fit_operator(pieces, order, n)
+    h = (s1 - s0) / pieces
+    c = (op @ values).reshape(pieces, order + 1, r)  # normalised: u = (s - b_p) / h
+    c = c / (h ** np.arange(order + 1))[None, :, None]
+    return np.linspace(s0, s1, pieces + 1), np.ascontiguousarray(c.transpose(2, 0, 1)), hat @ values

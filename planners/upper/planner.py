@@ -1,0 +1,212 @@
+"""One upper-level planning cycle, Sec. 3.1: lattice -> spirals -> costs -> A* -> fit -> v_ref.
+
+:func:`plan_reference` is the entry point the hierarchical planner calls; :func:`plan_upper`
+returns the same path together with the lattice, the spirals, the search result and the
+per-stage timings, for tests, plots and benchmarks.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from planners.geometry import LaneGeometry, lane_geometries
+from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
+from planners.upper.astar import SearchResult, astar
+from planners.upper.cost import SpiralCosts, spiral_costs
+from planners.upper.fit import fit_piecewise
+from planners.upper.lattice import Lattice, build_lattice, choose_rows
+from planners.upper.path import DensePath, boundaries, compose_path
+from planners.upper.speed import reference_speed
+from planners.upper.spiral import SpiralBatch, SpiralOptions, solve_spirals
+
+
+@dataclass(frozen=True)
+class UpperConfig:
+    """Every reading of Sec. 3.1 as a field; defaults are the paper's values where it gives one.
+
+    Lattice (Sec. 3.1.1, Remark 3.2): Q = clip(q_min + floor(v0 / q_speed_step), q_min, q_max);
+    ds_c = clip(max(v0 * horizon + length_margin, min_length) / Q, ds_min, ds_max).
+    Costs (eq. (6), Table 2): alpha = (alpha_1..alpha_5) weigh J_dcurv, J_curv, J_lane,
+    J_dynamic, J_bound; w points per spiral; J_dynamic counts points closer than r_dynamic.
+    Reference speed (Sec. 3.1.4): v_ref = min(v0 + speed_gain, v_limit), 0 when stopping.
+    Fit (Sec. 3.1.3, Remark 3.3): ``fit_pieces`` pieces of order ``fit_order`` over
+    [-back_length, max(vehicle.speed_max * horizon + end_margin, lattice end)].
+    """
+
+    q_min: int = 6  # Q in {6..10}, Remark 3.2
+    q_max: int = 10
+    q_speed_step: float = 3.0  # [m/s] per extra row (our rule; the paper gives none)
+    horizon: float = 5.0  # lower level's horizon, Sec. 4.1.1 [s]
+    min_length: float = 30.0  # shortest lattice [m]
+    length_margin: float = 5.0  # [m]
+    ds_min: float = 5.0  # bounds on Delta s_c [m]
+    ds_max: float = 15.0
+    w: int = 10  # evaluation points per spiral, Sec. 3.1.2 (paper: "constant positive integer")
+    alpha: tuple[float, float, float, float, float] = (12.0, 5.0, 0.5, 0.4, 0.4)  # Table 2
+    r_dynamic: float = math.sqrt(6.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
+    speed_gain: float = 6.0  # v0 + 6 of Sec. 3.1.4 [m/s]
+    stop_distance: float = math.inf  # stop_station closer than this sets v_ref = 0 (paper: any)
+    fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within ~3 cm where one 8th-order
+    fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.7 m (benchmarks/upper_level.py)
+    fit_samples: int = 200
+    back_length: float = 5.0  # straight run behind the ego [m]
+    end_margin: float = 10.0  # beyond v_max * horizon [m]
+    b_min: float = 0.05  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
+    nodes_per_spiral: int = 17  # dense nodes of each chosen spiral for the fit
+    spiral: SpiralOptions = field(default_factory=SpiralOptions)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+
+    def __post_init__(self) -> None:
+        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_samples", "nodes_per_spiral"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"UpperConfig.{name} must be a positive integer, got {v!r}")
+        if self.q_min > self.q_max:
+            raise ValueError(f"UpperConfig.q_min ({self.q_min}) must be <= q_max ({self.q_max})")
+        for name in ("q_speed_step", "horizon", "ds_min", "ds_max", "r_dynamic", "min_length", "b_min"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
+                raise ValueError(f"UpperConfig.{name} must be a positive finite number, got {v!r}")
+        if self.ds_min > self.ds_max:
+            raise ValueError(f"UpperConfig.ds_min ({self.ds_min}) must be <= ds_max ({self.ds_max})")
+        for name in ("length_margin", "speed_gain", "back_length", "end_margin", "stop_distance"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v >= 0):
+                raise ValueError(f"UpperConfig.{name} must be >= 0, got {v!r}")
+        if len(self.alpha) != 5 or any(not (a >= 0) for a in self.alpha):
+            raise ValueError(f"UpperConfig.alpha must be five non-negative weights, got {self.alpha!r}")
+        if self.w < 2:
+            raise ValueError(f"UpperConfig.w must be >= 2, got {self.w}")
+        if self.fit_samples < 2 * (self.fit_pieces + self.fit_order):
+            raise ValueError(f"UpperConfig.fit_samples must be >= 2 * (fit_pieces + fit_order), "
+                             f"got {self.fit_samples}")
+        if self.nodes_per_spiral < 3:
+            raise ValueError(f"UpperConfig.nodes_per_spiral must be >= 3, got {self.nodes_per_spiral}")
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True)
+class UpperPlan:
+    """Everything one cycle produced. ``timings_ms`` has keys lattice, spirals, costs, search,
+    fit, total."""
+
+    path: ReferencePath
+    lattice: Lattice
+    spirals: SpiralBatch  # one per lattice edge, in edge order
+    costs: SpiralCosts
+    search: SearchResult
+    dense: DensePath
+    timings_ms: dict[str, float]
+
+
+def _wrap_to(target: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """target + 2 pi k nearest to ref."""
+    return ref + (target - ref + np.pi) % (2 * np.pi) - np.pi
+
+
+def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
+               previous: ReferencePath | None = None) -> UpperPlan:
+    """One upper-level cycle (Sec. 3.1). ``previous`` is accepted for interface stability and
+    not used yet (its frame is the previous cycle's ego frame)."""
+    del previous
+    t0 = time.perf_counter()
+    road = inp.road
+    geoms = lane_geometries(road)
+    v0 = float(inp.ego.v)
+    q, ds = choose_rows(v0, q_min=cfg.q_min, q_max=cfg.q_max, q_speed_step=cfg.q_speed_step,
+                        horizon=cfg.horizon, min_length=cfg.min_length,
+                        length_margin=cfg.length_margin, ds_min=cfg.ds_min, ds_max=cfg.ds_max)
+    lat = build_lattice(geoms, road.ego_lane, ego_curvature(inp.ego, cfg.vehicle), q, ds)
+    t1 = time.perf_counter()
+
+    ea, eb = lat.edges[:, 0], lat.edges[:, 1]
+    start, goal = lat.pose(ea), lat.pose(eb)
+    goal[:, 2] = _wrap_to(goal[:, 2], start[:, 2])
+    spirals = solve_spirals(start, goal, cfg.spiral)
+    t2 = time.perf_counter()
+
+    obs = np.array([o.position for o in inp.obstacles]).reshape(-1, 2)
+    costs = spiral_costs(spirals, lat.lane[ea], lat.lane[eb], lat.station[ea], lat.station[eb],
+                         lat.lane_id[ea], lat.lane_id[eb], geoms, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
+    t3 = time.perf_counter()
+
+    res = astar(lat.row, lat.edges, costs.total, 0, lat.rows)
+    status = "ok"
+    if res.status != "ok":
+        reach = _deepest_reachable(lat, costs.total)
+        if reach > 0:
+            res = astar(lat.row, lat.edges, costs.total, 0, reach)
+            status = "partial"
+        else:
+            status = "no_path"
+    t4 = time.perf_counter()
+
+    path, dense = _fit_path(inp, cfg, lat, spirals, res, geoms, status)
+    t5 = time.perf_counter()
+    ms = {"lattice": t1 - t0, "spirals": t2 - t1, "costs": t3 - t2, "search": t4 - t3,
+          "fit": t5 - t4, "total": t5 - t0}
+    return UpperPlan(path, lat, spirals, costs, res, dense, {k: 1e3 * v for k, v in ms.items()})
+
+
+def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
+                   previous: ReferencePath | None = None,
+                   timings: dict[str, float] | None = None) -> ReferencePath:
+    """The upper level's reference path and speed (Sec. 3.1). If ``timings`` is a dict it
+    receives the per-stage wall times in ms (keys as :class:`UpperPlan`)."""
+    plan = plan_upper(inp, cfg, previous)
+    if timings is not None:
+        timings.update(plan.timings_ms)
+    return plan.path
+
+
+def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
+    reach = np.zeros(len(lat.row), dtype=bool)
+    reach[0] = True
+    order = np.argsort(lat.row[lat.edges[:, 0]], kind="stable")
+    for k in order:  # edges sorted by source row: one pass suffices
+        a, b = lat.edges[k]
+        if reach[a] and np.isfinite(cost[k]):
+            reach[b] = True
+    return int(lat.row[reach].max())
+
+
+def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: SpiralBatch,
+              res: SearchResult, geoms: tuple[LaneGeometry, ...], status: str
+              ) -> tuple[ReferencePath, DensePath]:
+    """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
+    road = inp.road
+    if res.status == "ok":
+        nodes = np.asarray(res.nodes)
+        chosen = spirals.subset(np.asarray(res.edges, dtype=int))
+        last = int(nodes[-1])
+        stations = lat.station[nodes]
+    else:
+        nodes = np.array([0])
+        chosen = spirals.subset(np.zeros(0, dtype=int))
+        last = 0
+        stations = np.zeros(1)
+    lanes = tuple(sorted(set(lat.lane[nodes].tolist())))
+    s_lat = float(chosen.sf.sum())
+    s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
+    dense = compose_path(chosen, stations, geoms[int(lat.lane[last])], float(lat.station[last]),
+                         lanes, cfg.back_length, s_end, cfg.nodes_per_spiral)
+    s0 = -cfg.back_length
+    s = np.linspace(s0, s_end, cfg.fit_samples)
+    x, y, h = dense.resample(s)
+    bl, br = boundaries(dense, s, x, y, geoms, cfg.b_min)
+    breaks, coeffs, fitted = fit_piecewise(s0, s_end, np.stack([x, y, h, bl, br], axis=1),
+                                           cfg.fit_pieces, cfg.fit_order)
+    fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
+    stop = road.stop_station is not None and road.stop_station <= cfg.stop_distance
+    v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status == "no_path",
+                            cfg.speed_gain)
+    path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
+                         lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
+                         fit_error=fit_error, status=status)
+    return path, dense
