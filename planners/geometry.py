@@ -1,11 +1,14 @@
-"""Lane geometry in numpy: poses along a lane, projection of points, driving-area edges.
+"""Lane geometry in numpy: poses along lanes, projection of points, driving-area edges.
 
-The planner's lanes come as :class:`planners.types.LaneView` samples. :func:`lane_geometries`
-turns a :class:`RoadView` into :class:`LaneGeometry` records once per planning cycle: the lane's
-own arc length, and per sample the lateral offsets of the driving area's left and right edges
-from the lane centre (Sec. 2.1.4: marks that forbid a lane change bound the driving area, so
-the edges run along the outermost lanes reachable through permitted changes).
-All queries are vectorised over points; none loops over samples in Python.
+The planner's lanes come as :class:`planners.types.LaneView` samples. :class:`RoadGeometry`
+turns a :class:`RoadView` into one set of concatenated arrays once per planning cycle, so every
+query over points of several lanes is a handful of ``np.interp`` calls with no loop over
+lanes or samples: lane i's samples live at the global coordinate ``arc + i * LANE_OFFSET``
+(its own centre-line arc length, shifted), and station queries use ``station + i * LANE_OFFSET``.
+
+Per sample it also holds the lateral offsets of the driving area's left and right edges from
+the lane centre (Sec. 2.1.4: marks that forbid a lane change bound the driving area, so the
+edges run along the outermost lanes reachable through permitted changes).
 """
 from __future__ import annotations
 
@@ -13,98 +16,191 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.types import LaneView, RoadView
+from planners.types import RoadView
+
+LANE_OFFSET = 1.0e6  # [m] between lanes in the concatenated coordinates; far beyond any view
+
+
+def _edges(skey: np.ndarray, lane: np.ndarray, width: np.ndarray, code: np.ndarray,
+           st_lo: np.ndarray, st_hi: np.ndarray) -> np.ndarray:
+    """Centre -> driving-area edge on one side for every sample (concatenated arrays), >= 0.
+
+    Sample of lane i: w_i / 2, plus, where ``code`` (the neighbour on that side into which a
+    change is permitted, else -1) is j, w_j / 2 + lane j's own edge at the same station. A
+    fixed-point iteration: after k rounds chains of k permitted changes are complete.
+    """
+    half = width / 2.0
+    has = code >= 0
+    if not has.any():
+        return half
+    j = code[has]
+    station = skey[has] - lane[has] * LANE_OFFSET
+    key = np.clip(station, st_lo[j], st_hi[j]) + j * LANE_OFFSET
+    wj = np.interp(key, skey, width)
+    edge = half.copy()
+    for _ in range(len(st_lo)):
+        new = half.copy()
+        new[has] = half[has] + wj / 2.0 + np.interp(key, skey, edge)
+        if np.array_equal(new, edge):
+            break
+        edge = new
+    else:
+        raise ValueError("RoadView: lane neighbours form a cycle of permitted changes")
+    return edge
 
 
 @dataclass(frozen=True)
-class LaneGeometry:
-    """One lane view with its arc length and driving-area edge offsets (all (n,) arrays)."""
+class RoadGeometry:
+    """All lanes of a RoadView as concatenated arrays (see the module docstring).
 
-    view: LaneView
-    arc: np.ndarray  # arc length along this lane's centre line [m]
-    left_edge: np.ndarray  # > 0: centre -> left edge of the driving area [m]
-    right_edge: np.ndarray  # < 0: centre -> right edge of the driving area [m]
-
-    def arc_at_station(self, station: np.ndarray | float) -> np.ndarray:
-        return np.interp(station, self.view.station, self.arc)
-
-    def station_at_arc(self, arc: np.ndarray | float) -> np.ndarray:
-        return np.interp(arc, self.arc, self.view.station)
-
-    def pose(self, arc: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, heading) of the centre line at arc length ``arc`` (clamped to the lane)."""
-        v = self.view
-        return np.interp(arc, self.arc, v.x), np.interp(arc, self.arc, v.y), np.interp(arc, self.arc, v.heading)
-
-    def project(self, px: np.ndarray, py: np.ndarray, arc_guess: np.ndarray, iters: int = 3
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Foot points of (px, py) on the centre line: (arc, signed lateral offset, left > 0).
-
-        Newton-like updates from ``arc_guess`` (a few metres off is fine). The arc is not
-        clamped, so points beyond the lane's ends get an arc outside [0, arc[-1]].
-        """
-        a = np.asarray(arc_guess, dtype=float)
-        a0, a1 = self.arc[0], self.arc[-1]
-        for _ in range(iters):
-            x, y, h = self.pose(a)
-            ac = np.clip(a, a0, a1)
-            a = ac + (px - x) * np.cos(h) + (py - y) * np.sin(h)
-        x, y, h = self.pose(a)
-        ac = np.clip(a, a0, a1)
-        along = (px - x) * np.cos(h) + (py - y) * np.sin(h)
-        lat = -(px - x) * np.sin(h) + (py - y) * np.cos(h)
-        return ac + along, lat
-
-    def edges_at(self, arc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Driving-area edge offsets (left > 0, right < 0) at arc lengths of this lane."""
-        return np.interp(arc, self.arc, self.left_edge), np.interp(arc, self.arc, self.right_edge)
-
-    def inside(self, arc: np.ndarray, lat: np.ndarray) -> np.ndarray:
-        """Whether projected points lie in the driving area as seen from this lane."""
-        left, right = self.edges_at(arc)
-        return (arc >= self.arc[0]) & (arc <= self.arc[-1]) & (lat <= left) & (lat >= right)
-
-
-def lane_geometries(road: RoadView) -> tuple[LaneGeometry, ...]:
-    """Arc lengths and driving-area edges of every lane of ``road``.
-
-    The left edge of lane i at a sample is w_i / 2, plus (where ``change_left`` permits and a
-    left neighbour j exists) w_j / 2 + lane j's own left edge at that station, recursively; the
-    right edge likewise. Neighbour values are interpolated at the same station.
+    ``arc`` is the global coordinate (own arc length + lane * LANE_OFFSET); ``skey`` the global
+    station coordinate; ``lo`` / ``hi`` (L,) the global arc range of each lane; ``start`` (L + 1,)
+    the index of each lane's first sample.
     """
-    lanes = road.lanes
-    n = len(lanes)
-    for i, ln in enumerate(lanes):
-        m = len(ln.station)
-        for name in ("x", "y", "heading", "kappa", "width", "speed_limit", "change_left",
-                     "change_right", "left", "right"):
-            if len(getattr(ln, name)) != m:
-                raise ValueError(f"LaneView {ln.key!r}: field {name} has length "
-                                 f"{len(getattr(ln, name))}, station has {m}")
-        if m < 2 or np.any(np.diff(ln.station) <= 0):
-            raise ValueError(f"LaneView {ln.key!r}: station must be increasing with >= 2 samples")
-    memo: dict[tuple[int, str], np.ndarray] = {}
 
-    def edge(i: int, side: str, depth: int = 0) -> np.ndarray:
-        key = (i, side)
-        if key in memo:
-            return memo[key]
-        if depth > n:
-            raise ValueError("RoadView: lane neighbours form a cycle")
-        ln = lanes[i]
-        half = ln.width / 2.0
-        nb = ln.left if side == "left" else ln.right
-        allowed = (ln.change_left if side == "left" else ln.change_right).astype(bool) & (nb >= 0)
-        out = half.astype(float).copy()
-        for j in np.unique(nb[allowed]):
-            sel = allowed & (nb == j)
-            other = lanes[int(j)]
-            wj = np.interp(ln.station[sel], other.station, other.width)
-            ej = np.interp(ln.station[sel], other.station, edge(int(j), side, depth + 1))
-            out[sel] = half[sel] + wj / 2.0 + ej
-        memo[key] = out
-        return out
+    road: RoadView
+    arc: np.ndarray
+    skey: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+    kappa: np.ndarray
+    width: np.ndarray
+    speed_limit: np.ndarray
+    left_edge: np.ndarray
+    right_edge: np.ndarray
+    code_left: np.ndarray  # per sample: left neighbour into which changing is permitted, else -1
+    code_right: np.ndarray
+    lane: np.ndarray  # lane index of each sample
+    lo: np.ndarray
+    hi: np.ndarray
+    st_lo: np.ndarray  # (L,) first and last station of each lane
+    st_hi: np.ndarray
+    start: np.ndarray
 
-    arcs = [ln.arc_length for ln in lanes]
-    return tuple(LaneGeometry(ln, arcs[i], edge(i, "left"), -edge(i, "right"))
-                 for i, ln in enumerate(lanes))
+    @classmethod
+    def from_view(cls, road: RoadView) -> "RoadGeometry":
+        lanes = road.lanes
+        if not lanes:
+            raise ValueError("RoadView: no lanes")
+        if not 0 <= road.ego_lane < len(lanes):
+            raise ValueError(f"RoadView.ego_lane {road.ego_lane} out of range ({len(lanes)} lanes)")
+        for ln in lanes:
+            m = len(ln.station)
+            for name in ("x", "y", "heading", "kappa", "width", "speed_limit", "change_left",
+                         "change_right", "left", "right"):
+                if len(getattr(ln, name)) != m:
+                    raise ValueError(f"LaneView {ln.key!r}: field {name} has length "
+                                     f"{len(getattr(ln, name))}, station has {m}")
+            if m < 2 or not (ln.station[-1] - ln.station[0]) < LANE_OFFSET / 4:
+                raise ValueError(f"LaneView {ln.key!r}: needs >= 2 samples over < {LANE_OFFSET / 4} m")
+        n_l = len(lanes)
+        counts = [len(ln.station) for ln in lanes]
+        cat = np.concatenate
+        lane = np.repeat(np.arange(n_l), counts)
+        start = np.concatenate(([0], np.cumsum(counts)))
+        x = cat([ln.x for ln in lanes]).astype(float)
+        y = cat([ln.y for ln in lanes]).astype(float)
+        seg = np.hypot(np.diff(x), np.diff(y))
+        seg[start[1:-1] - 1] = 0.0  # no length between one lane's last sample and the next's first
+        own = np.concatenate(([0.0], np.cumsum(seg)))
+        own -= np.repeat(own[start[:-1]], counts)
+        arc = own + lane * LANE_OFFSET
+        skey = cat([ln.station for ln in lanes]).astype(float) + lane * LANE_OFFSET
+        width = cat([ln.width for ln in lanes]).astype(float)
+        dkey = np.diff(skey)
+        if not np.all(dkey > 0) or not np.all(width > 0):
+            bad = lanes[int(lane[np.flatnonzero(~(np.append(dkey, 1.0) > 0) | ~(width > 0))[0]])].key
+            raise ValueError(f"LaneView {bad!r}: station must increase and width must be > 0")
+        st_lo = np.array([float(ln.station[0]) for ln in lanes])
+        st_hi = np.array([float(ln.station[-1]) for ln in lanes])
+        codes = []
+        for side in ("left", "right"):
+            nb = cat([ln.left if side == "left" else ln.right for ln in lanes]).astype(int)
+            ok = cat([ln.change_left if side == "left" else ln.change_right for ln in lanes]).astype(bool)
+            if np.any(nb >= n_l):
+                raise ValueError(f"RoadView: a {side} neighbour index is >= the number of lanes ({n_l})")
+            codes.append(np.where(ok & (nb >= 0), nb, -1))
+        heading = cat([ln.heading for ln in lanes]).astype(float)
+        return cls(
+            road=road, arc=arc, skey=skey, x=x, y=y, heading=heading, cos=np.cos(heading),
+            sin=np.sin(heading), kappa=cat([ln.kappa for ln in lanes]).astype(float), width=width,
+            speed_limit=cat([ln.speed_limit for ln in lanes]).astype(float),
+            left_edge=_edges(skey, lane, width, codes[0], st_lo, st_hi),
+            right_edge=-_edges(skey, lane, width, codes[1], st_lo, st_hi),
+            code_left=codes[0], code_right=codes[1], lane=lane, lo=arc[start[:-1]],
+            hi=arc[start[1:] - 1], st_lo=st_lo, st_hi=st_hi, start=start)
+
+    @property
+    def n_lanes(self) -> int:
+        return len(self.lo)
+
+    def arc_at_station(self, lane: np.ndarray, station: np.ndarray) -> np.ndarray:
+        """Global arc of the centre point of ``lane`` at reference-line ``station`` (clamped to
+        the lane's stations)."""
+        lane = np.asarray(lane)
+        st = np.minimum(np.maximum(station, self.st_lo[lane]), self.st_hi[lane])
+        return np.interp(st + lane * LANE_OFFSET, self.skey, self.arc)
+
+    def station_at_arc(self, arc: np.ndarray) -> np.ndarray:
+        lane = np.floor((np.asarray(arc) + LANE_OFFSET / 2) / LANE_OFFSET)
+        return np.interp(arc, self.arc, self.skey) - lane * LANE_OFFSET
+
+    def at(self, values: np.ndarray, arc: np.ndarray) -> np.ndarray:
+        """Interpolate a per-sample array (e.g. ``self.width``) at global arcs."""
+        return np.interp(arc, self.arc, values)
+
+    def project(self, lane: np.ndarray, px: np.ndarray, py: np.ndarray, arc_guess: np.ndarray,
+                iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """Foot points of (px, py) on the centre lines of ``lane`` (per point).
+
+        Returns (global arc, signed lateral offset, left > 0). Updates a += (p - c(a)) . t(a)
+        from ``arc_guess`` (a few metres off is fine); the returned arc is not clamped, so points
+        beyond a lane's ends get an arc outside [lo, hi] of that lane.
+        """
+        lo, hi = self.lo[lane], self.hi[lane]
+        a = np.minimum(np.maximum(arc_guess, lo), hi)
+        last = len(self.arc) - 2
+        for k in range(iters + 1):
+            # one search, four gathers: cheaper than four np.interp calls
+            i = np.minimum(np.maximum(np.searchsorted(self.arc, a, side="right") - 1, 0), last)
+            a0 = self.arc[i]
+            u = (a - a0) / (self.arc[i + 1] - a0)
+            dx = px - (self.x[i] + u * (self.x[i + 1] - self.x[i]))
+            dy = py - (self.y[i] + u * (self.y[i + 1] - self.y[i]))
+            c = self.cos[i] + u * (self.cos[i + 1] - self.cos[i])
+            s = self.sin[i] + u * (self.sin[i + 1] - self.sin[i])
+            along = dx * c + dy * s
+            if k == iters:
+                break
+            a = np.minimum(np.maximum(a + along, lo), hi)
+        norm = np.sqrt(c * c + s * s)
+        lat = (dy * c - dx * s) / norm
+        return a + along / norm, lat
+
+    def inside(self, lane: np.ndarray, arc: np.ndarray, lat: np.ndarray) -> np.ndarray:
+        """Whether projected points lie in the driving area as seen from ``lane``."""
+        lo, hi = self.lo[lane], self.hi[lane]
+        ac = np.minimum(np.maximum(arc, lo), hi)
+        return (arc >= lo) & (arc <= hi) & (lat <= self.at(self.left_edge, ac)) & (
+            lat >= self.at(self.right_edge, ac))
+
+    def segment_neighbours(self, stations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right (L, len(stations) - 1) arrays: for every lane and stretch
+        [stations[q], stations[q+1]], the neighbour into which changing is permitted over the
+        whole stretch, else -1 (no neighbour, it changes, the change is forbidden somewhere, or
+        the lane does not cover the stretch)."""
+        lanes = np.arange(self.n_lanes)[:, None]
+        a, b = stations[None, :-1], stations[None, 1:]
+        first, last = self.start[:-1, None], self.start[1:, None] - 1
+        i0 = np.clip(np.searchsorted(self.skey, a + lanes * LANE_OFFSET, side="right") - 1, first, last)
+        i1 = np.clip(np.searchsorted(self.skey, b + lanes * LANE_OFFSET, side="left"), first, last)
+        covered = (a >= self.st_lo[:, None] - 1e-9) & (b <= self.st_hi[:, None] + 1e-9)
+        out = []
+        for code in (self.code_left, self.code_right):
+            changes = np.concatenate(([0], np.cumsum(code[1:] != code[:-1])))
+            good = covered & (changes[i1] == changes[i0]) & (code[i0] >= 0)
+            out.append(np.where(good, code[i0], -1))
+        return out[0], out[1]

@@ -9,8 +9,9 @@ Each spiral is evaluated at w evenly spaced points p_1..p_w with curvatures kapp
     J_bound   = card(p_{1:w} in O)                (points outside the driving area)
     J_spiral  = a1 J_dcurv + a2 J_curv + a3 J_lane + a4 J_dynamic + a5 J_bound      (6)
 
-A point is inside the driving area when it lies, seen from the lane of either endpoint,
-between that lane's driving-area edges (:func:`planners.geometry.lane_geometries`).
+A point is inside the driving area when it lies between the driving-area edges of the lane of
+the nearer endpoint (the first half of the points: the start's lane, the rest: the end's), see
+:class:`planners.geometry.RoadGeometry`.
 Failed spirals cost +inf.
 """
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.geometry import LaneGeometry
+from planners.geometry import RoadGeometry
 from planners.upper.spiral import SpiralBatch, sample_spirals
 
 
@@ -37,9 +38,8 @@ class SpiralCosts:
 
 def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
                  station_a: np.ndarray, station_b: np.ndarray, lane_id_a: np.ndarray,
-                 lane_id_b: np.ndarray, geoms: tuple[LaneGeometry, ...],
-                 obstacles_xy: np.ndarray, w: int, alpha: tuple[float, ...],
-                 r_dynamic: float) -> SpiralCosts:
+                 lane_id_b: np.ndarray, geo: RoadGeometry, obstacles_xy: np.ndarray, w: int,
+                 alpha: tuple[float, ...], r_dynamic: float) -> SpiralCosts:
     """Eq. (6) for every spiral of ``batch``; lane_* / station_* / lane_id_* per endpoint."""
     if w < 2:
         raise ValueError(f"spiral_costs: w must be >= 2, got {w}")
@@ -55,16 +55,13 @@ def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
         dynamic = (d2 < r_dynamic**2).sum(axis=(1, 2)).astype(float)
     else:
         dynamic = np.zeros(e)
-    # Station guess of each point: linear between the endpoint stations.
+    # Each point is projected onto the lane of its nearer endpoint, starting from a station
+    # guess linear between the endpoint stations.
     t = np.linspace(0.0, 1.0, w)
     st_guess = station_a[:, None] + (station_b - station_a)[:, None] * t
-    inside = np.zeros((e, w), dtype=bool)
-    for li in np.unique(np.concatenate([lane_a, lane_b])):
-        sel = (lane_a == li) | (lane_b == li)
-        g = geoms[int(li)]
-        arc, lat = g.project(px[sel], py[sel], g.arc_at_station(st_guess[sel]))
-        inside[sel] |= g.inside(arc, lat)
-    bound = (~inside).sum(axis=1).astype(float)
+    lanes = np.where(t < 0.5, lane_a[:, None], lane_b[:, None])
+    arc, lat = geo.project(lanes, px, py, geo.arc_at_station(lanes, st_guess), iters=1)
+    bound = (~geo.inside(lanes, arc, lat)).sum(axis=1).astype(float)
     a1, a2, a3, a4, a5 = alpha
     total = a1 * dcurv + a2 * curv + a3 * lane + a4 * dynamic + a5 * bound
     total = np.where(batch.ok, total, np.inf)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.geometry import LaneGeometry
+from planners.geometry import RoadGeometry
 
 DIRECT, INDIRECT, FULL = "direct", "indirect", "full"
 
@@ -83,86 +83,55 @@ class Lattice:
         return np.stack([self.x[idx], self.y[idx], self.heading[idx], self.kappa[idx]], axis=1)
 
 
-def _segment_neighbours(g: LaneGeometry, stations: np.ndarray, side: str) -> np.ndarray:
-    """For each stretch [stations[q], stations[q+1]]: the neighbour on ``side`` into which a
-    change is permitted over the whole stretch, or -1 (no neighbour, it changes, or forbidden)."""
-    v = g.view
-    nb = v.left if side == "left" else v.right
-    ok = (v.change_left if side == "left" else v.change_right).astype(bool) & (nb >= 0)
-    st = v.station
-    n = len(st)
-    a, b = stations[:-1], stations[1:]
-    i0 = np.clip(np.searchsorted(st, a, side="right") - 1, 0, n - 1)
-    i1 = np.clip(np.searchsorted(st, b, side="left"), 0, n - 1)
-    bad = np.concatenate(([0], np.cumsum(~ok)))
-    changes = np.concatenate(([0], np.cumsum(nb[1:] != nb[:-1])))
-    good = (bad[i1 + 1] - bad[i0] == 0) & (changes[i1] == changes[i0]) & (b <= st[-1]) & (a >= st[0] - 1e-9)
-    return np.where(good, nb[i0], -1)
+def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float) -> Lattice:
+    """Rows of endpoints every ds along the reference line and Algorithm 1's connections.
 
-
-def build_lattice(geoms: tuple[LaneGeometry, ...], ego_lane: int, ego_kappa: float,
-                  rows: int, ds: float) -> Lattice:
-    """Rows of endpoints every ds along the reference line and Algorithm 1's connections."""
+    A lane has an endpoint in row q if its samples cover station q * ds; the lattice stops at
+    the first row without any lane (the road view ends). Nodes are ordered by row, then lane
+    index, and edges in Algorithm 1's order: the order fixes A*'s tie-breaking.
+    """
     if rows < 1:
         raise ValueError(f"build_lattice: rows must be >= 1, got {rows}")
     if not ds > 0:
         raise ValueError(f"build_lattice: ds must be > 0, got {ds}")
-    if not 0 <= ego_lane < len(geoms):
-        raise ValueError(f"build_lattice: ego_lane {ego_lane} out of range ({len(geoms)} lanes)")
-    ego_view = geoms[ego_lane].view
-    cols = {k: [] for k in ("row", "lane", "x", "y", "heading", "kappa", "station", "lane_id", "speed_limit")}
+    ego = geo.road.ego_lane
+    st_rows = np.arange(1, rows + 1) * ds
+    present = (geo.st_lo[:, None] <= st_rows + 1e-9) & (st_rows <= geo.st_hi[:, None] + 1e-9)  # (L, Q)
+    empty = np.flatnonzero(~present.any(axis=0))
+    q_built = int(empty[0]) if empty.size else rows
+    present = present[:, :q_built]
+    qq, ll = np.nonzero(present.T)  # row-major: by row, then lane
+    lane = np.concatenate(([ego], ll)).astype(int)
+    row = np.concatenate(([0], qq + 1)).astype(int)
+    station = row * ds
+    arc = geo.arc_at_station(lane, station)
+    x, y, heading = geo.at(geo.x, arc), geo.at(geo.y, arc), geo.at(geo.heading, arc)
+    kappa, vlim = geo.at(geo.kappa, arc), geo.at(geo.speed_limit, arc)
+    x[0], y[0], heading[0], kappa[0], station[0] = 0.0, 0.0, 0.0, ego_kappa, 0.0
+    lane_id = np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[lane]
 
-    def add(row, lane, x, y, h, k, st, lid, vlim):
-        for key, val in zip(cols, (row, lane, x, y, h, k, st, lid, vlim)):
-            cols[key].append(val)
-
-    add(0, ego_lane, 0.0, 0.0, 0.0, ego_kappa, 0.0, ego_view.lane_id,
-        float(np.interp(0.0, ego_view.station, ego_view.speed_limit)))
-    row_lanes: list[list[int]] = [[ego_lane]]
-    row_nodes: list[list[int]] = [[0]]
-    for q in range(1, rows + 1):
-        st = q * ds
-        lanes_q = [i for i, g in enumerate(geoms) if g.view.station[0] <= st <= g.view.station[-1]]
-        if not lanes_q:
-            break
-        nodes_q = []
-        for i in lanes_q:
-            v = geoms[i].view
-            nodes_q.append(len(cols["row"]))
-            add(q, i, float(np.interp(st, v.station, v.x)), float(np.interp(st, v.station, v.y)),
-                float(np.interp(st, v.station, v.heading)), float(np.interp(st, v.station, v.kappa)),
-                st, v.lane_id, float(np.interp(st, v.station, v.speed_limit)))
-        row_lanes.append(lanes_q)
-        row_nodes.append(nodes_q)
-    q_built = len(row_lanes) - 1
     stations = np.arange(q_built + 1) * ds
-    seg = {(i, side): _segment_neighbours(g, stations, side).tolist()
-           for i, g in enumerate(geoms) for side in ("left", "right")}
-
-    def may_change(la: int, lb: int, qa: int, qb: int) -> bool:
-        """lb is adjacent to la and a change into it is permitted over rows qa..qb."""
-        return (all(seg[(la, "left")][q] == lb for q in range(qa, qb))
-                or all(seg[(la, "right")][q] == lb for q in range(qa, qb)))
-
-    rho = tuple(len(r) for r in row_lanes)
+    seg_l, seg_r = (v.tolist() for v in geo.segment_neighbours(stations))
+    rho = (1,) + tuple(int(v) for v in present.sum(axis=0))
+    bounds = np.concatenate(([0], np.cumsum(rho)))
+    row_nodes = [list(range(bounds[q], bounds[q + 1])) for q in range(len(rho))]
+    lane_l = lane.tolist()
     edges: list[tuple[int, int]] = []
     modes: list[str] = []
     for qa, qb, mode in algorithm1(rho):
-        for na, la in zip(row_nodes[qa], row_lanes[qa]):
-            for nb, lb in zip(row_nodes[qb], row_lanes[qb]):
-                same = la == lb
-                if mode == DIRECT and not same:
-                    continue
-                if mode == INDIRECT and same:
-                    continue
-                if not same and not may_change(la, lb, qa, qb):
-                    continue
+        span = qb - qa
+        for na in row_nodes[qa]:
+            la = lane_l[na]
+            left, right = seg_l[la][qa:qb], seg_r[la][qa:qb]
+            for nb in row_nodes[qb]:
+                lb = lane_l[nb]
+                if la == lb:
+                    if mode == INDIRECT:
+                        continue
+                elif mode == DIRECT or (left.count(lb) != span and right.count(lb) != span):
+                    continue  # not adjacent, or the change is not permitted all the way
                 edges.append((na, nb))
                 modes.append(mode)
-    arr = {k: np.asarray(v) for k, v in cols.items()}
-    return Lattice(ds=float(ds), rows=q_built, rho=rho, row=arr["row"].astype(int),
-                   lane=arr["lane"].astype(int), x=arr["x"].astype(float), y=arr["y"].astype(float),
-                   heading=arr["heading"].astype(float), kappa=arr["kappa"].astype(float),
-                   station=arr["station"].astype(float), lane_id=arr["lane_id"].astype(int),
-                   speed_limit=arr["speed_limit"].astype(float),
+    return Lattice(ds=float(ds), rows=q_built, rho=rho, row=row, lane=lane, x=x, y=y,
+                   heading=heading, kappa=kappa, station=station, lane_id=lane_id, speed_limit=vlim,
                    edges=np.asarray(edges, dtype=int).reshape(-1, 2), modes=tuple(modes))

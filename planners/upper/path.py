@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.geometry import LaneGeometry
+from planners.geometry import LANE_OFFSET, RoadGeometry
 from planners.upper.spiral import SpiralBatch, sample_spirals
 
 
@@ -48,43 +48,40 @@ class DensePath:
         return herm(self.x, c), herm(self.y, sn), herm(self.heading, self.kappa)
 
 
-def compose_path(spirals: SpiralBatch, stations: np.ndarray, last_lane: LaneGeometry,
-                 last_station: float, lanes: tuple[int, ...], back_length: float,
-                 s_end: float, nodes_per_spiral: int = 17,
-                 start_pose: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> DensePath:
+def compose_path(spirals: SpiralBatch, stations: np.ndarray, geo: RoadGeometry, last_lane: int,
+                 last_station: float, lanes: tuple[int, ...], back_length: float, s_end: float,
+                 nodes_per_spiral: int = 17) -> DensePath:
     """Join the chosen spirals (in path order; ``stations`` (S + 1,) at their endpoints) into
-    one path from s = -back_length to at least s_end.
+    one path from s = -back_length - 1 to at least s_end.
 
-    With no spirals the path starts on ``last_lane`` at ``last_station`` instead of at
-    ``start_pose``. The back run is straight, along the start heading.
+    After the spirals the path follows ``last_lane``'s centre from ``last_station`` on, then a
+    straight line if the lane view ends. With no spirals it starts on that lane at that station
+    instead of at the ego. The back run is straight, along the start heading.
     """
-    parts_s, parts_x, parts_y, parts_h, parts_k, parts_st = [], [], [], [], [], []
+    # Last lane from the last endpoint on.
+    a_q = float(geo.arc_at_station(last_lane, last_station))
+    i0, i1 = geo.start[last_lane], geo.start[last_lane + 1]
+    arcs = geo.arc[i0:i1]
+    sel = slice(i0 + int(np.searchsorted(arcs, a_q + 1e-6)), i1)
+    ax = np.concatenate(([a_q], geo.arc[sel]))
+    lx = np.concatenate(([geo.at(geo.x, a_q)], geo.x[sel]))
+    ly = np.concatenate(([geo.at(geo.y, a_q)], geo.y[sel]))
+    lh = np.concatenate(([geo.at(geo.heading, a_q)], geo.heading[sel]))
+    lk = np.concatenate(([geo.at(geo.kappa, a_q)], geo.kappa[sel]))
+    lst = np.concatenate(([last_station], geo.skey[sel] - last_lane * LANE_OFFSET))
     if len(spirals.sf):
         ss, xs, ys, hs, ks = sample_spirals(spirals, nodes_per_spiral)
-        offs = np.concatenate(([0.0], np.cumsum(spirals.sf)[:-1]))
-        ss = ss + offs[:, None]
+        ss = ss + np.concatenate(([0.0], np.cumsum(spirals.sf)[:-1]))[:, None]
         t = np.linspace(0.0, 1.0, nodes_per_spiral)
         st = stations[:-1, None] + np.diff(stations)[:, None] * t
-        keep = np.s_[:, :-1]  # drop each spiral's last node: it is the next one's first
-        for arr, dst in ((ss, parts_s), (xs, parts_x), (ys, parts_y), (hs, parts_h), (ks, parts_k), (st, parts_st)):
-            dst.append(arr[keep].ravel())
+        # each spiral's last node is the next one's first: keep it only for the last spiral
+        body = [a[:, :-1].ravel() for a in (ss, xs, ys, hs, ks, st)]
         s_q = float(spirals.sf.sum())
-        x0, y0, h0, k0 = xs[0, 0], ys[0, 0], hs[0, 0], ks[0, 0]
+        x0, y0, h0 = float(xs[0, 0]), float(ys[0, 0]), float(hs[0, 0])
     else:
+        body = [np.zeros(0)] * 6
         s_q = 0.0
-        a = float(last_lane.arc_at_station(last_station))
-        x0, y0, h0 = (float(v) for v in last_lane.pose(a))
-        k0 = float(np.interp(a, last_lane.arc, last_lane.view.kappa))
-    # Last lane from the last endpoint on.
-    g = last_lane
-    a_q = float(g.arc_at_station(last_station))
-    sel = g.arc > a_q + 1e-6
-    ax = np.concatenate(([a_q], g.arc[sel]))
-    lx, ly, lh = g.pose(ax)
-    lk = np.interp(ax, g.arc, g.view.kappa)
-    lst = g.station_at_arc(ax)
-    if not len(spirals.sf):
-        lh = lh.copy()
+        x0, y0, h0 = float(lx[0]), float(ly[0]), float(lh[0])
     le_s = s_q + ax - a_q
     if le_s[-1] < s_end:  # lane view ends: straight on along its last heading
         extra = s_end - le_s[-1] + 1.0
@@ -97,29 +94,18 @@ def compose_path(spirals: SpiralBatch, stations: np.ndarray, last_lane: LaneGeom
     else:  # keep just past s_end
         m = int(np.searchsorted(le_s, s_end)) + 2
         le_s, lx, ly, lh, lk, lst = le_s[:m], lx[:m], ly[:m], lh[:m], lk[:m], lst[:m]
-    # Straight run behind the start.
     b = max(back_length, 0.0) + 1.0
+    st0 = float(body[5][0]) if len(body[5]) else last_station
     back = (np.array([-b]), np.array([x0 - b * np.cos(h0)]), np.array([y0 - b * np.sin(h0)]),
-            np.array([h0]), np.array([0.0]), np.array([parts_st[0][0] - b if parts_st else last_station - b]))
-    s = np.concatenate([back[0], *parts_s, le_s])
-    x = np.concatenate([back[1], *parts_x, lx])
-    y = np.concatenate([back[2], *parts_y, ly])
-    h = np.concatenate([back[3], *parts_h, lh])
-    k = np.concatenate([back[4], *parts_k, lk])
-    st = np.concatenate([back[5], *parts_st, lst])
-    # The back run's end node sits at s = 0 with the start pose and zero curvature behind.
-    s = np.insert(s, 1, 0.0 if parts_s else s_q)
-    x = np.insert(x, 1, x0)
-    y = np.insert(y, 1, y0)
-    h = np.insert(h, 1, h0)
-    k = np.insert(k, 1, k0)
-    st = np.insert(st, 1, st[1] if parts_s else last_station)
+            np.array([h0]), np.array([0.0]), np.array([st0 - b]))
+    cols = [np.concatenate([bk, bd, le]) for bk, bd, le in zip(back, body, (le_s, lx, ly, lh, lk, lst))]
+    s, x, y, h, k, st = cols
     good = np.concatenate(([True], np.diff(s) > 1e-9))
     return DensePath(s[good], x[good], y[good], h[good], k[good], st[good], lanes)
 
 
 def boundaries(path: DensePath, s: np.ndarray, x: np.ndarray, y: np.ndarray,
-               geoms: tuple[LaneGeometry, ...], b_min: float) -> tuple[np.ndarray, np.ndarray]:
+               geo: RoadGeometry, b_min: float) -> tuple[np.ndarray, np.ndarray]:
     """B_l(s) > 0 and B_r(s) < 0: distances from the path to the driving area's edges.
 
     At each sample the path's lane is the used lane whose centre is nearest in units of its
@@ -127,18 +113,14 @@ def boundaries(path: DensePath, s: np.ndarray, x: np.ndarray, y: np.ndarray,
     through permitted changes). Values are clamped to at least ``b_min`` in magnitude.
     """
     st = np.interp(s, path.s, path.station)
-    best = np.full(len(s), np.inf)
-    bl = np.full(len(s), b_min)
-    br = np.full(len(s), -b_min)
-    for li in path.lanes:
-        g = geoms[li]
-        arc, lat = g.project(x, y, g.arc_at_station(st))
-        ac = np.clip(arc, g.arc[0], g.arc[-1])
-        half = np.interp(ac, g.arc, g.view.width) / 2.0
-        score = np.abs(lat) / half + np.where(arc != ac, 10.0 + np.abs(arc - ac), 0.0)
-        left, right = g.edges_at(ac)
-        better = score < best
-        best = np.where(better, score, best)
-        bl = np.where(better, left - lat, bl)
-        br = np.where(better, right - lat, br)
+    lanes = np.asarray(path.lanes)[:, None] * np.ones((1, len(s)), dtype=int)  # (U, n)
+    arc, lat = geo.project(lanes, x, y, geo.arc_at_station(lanes, st))
+    lo, hi = geo.lo[lanes], geo.hi[lanes]
+    ac = np.minimum(np.maximum(arc, lo), hi)
+    half = geo.at(geo.width, ac) / 2.0
+    score = np.abs(lat) / half + np.where(arc != ac, 10.0 + np.abs(arc - ac), 0.0)
+    best = np.argmin(score, axis=0)
+    pick = (best, np.arange(len(s)))
+    bl = geo.at(geo.left_edge, ac[pick]) - lat[pick]
+    br = geo.at(geo.right_edge, ac[pick]) - lat[pick]
     return np.maximum(bl, b_min), np.minimum(br, -b_min)

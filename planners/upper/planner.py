@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from planners.geometry import LaneGeometry, lane_geometries
+from planners.geometry import RoadGeometry
 from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
@@ -117,12 +117,12 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     del previous
     t0 = time.perf_counter()
     road = inp.road
-    geoms = lane_geometries(road)
+    geo = RoadGeometry.from_view(road)
     v0 = float(inp.ego.v)
     q, ds = choose_rows(v0, q_min=cfg.q_min, q_max=cfg.q_max, q_speed_step=cfg.q_speed_step,
                         horizon=cfg.horizon, min_length=cfg.min_length,
                         length_margin=cfg.length_margin, ds_min=cfg.ds_min, ds_max=cfg.ds_max)
-    lat = build_lattice(geoms, road.ego_lane, ego_curvature(inp.ego, cfg.vehicle), q, ds)
+    lat = build_lattice(geo, ego_curvature(inp.ego, cfg.vehicle), q, ds)
     t1 = time.perf_counter()
 
     ea, eb = lat.edges[:, 0], lat.edges[:, 1]
@@ -133,7 +133,7 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
 
     obs = np.array([o.position for o in inp.obstacles]).reshape(-1, 2)
     costs = spiral_costs(spirals, lat.lane[ea], lat.lane[eb], lat.station[ea], lat.station[eb],
-                         lat.lane_id[ea], lat.lane_id[eb], geoms, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
+                         lat.lane_id[ea], lat.lane_id[eb], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges, costs.total, 0, lat.rows)
@@ -147,7 +147,7 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
             status = "no_path"
     t4 = time.perf_counter()
 
-    path, dense = _fit_path(inp, cfg, lat, spirals, res, geoms, status)
+    path, dense = _fit_path(inp, cfg, lat, spirals, res, geo, status)
     t5 = time.perf_counter()
     ms = {"lattice": t1 - t0, "spirals": t2 - t1, "costs": t3 - t2, "search": t4 - t3,
           "fit": t5 - t4, "total": t5 - t0}
@@ -177,7 +177,7 @@ def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
 
 
 def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: SpiralBatch,
-              res: SearchResult, geoms: tuple[LaneGeometry, ...], status: str
+              res: SearchResult, geo: RoadGeometry, status: str
               ) -> tuple[ReferencePath, DensePath]:
     """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
     road = inp.road
@@ -194,12 +194,12 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     lanes = tuple(sorted(set(lat.lane[nodes].tolist())))
     s_lat = float(chosen.sf.sum())
     s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
-    dense = compose_path(chosen, stations, geoms[int(lat.lane[last])], float(lat.station[last]),
+    dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
                          lanes, cfg.back_length, s_end, cfg.nodes_per_spiral)
     s0 = -cfg.back_length
     s = np.linspace(s0, s_end, cfg.fit_samples)
     x, y, h = dense.resample(s)
-    bl, br = boundaries(dense, s, x, y, geoms, cfg.b_min)
+    bl, br = boundaries(dense, s, x, y, geo, cfg.b_min)
     breaks, coeffs, fitted = fit_piecewise(s0, s_end, np.stack([x, y, h, bl, br], axis=1),
                                            cfg.fit_pieces, cfg.fit_order)
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,6 +42,8 @@ class SpiralOptions:
     singular_det: float = 1e-10  # |det J| below this (scaled, see solve_spirals) is singular
     circle_turn: float = 2.0 * np.pi  # total absolute turning that counts as a circle [rad]
     refine: int = 1  # 0: Apollo's Simpson-only Newton; 1: then polish on an accurate residual
+    switch_pos: float = 1e-2  # Simpson residual at which phase 2 starts [m]
+    switch_heading: float = 1e-3  # [rad]
 
     def __post_init__(self) -> None:
         for name in ("max_iter", "tol_pos", "tol_heading", "miss_pos", "miss_heading",
@@ -58,12 +61,18 @@ _W9 = np.array([1, 4, 2, 4, 2, 4, 2, 4, 1], dtype=float) / 24.0
 # Lam[k, i] = integral_0^{t_k} L_i(tau) d tau, the heading change per unit s_f due to p_i.
 _LAM9 = (np.stack([_T9, _T9**2 / 2, _T9**3 / 3, _T9**4 / 4], axis=1)) @ _VINV
 _LAM9T = _LAM9.T.copy()
+_M9 = np.stack([_W9, _W9 * _LAM9[:, 1], _W9 * _LAM9[:, 2]], axis=1)  # (9, 3)
+_T17 = np.linspace(0.0, 1.0, 17)
+_U5 = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 1.0 / 3.0, 2.0 / 3.0])
+_W5 = np.array([1.0, 4.0, 2.0, 4.0, 1.0]) / 12.0
 # Three-point Gauss-Legendre on [0, 1] for the accurate integration of x, y.
 _GL_X = (np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)]) + 1.0) / 2.0
 _GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
-# Composite Gauss-Legendre, 8 intervals x 3 points, for the refined residual.
-_TGL = ((np.arange(8)[:, None] + _GL_X[None, :]) / 8.0).ravel()
-_WGL = np.tile(_GL_W / 8.0, 8)
+# Composite Gauss-Legendre, 4 intervals x 3 points, for the refined residual (sixth order:
+# below 0.1 mm on the lattice's spirals, against Simpson-9's centimetre).
+_NGL = 4
+_TGL = ((np.arange(_NGL)[:, None] + _GL_X[None, :]) / _NGL).ravel()
+_WGL = np.tile(_GL_W / _NGL, _NGL)
 _LAMGLT = ((np.stack([_TGL, _TGL**2 / 2, _TGL**3 / 3, _TGL**4 / 4], axis=1)) @ _VINV).T.copy()
 
 
@@ -94,18 +103,24 @@ class SpiralBatch:
                            self.sf[idx], self.status[idx], self.iterations[idx])
 
 
-def _heading(p: np.ndarray, sf: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """theta(t) - theta0 for t of shape (N, K) or (K,): sf * integral of kappa."""
-    a = p @ _VINV.T  # (N, 4)
-    t = np.broadcast_to(t, (p.shape[0],) + np.shape(t)[-1:]) if np.ndim(t) == 1 else t
-    poly = ((a[:, 3:4] / 4 * t + a[:, 2:3] / 3) * t + a[:, 1:2] / 2) * t + a[:, 0:1]
-    return sf[:, None] * poly * t
+@lru_cache(maxsize=16)
+def _sample_basis(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For n evenly spaced nodes t_k: (t_k, heading basis at the 3 (n-1) Gauss-Legendre points,
+    heading basis at the nodes, curvature basis at the nodes); theta - theta0 = s_f * p @ B.T."""
+    tk = np.linspace(0.0, 1.0, n)
+    tg = (tk[:-1, None] + _GL_X[None, :] / (n - 1)).ravel()
+
+    def lam(t: np.ndarray) -> np.ndarray:
+        return np.stack([t, t**2 / 2, t**3 / 3, t**4 / 4], axis=1) @ _VINV
+
+    kap = np.stack([np.ones_like(tk), tk, tk**2, tk**3], axis=1) @ _VINV
+    return tk, lam(tg).T.copy(), lam(tk).T.copy(), kap.T.copy()
 
 
 def _kappa(p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    a = p @ _VINV.T
-    t = np.broadcast_to(t, (p.shape[0],) + np.shape(t)[-1:]) if np.ndim(t) == 1 else t
-    return ((a[:, 3:4] * t + a[:, 2:3]) * t + a[:, 1:2]) * t + a[:, 0:1]
+    """Curvature at normalised arc lengths t (K,): (N, K)."""
+    basis = np.stack([np.ones_like(t), t, t**2, t**3], axis=1) @ _VINV
+    return p @ basis.T
 
 
 def sample_spirals(batch: SpiralBatch, n: int) -> tuple[np.ndarray, ...]:
@@ -117,22 +132,56 @@ def sample_spirals(batch: SpiralBatch, n: int) -> tuple[np.ndarray, ...]:
     """
     if n < 2:
         raise ValueError(f"sample_spirals: n must be >= 2, got {n}")
-    tk = np.linspace(0.0, 1.0, n)
-    h = 1.0 / (n - 1)
-    tg = (tk[:-1, None] + h * _GL_X[None, :]).ravel()  # ((n-1)*3,)
-    th_g = _heading(batch.p, batch.sf, tg).reshape(-1, n - 1, 3)
-    scale = (batch.sf * h)[:, None]
-    dx = scale * (np.cos(th_g) @ _GL_W)
-    dy = scale * (np.sin(th_g) @ _GL_W)
-    xl = np.concatenate([np.zeros((len(batch.sf), 1)), np.cumsum(dx, axis=1)], axis=1)
-    yl = np.concatenate([np.zeros((len(batch.sf), 1)), np.cumsum(dy, axis=1)], axis=1)
+    tk, bg, bk, kb = _sample_basis(n)
+    sf = batch.sf
+    th_g = (sf[:, None] * (batch.p @ bg)).reshape(-1, n - 1, 3)
+    scale = (sf / (n - 1))[:, None]
+    zeros = np.zeros((len(sf), 1))
+    xl = np.concatenate([zeros, np.cumsum(scale * (np.cos(th_g) @ _GL_W), axis=1)], axis=1)
+    yl = np.concatenate([zeros, np.cumsum(scale * (np.sin(th_g) @ _GL_W), axis=1)], axis=1)
     c, s_ = np.cos(batch.theta0)[:, None], np.sin(batch.theta0)[:, None]
     x = batch.x0[:, None] + c * xl - s_ * yl
     y = batch.y0[:, None] + s_ * xl + c * yl
-    theta = batch.theta0[:, None] + _heading(batch.p, batch.sf, tk)
-    kappa = _kappa(batch.p, tk)
-    s = batch.sf[:, None] * tk[None, :]
+    theta = batch.theta0[:, None] + sf[:, None] * (batch.p @ bk)
+    kappa = batch.p @ kb
+    s = sf[:, None] * tk[None, :]
     return s, x, y, theta, kappa
+
+
+def _initial_guess(gx: np.ndarray, gy: np.ndarray, gth: np.ndarray, k0: np.ndarray,
+                   k3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start values of (s_f, p) in the start frame.
+
+    Where the goal lies ahead with a moderate heading change, from the quintic y(x) that
+    matches position, slope and curvature at both ends (its curvature at x_f/3 and 2 x_f/3, its
+    arc length); this saves one or two Newton steps on lattice spirals. Elsewhere Apollo's
+    guess s_f = chord * (1 + dtheta^2 / 5) with a heading-consistent constant middle curvature.
+    """
+    chord = np.hypot(gx, gy)
+    sf = chord * (1.0 + gth**2 / 5.0)
+    pos = sf > 0
+    mid = np.where(pos, (8.0 * gth / np.where(pos, sf, 1.0) - k0 - k3) / 6.0, 0.0)
+    p = np.stack([k0, mid, mid, k3], axis=1)
+    ahead = (gx > 0.2 * chord) & (np.abs(gth) < 1.2) & pos
+    if ahead.any():
+        x1 = np.where(ahead, gx, 1.0)
+        tn = np.tan(np.where(ahead, gth, 0.0))
+        b2 = k0 * x1 * x1 / 2.0
+        r0 = gy - b2
+        r1 = x1 * tn - 2.0 * b2
+        r2 = k3 * (1.0 + tn * tn) ** 1.5 * x1 * x1 - 2.0 * b2
+        b3 = 10.0 * r0 - 4.0 * r1 + 0.5 * r2
+        b4 = -15.0 * r0 + 7.0 * r1 - r2
+        b5 = 6.0 * r0 - 3.0 * r1 + 0.5 * r2
+        u = _U5[:, None]  # (5, 1): Simpson nodes for the length; 1/3, 2/3 for the curvature
+        d1 = (((5 * b5 * u + 4 * b4) * u + 3 * b3) * u + 2 * b2) * u / x1
+        d2 = (((20 * b5 * u + 12 * b4) * u + 6 * b3) * u + 2 * b2) / (x1 * x1)
+        kap = d2 / (1.0 + d1 * d1) ** 1.5
+        length = x1 * (_W5 @ np.sqrt(1.0 + d1[:5] ** 2))
+        sf = np.where(ahead, length, sf)
+        p[:, 1] = np.where(ahead, kap[5], p[:, 1])
+        p[:, 2] = np.where(ahead, kap[6], p[:, 2])
+    return sf, p
 
 
 def solve_spirals(start: np.ndarray, goal: np.ndarray, opts: SpiralOptions = SpiralOptions()
@@ -156,104 +205,103 @@ def solve_spirals(start: np.ndarray, goal: np.ndarray, opts: SpiralOptions = Spi
     gth = goal[:, 2] - th0
     k3 = goal[:, 3]
     chord = np.hypot(gx, gy)
-    # Initial guess (Apollo-like): length from chord and heading change, linear curvature.
-    sf = chord * (1.0 + gth**2 / 5.0)  # zero chord -> zero length -> singular below
-    p = np.stack([k0, (2 * k0 + k3) / 3, (k0 + 2 * k3) / 3, k3], axis=1)
-    # Make the guess heading-consistent: theta(1) = sf * (p0 + 3p1 + 3p2 + p3) / 8.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mid = np.where(sf > 0, (8.0 * gth / np.where(sf > 0, sf, 1.0) - k0 - k3) / 6.0, 0.0)
-    p[:, 1] = mid
-    p[:, 2] = mid
+    sf, p = _initial_guess(gx, gy, gth, k0, k3)
 
     status = np.full(n, -1, dtype=int)  # -1: still iterating
     iters = np.zeros(n, dtype=int)
-    goal3 = np.stack([gx, gy, gth], axis=1)
-    # Phase 1 (Apollo): residual and Jacobian by Simpson on 9 points, until every spiral has
-    # converged or failed. Phase 2 (``refine`` steps): the residual by Gauss-Legendre on 8 x 3
-    # points, the Jacobian still Simpson's; Simpson alone misses the goal by up to about a
-    # centimetre on 40 m spirals that turn by a radian. All spirals iterate together; finished
-    # ones are frozen by masks, which is cheaper than compacting small batches.
-    fine = False
-    it = 0
-    while True:
+    # Phase 1 (Apollo): residual and Jacobian by Simpson on 9 points. Phase 2 (``refine``): once a
+    # spiral's Simpson residual is below ``switch_pos``, its residual is taken by Gauss-Legendre
+    # on 4 x 3 points (the Jacobian stays Simpson's) until it converges on that; Simpson alone
+    # misses the goal by up to about a centimetre on 40 m spirals that turn by a radian. All
+    # spirals iterate together and finished ones are frozen by masks (cheaper than compacting
+    # batches of ~100); the 3x3 Newton systems are solved by Cramer's rule.
+    fine = np.zeros(n, dtype=bool)
+    c_p = _LAM9[-1, 1]  # d theta(1) / d p1 = d theta(1) / d p2 = s_f * 3 / 8
+    for it in range(opts.max_iter + 1):
         live = status < 0
         if not live.any():
             break
-        th = sf[:, None] * (p @ _LAM9T)  # (N, 9), theta - theta0
+        th = sf[:, None] * (p @ _LAM9T)  # (N, 9): theta - theta0 at the Simpson nodes
         ct, st = np.cos(th), np.sin(th)
-        if fine:
-            thg = sf[:, None] * (p @ _LAMGLT)
-            e = np.stack([sf * (np.cos(thg) @ _WGL), sf * (np.sin(thg) @ _WGL), th[:, -1]], axis=1)
-        else:
-            e = np.stack([sf * (ct @ _W9), sf * (st @ _W9), th[:, -1]], axis=1)
-        e -= goal3
-        conv = live & (np.abs(e[:, 0]) < opts.tol_pos) & (np.abs(e[:, 1]) < opts.tol_pos) & (
-            np.abs(e[:, 2]) < opts.tol_heading)
+        cm, sm = ct @ _M9, st @ _M9  # (N, 3): sums of w, w * lam1, w * lam2 times cos / sin
+        ex = sf * cm[:, 0] - gx
+        ey = sf * sm[:, 0] - gy
+        eth = th[:, -1] - gth
+        small_th = np.abs(eth) < opts.tol_heading
+        if opts.refine:
+            fine |= live & (np.abs(ex) < opts.switch_pos) & (np.abs(ey) < opts.switch_pos) & (
+                np.abs(eth) < opts.switch_heading)
+            idx = np.flatnonzero(live & fine)
+            if idx.size:
+                sfi = sf[idx]
+                thg = sfi[:, None] * (p[idx] @ _LAMGLT)
+                ex[idx] = sfi * (np.cos(thg) @ _WGL) - gx[idx]
+                ey[idx] = sfi * (np.sin(thg) @ _WGL) - gy[idx]
+        conv = live & (np.abs(ex) < opts.tol_pos) & (np.abs(ey) < opts.tol_pos) & small_th
+        if opts.refine:
+            conv &= fine
+        status[conv] = SpiralStatus.OK
         iters[live] = it
-        if fine or opts.refine == 0:
-            status[conv] = SpiralStatus.OK
-        else:
-            status[conv] = -2  # converged on Simpson: waits for phase 2
         live &= ~conv
-        if it >= opts.max_iter:
-            status[live] = SpiralStatus.ENDPOINT_MISS if fine else SpiralStatus.ITERATION_LIMIT
-            live[:] = False
+        if it == opts.max_iter:
+            near = (np.hypot(ex, ey) < opts.miss_pos) & (np.abs(eth) < opts.miss_heading)
+            status[live & fine & near] = SpiralStatus.OK
+            status[live & fine & ~near] = SpiralStatus.ENDPOINT_MISS
+            status[live & ~fine] = SpiralStatus.ITERATION_LIMIT
+            break
         if not live.any():
-            if fine or opts.refine == 0 or not (status == -2).any():
-                break
-            fine = True  # every spiral is done with phase 1: start phase 2
-            status[status == -2] = -1
-            it += 1
-            continue
-        s2 = (sf * sf)[:, None]
-        wst, wct = st * _W9, ct * _W9
-        jac = np.empty((n, 3, 3))
-        jac[:, 0, :2] = -s2 * (wst @ _LAM9[:, 1:3])
-        jac[:, 1, :2] = s2 * (wct @ _LAM9[:, 1:3])
-        jac[:, 2, :2] = sf[:, None] * _LAM9[-1, 1:3]
-        jac[:, 0, 2] = (wct - wst * th).sum(axis=1)
-        jac[:, 1, 2] = (wst + wct * th).sum(axis=1)
-        jac[:, 2, 2] = th[:, -1] / np.where(sf > 0, sf, 1.0)
-        det = np.linalg.det(jac)
+            break
+        s2 = sf * sf
+        j11, j12 = -s2 * sm[:, 1], -s2 * sm[:, 2]
+        j21, j22 = s2 * cm[:, 1], s2 * cm[:, 2]
+        j13 = cm[:, 0] - (st * th) @ _W9
+        j23 = sm[:, 0] + (ct * th) @ _W9
+        c = sf * c_p
+        pos = sf > 0
+        j33 = np.where(pos, th[:, -1] / np.where(pos, sf, 1.0), 0.0)
+        m1 = j22 * j33 - j23 * c
+        m2 = j21 * j33 - j23 * c
+        m3 = (j21 - j22) * c
+        det = j11 * m1 - j12 * m2 + j13 * m3
         # Scale-free singularity test: |det| against the product of the column norms.
-        cn = np.prod(np.sqrt((jac * jac).sum(axis=1)), axis=1)
-        sing = live & (~(np.abs(det) > opts.singular_det * cn) | ~(sf > 0))
+        cn = (np.sqrt(j11 * j11 + j21 * j21 + c * c) * np.sqrt(j12 * j12 + j22 * j22 + c * c)
+              * np.sqrt(j13 * j13 + j23 * j23 + j33 * j33))
+        sing = live & ~((np.abs(det) > opts.singular_det * cn) & pos)
         status[sing] = SpiralStatus.SINGULAR
         live &= ~sing
-        jac[~live] = np.eye(3)
-        d = np.linalg.solve(jac, -e[:, :, None])[:, :, 0]
-        d[~live] = 0.0
+        r1, r2, r3 = -ex, -ey, -eth
+        inv = np.where(live, 1.0 / np.where(live, det, 1.0), 0.0)
+        q1 = r2 * j33 - j23 * r3
+        q2 = r2 * c - j22 * r3
+        q3 = j21 * r3 - r2 * c
+        d1 = (r1 * m1 - j12 * q1 + j13 * q2) * inv
+        d2 = (j11 * q1 - r1 * m2 + j13 * q3) * inv
+        d3 = (-j11 * q2 - j12 * q3 + r1 * m3) * inv
         # Safeguard: s_f stays positive and changes by at most a factor of 2 per step.
-        d[:, 2] = np.clip(d[:, 2], -0.5 * sf, sf)
-        p[:, 1:3] += d[:, :2]
-        sf = sf + d[:, 2]
-        if opts.refine and not fine:
-            pass
-        it += 1
-        if it > opts.max_iter + opts.refine + 1:  # cannot happen; guards the loop
-            status[status < 0] = SpiralStatus.ITERATION_LIMIT
-            break
+        d3 = np.minimum(np.maximum(d3, -0.5 * sf), sf)
+        p[:, 1] += d1
+        p[:, 2] += d2
+        sf = sf + d3
 
-    status[status == -2] = SpiralStatus.OK
     status[status < 0] = SpiralStatus.ITERATION_LIMIT
     batch = SpiralBatch(x0.copy(), y0.copy(), th0.copy(), p, sf, status, iters)
     return _check(batch, goal, opts)
 
 
 def _check(batch: SpiralBatch, goal: np.ndarray, opts: SpiralOptions) -> SpiralBatch:
-    """Circle and endpoint-miss checks on converged spirals (accurate integration)."""
+    """Circle check on converged spirals; without refinement also the endpoint-miss check
+    against an accurate integration (with it, phase 2 already converged on that integration)."""
     ok = np.flatnonzero(batch.status == SpiralStatus.OK)
     if ok.size == 0:
         return batch
-    sub = batch.subset(ok)
-    _, x, y, theta, kappa = sample_spirals(sub, 17)
-    # Total absolute turning: integral of |kappa| ds (trapezoid on 17 points is plenty here).
-    turn = np.abs(kappa)
-    turn = (turn[:, :-1] + turn[:, 1:]).sum(axis=1) * 0.5 * sub.sf / 16.0
-    circle = turn >= opts.circle_turn
-    miss = (np.hypot(x[:, -1] - goal[ok, 0], y[:, -1] - goal[ok, 1]) > opts.miss_pos) | (
-        np.abs(theta[:, -1] - goal[ok, 2]) > opts.miss_heading)
     status = batch.status.copy()
-    status[ok[miss]] = SpiralStatus.ENDPOINT_MISS
-    status[ok[circle]] = SpiralStatus.CIRCLE
+    sub = batch.subset(ok)
+    kappa = np.abs(_kappa(sub.p, _T17))
+    turn = (kappa[:, :-1] + kappa[:, 1:]).sum(axis=1) * 0.5 * sub.sf / 16.0  # integral |kappa| ds
+    if opts.refine == 0:
+        _, x, y, theta, _ = sample_spirals(sub, 9)
+        miss = (np.hypot(x[:, -1] - goal[ok, 0], y[:, -1] - goal[ok, 1]) > opts.miss_pos) | (
+            np.abs(theta[:, -1] - goal[ok, 2]) > opts.miss_heading)
+        status[ok[miss]] = SpiralStatus.ENDPOINT_MISS
+    status[ok[turn >= opts.circle_turn]] = SpiralStatus.CIRCLE
     return SpiralBatch(batch.x0, batch.y0, batch.theta0, batch.p, batch.sf, status, batch.iterations)
