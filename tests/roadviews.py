@@ -51,7 +51,7 @@ def multilane_view(kappa: Callable[[np.ndarray], np.ndarray] = lambda s: 0.0 * s
         change_left = np.full(n, i < n_lanes - 1)
         change_right = np.full(n, i > 0)
         for li, side, a, b in forbid:
-            m = (st >= a) & (st <= b)
+            m = (st >= a - 1e-6) & (st <= b + 1e-6)
             if li == i:
                 (change_left if side == "left" else change_right)[m] = False
             if (side == "left" and li + 1 == i) or (side == "right" and li - 1 == i):

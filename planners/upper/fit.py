@@ -1,10 +1,15 @@
 """Piecewise polynomial fits of the reference path, Sec. 3.1.3 and Remark 3.3.
 
-X(s_r), Y(s_r), Phi(s_r), B_l(s_r), B_r(s_r) are fitted by linear least squares on a fixed
-number of equal pieces with a fixed order k, as a B-spline with simple interior knots, so the
-pieces join with C^{k-1} continuity. P = 1, k = 8 is Remark 3.3's single eighth-order
-polynomial. The samples are taken at fixed fractions of the fitted interval, so the whole fit is
-one precomputed matrix product: coefficients = Op(P, k, n) @ samples.
+X(s_r), Y(s_r), Phi(s_r) are fitted by linear least squares on a fixed number of equal pieces
+with a fixed order k, as a B-spline with simple interior knots, so the pieces join with
+C^{k-1} continuity. P = 1, k = 8 is Remark 3.3's single eighth-order polynomial. The samples
+are taken at fixed fractions of the fitted interval, so the whole fit is one precomputed
+matrix product: coefficients = Op(P, k, n) @ samples.
+
+B_l(s_r), B_r(s_r) are steps wherever a mark turns solid, and a least-squares spline rings
+around a step, outwards too (measured: 0.1-0.4 m). They are therefore continuous piecewise
+linear on the same breaks (higher coefficients zero), with the value at each break the
+tightest edge over the two pieces touching it: never outside the driving area at the samples.
 """
 from __future__ import annotations
 
@@ -54,3 +59,31 @@ def fit_piecewise(s0: float, s1: float, values: np.ndarray, pieces: int, order: 
     c = (op @ values).reshape(pieces, order + 1, r)  # normalised: u = (s - b_p) / h
     c = c / (h ** np.arange(order + 1))[None, :, None]
     return np.linspace(s0, s1, pieces + 1), np.ascontiguousarray(c.transpose(2, 0, 1)), hat @ values
+
+
+def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, breaks: np.ndarray,
+                        order: int) -> np.ndarray:
+    """B_l, B_r as continuous piecewise-linear functions below / above the samples.
+
+    The value at break p is the min (B_l) or max (B_r) of the samples in the pieces on either
+    side of it; on every piece both end values bound all samples of that piece, so does the
+    segment between them. Returns (2, P, order + 1) coefficients in ascending powers.
+    """
+    n_p = len(breaks) - 1
+    idx = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, n_p - 1)
+    lo = np.full(n_p, np.inf)
+    hi = np.full(n_p, -np.inf)
+    np.minimum.at(lo, idx, b_left)
+    np.maximum.at(hi, idx, b_right)
+    lo = np.where(np.isfinite(lo), lo, np.nan)  # pieces without samples inherit a neighbour's
+    hi = np.where(np.isfinite(hi), hi, np.nan)
+    lo = np.where(np.isnan(lo), np.nanmin(lo), lo)
+    hi = np.where(np.isnan(hi), np.nanmax(hi), hi)
+    v_l = np.minimum(np.concatenate(([lo[0]], lo)), np.concatenate((lo, [lo[-1]])))
+    v_r = np.maximum(np.concatenate(([hi[0]], hi)), np.concatenate((hi, [hi[-1]])))
+    h = np.diff(breaks)
+    out = np.zeros((2, n_p, order + 1))
+    for r, v in enumerate((v_l, v_r)):
+        out[r, :, 0] = v[:-1]
+        out[r, :, 1] = (v[1:] - v[:-1]) / h
+    return out

@@ -14,7 +14,7 @@ import numpy as np
 
 from planners.geometry import RoadGeometry
 
-DIRECT, INDIRECT, FULL = "direct", "indirect", "full"
+DIRECT, INDIRECT, FULL, EXTENSION = "direct", "indirect", "full", "extension"
 
 
 def choose_rows(v0: float, *, q_min: int = 6, q_max: int = 10, q_speed_step: float = 3.0,
@@ -54,6 +54,32 @@ def algorithm1(rho: tuple[int, ...] | list[int]) -> list[tuple[int, int, str]]:
     return out
 
 
+def connect(row_lanes: list[list[int]], seg_left: list[list[int]], seg_right: list[list[int]]
+            ) -> list[tuple[int, int, int, int, str]]:
+    """Algorithm 1 expanded to endpoints: (row a, index in row a, row b, index in row b, mode).
+
+    ``row_lanes[q]`` lists the lanes of row q's endpoints; ``seg_left[lane][q]`` is the left
+    neighbour into which ``lane`` may change over the stretch from row q to row q + 1 (-1: none
+    or forbidden), likewise ``seg_right``. Direct connections join the same lane, indirect ones
+    different lanes, full ones both; a pair of different lanes is joined only if the second is
+    the first's permitted neighbour over every stretch between the two rows.
+    """
+    rho = tuple(len(r) for r in row_lanes)
+    out: list[tuple[int, int, int, int, str]] = []
+    for qa, qb, mode in algorithm1(rho):
+        span = qb - qa
+        for ia, la in enumerate(row_lanes[qa]):
+            left, right = seg_left[la][qa:qb], seg_right[la][qa:qb]
+            for ib, lb in enumerate(row_lanes[qb]):
+                if la == lb:
+                    if mode == INDIRECT:
+                        continue
+                elif mode == DIRECT or (left.count(lb) != span and right.count(lb) != span):
+                    continue  # not adjacent, or the change is not permitted all the way
+                out.append((qa, ia, qb, ib, mode))
+    return out
+
+
 @dataclass(frozen=True)
 class Lattice:
     """Endpoints (nodes) and connections (edges) of one planning cycle.
@@ -61,7 +87,8 @@ class Lattice:
     Node k: row ``row[k]``, lane index ``lane[k]`` into RoadView.lanes, pose (x, y, heading,
     kappa), ``station``, ``lane_id`` and ``speed_limit``. Node 0 is the ego. ``edges`` is
     (E, 2) of node indices (from, to), to in a later row; ``modes`` says which Algorithm 1
-    mode produced each edge.
+    mode produced each edge. Rows after ``rows`` are extension rows (see build_lattice); their
+    edges come last, from ``n_search`` on.
     """
 
     ds: float
@@ -79,16 +106,37 @@ class Lattice:
     edges: np.ndarray
     modes: tuple[str, ...]
 
+    @property
+    def n_search(self) -> int:
+        """Number of edges of the search graph (Algorithm 1's); extension edges follow."""
+        return sum(m != EXTENSION for m in self.modes)
+
+    def extension_chain(self, node: int) -> list[int]:
+        """Extension edge indices that continue the path from a node of row Q along its lane."""
+        nxt = {int(a): k for k, (a, m) in enumerate(zip(self.edges[:, 0], self.modes)) if m == EXTENSION}
+        out = []
+        while node in nxt:
+            k = nxt[node]
+            out.append(k)
+            node = int(self.edges[k, 1])
+        return out
+
     def pose(self, idx: np.ndarray) -> np.ndarray:
         return np.stack([self.x[idx], self.y[idx], self.heading[idx], self.kappa[idx]], axis=1)
 
 
-def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float) -> Lattice:
+def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
+                  extend_to: float = 0.0) -> Lattice:
     """Rows of endpoints every ds along the reference line and Algorithm 1's connections.
 
     A lane has an endpoint in row q if its samples cover station q * ds; the lattice stops at
     the first row without any lane (the road view ends). Nodes are ordered by row, then lane
     index, and edges in Algorithm 1's order: the order fixes A*'s tie-breaking.
+
+    ``extend_to`` > Q * ds adds extension rows (every ds, up to one row past it) with only
+    same-lane connections (mode EXTENSION, after all Algorithm 1 edges). They are not part of
+    the search graph: the reference path follows them after row Q, so it continues on smooth
+    spirals rather than on the lane centre line's curvature jumps.
     """
     if rows < 1:
         raise ValueError(f"build_lattice: rows must be >= 1, got {rows}")
@@ -114,24 +162,40 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float) -> 
     seg_l, seg_r = (v.tolist() for v in geo.segment_neighbours(stations))
     rho = (1,) + tuple(int(v) for v in present.sum(axis=0))
     bounds = np.concatenate(([0], np.cumsum(rho)))
-    row_nodes = [list(range(bounds[q], bounds[q + 1])) for q in range(len(rho))]
     lane_l = lane.tolist()
-    edges: list[tuple[int, int]] = []
-    modes: list[str] = []
-    for qa, qb, mode in algorithm1(rho):
-        span = qb - qa
-        for na in row_nodes[qa]:
-            la = lane_l[na]
-            left, right = seg_l[la][qa:qb], seg_r[la][qa:qb]
-            for nb in row_nodes[qb]:
-                lb = lane_l[nb]
-                if la == lb:
-                    if mode == INDIRECT:
-                        continue
-                elif mode == DIRECT or (left.count(lb) != span and right.count(lb) != span):
-                    continue  # not adjacent, or the change is not permitted all the way
-                edges.append((na, nb))
-                modes.append(mode)
+    row_lanes = [lane_l[bounds[q]:bounds[q + 1]] for q in range(len(rho))]
+    conns = connect(row_lanes, seg_l, seg_r)
+    edges = [(int(bounds[qa] + ia), int(bounds[qb] + ib)) for qa, ia, qb, ib, _ in conns]
+    modes = [c[4] for c in conns]
+
+    n_ext = int(np.ceil((extend_to - q_built * ds) / ds)) + 1 if q_built == rows and extend_to > q_built * ds else 0
+    if n_ext > 0:
+        st_ext = (q_built + 1 + np.arange(n_ext)) * ds
+        cover = (geo.st_lo[:, None] <= st_ext + 1e-9) & (st_ext <= geo.st_hi[:, None] + 1e-9)
+        # a lane's extension stops at its first gap
+        cover &= np.cumprod(cover, axis=1).astype(bool)
+        cover &= present[:, -1:]  # and only lanes of row Q continue
+        eq, el = np.nonzero(cover.T)
+        if eq.size:
+            e_lane = el.astype(int)
+            e_row = (q_built + 1 + eq).astype(int)
+            e_st = e_row * ds
+            e_arc = geo.arc_at_station(e_lane, e_st)
+            base = len(lane)
+            prev = {(q_built, l): int(bounds[q_built] + i) for i, l in enumerate(row_lanes[q_built])}
+            for k, (r, l) in enumerate(zip(e_row.tolist(), e_lane.tolist())):
+                edges.append((prev[(r - 1, l)], base + k))
+                modes.append(EXTENSION)
+                prev[(r, l)] = base + k
+            lane = np.concatenate([lane, e_lane])
+            row = np.concatenate([row, e_row])
+            station = np.concatenate([station, e_st])
+            x = np.concatenate([x, geo.at(geo.x, e_arc)])
+            y = np.concatenate([y, geo.at(geo.y, e_arc)])
+            heading = np.concatenate([heading, geo.at(geo.heading, e_arc)])
+            kappa = np.concatenate([kappa, geo.at(geo.kappa, e_arc)])
+            vlim = np.concatenate([vlim, geo.at(geo.speed_limit, e_arc)])
+            lane_id = np.concatenate([lane_id, np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[e_lane]])
     return Lattice(ds=float(ds), rows=q_built, rho=rho, row=row, lane=lane, x=x, y=y,
                    heading=heading, kappa=kappa, station=station, lane_id=lane_id, speed_limit=vlim,
                    edges=np.asarray(edges, dtype=int).reshape(-1, 2), modes=tuple(modes))

@@ -16,7 +16,7 @@ from planners.geometry import RoadGeometry
 from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
-from planners.upper.fit import fit_piecewise
+from planners.upper.fit import conservative_linear, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
 from planners.upper.speed import reference_speed
@@ -98,10 +98,11 @@ class UpperPlan:
 
     path: ReferencePath
     lattice: Lattice
-    spirals: SpiralBatch  # one per lattice edge, in edge order
-    costs: SpiralCosts
+    spirals: SpiralBatch  # one per lattice edge, in edge order (extension edges last)
+    costs: SpiralCosts  # one per search edge (the first lattice.n_search edges)
     search: SearchResult
     dense: DensePath
+    samples: np.ndarray  # (n, 6) what was fitted: s, X, Y, Phi, B_l, B_r (edges before erosion)
     timings_ms: dict[str, float]
 
 
@@ -122,7 +123,8 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     q, ds = choose_rows(v0, q_min=cfg.q_min, q_max=cfg.q_max, q_speed_step=cfg.q_speed_step,
                         horizon=cfg.horizon, min_length=cfg.min_length,
                         length_margin=cfg.length_margin, ds_min=cfg.ds_min, ds_max=cfg.ds_max)
-    lat = build_lattice(geo, ego_curvature(inp.ego, cfg.vehicle), q, ds)
+    s_end = cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin
+    lat = build_lattice(geo, ego_curvature(inp.ego, cfg.vehicle), q, ds, extend_to=s_end)
     t1 = time.perf_counter()
 
     ea, eb = lat.edges[:, 0], lat.edges[:, 1]
@@ -131,27 +133,29 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     spirals = solve_spirals(start, goal, cfg.spiral)
     t2 = time.perf_counter()
 
+    ns = lat.n_search  # eq. (6) and A* on Algorithm 1's edges; extension edges only extend
     obs = np.array([o.position for o in inp.obstacles]).reshape(-1, 2)
-    costs = spiral_costs(spirals, lat.lane[ea], lat.lane[eb], lat.station[ea], lat.station[eb],
-                         lat.lane_id[ea], lat.lane_id[eb], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
+    costs = spiral_costs(spirals.subset(np.arange(ns)), lat.lane[ea[:ns]], lat.lane[eb[:ns]],
+                         lat.station[ea[:ns]], lat.station[eb[:ns]], lat.lane_id[ea[:ns]],
+                         lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
     t3 = time.perf_counter()
 
-    res = astar(lat.row, lat.edges, costs.total, 0, lat.rows)
+    res = astar(lat.row, lat.edges[:ns], costs.total, 0, lat.rows)
     status = "ok"
     if res.status != "ok":
         reach = _deepest_reachable(lat, costs.total)
         if reach > 0:
-            res = astar(lat.row, lat.edges, costs.total, 0, reach)
+            res = astar(lat.row, lat.edges[:ns], costs.total, 0, reach)
             status = "partial"
         else:
             status = "no_path"
     t4 = time.perf_counter()
 
-    path, dense = _fit_path(inp, cfg, lat, spirals, res, geo, status)
+    path, dense, samples = _fit_path(inp, cfg, lat, spirals, res, geo, status)
     t5 = time.perf_counter()
     ms = {"lattice": t1 - t0, "spirals": t2 - t1, "costs": t3 - t2, "search": t4 - t3,
           "fit": t5 - t4, "total": t5 - t0}
-    return UpperPlan(path, lat, spirals, costs, res, dense, {k: 1e3 * v for k, v in ms.items()})
+    return UpperPlan(path, lat, spirals, costs, res, dense, samples, {k: 1e3 * v for k, v in ms.items()})
 
 
 def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
@@ -168,7 +172,7 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
 def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
     reach = np.zeros(len(lat.row), dtype=bool)
     reach[0] = True
-    order = np.argsort(lat.row[lat.edges[:, 0]], kind="stable")
+    order = np.argsort(lat.row[lat.edges[:len(cost), 0]], kind="stable")
     for k in order:  # edges sorted by source row: one pass suffices
         a, b = lat.edges[k]
         if reach[a] and np.isfinite(cost[k]):
@@ -178,20 +182,26 @@ def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
 
 def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: SpiralBatch,
               res: SearchResult, geo: RoadGeometry, status: str
-              ) -> tuple[ReferencePath, DensePath]:
+              ) -> tuple[ReferencePath, DensePath, np.ndarray]:
     """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
     road = inp.road
     if res.status == "ok":
         nodes = np.asarray(res.nodes)
-        chosen = spirals.subset(np.asarray(res.edges, dtype=int))
-        last = int(nodes[-1])
-        stations = lat.station[nodes]
+        used = list(res.edges)
+        if status == "ok":  # continue on the extension spirals of the last lane while they solved
+            for k in lat.extension_chain(int(nodes[-1])):
+                if not spirals.ok[k]:
+                    break
+                used.append(k)
+        chosen = spirals.subset(np.asarray(used, dtype=int))
+        path_nodes = np.concatenate(([0], lat.edges[used, 1])).astype(int) if used else np.array([0])
     else:
         nodes = np.array([0])
         chosen = spirals.subset(np.zeros(0, dtype=int))
-        last = 0
-        stations = np.zeros(1)
-    lanes = tuple(sorted(set(lat.lane[nodes].tolist())))
+        path_nodes = nodes
+    last = int(path_nodes[-1])
+    stations = lat.station[path_nodes]
+    lanes = tuple(sorted(set(lat.lane[path_nodes].tolist())))
     s_lat = float(chosen.sf.sum())
     s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
     dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
@@ -199,9 +209,9 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     s0 = -cfg.back_length
     s = np.linspace(s0, s_end, cfg.fit_samples)
     x, y, h = dense.resample(s)
-    bl, br = boundaries(dense, s, x, y, geo, cfg.b_min)
-    breaks, coeffs, fitted = fit_piecewise(s0, s_end, np.stack([x, y, h, bl, br], axis=1),
-                                           cfg.fit_pieces, cfg.fit_order)
+    bl_true, br_true = boundaries(dense, s, x, y, geo, cfg.b_min)
+    breaks, coeffs, fitted = fit_piecewise(s0, s_end, np.stack([x, y, h], axis=1), cfg.fit_pieces, cfg.fit_order)
+    coeffs = np.concatenate([coeffs, conservative_linear(s, bl_true, br_true, breaks, cfg.fit_order)])
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
     stop = road.stop_station is not None and road.stop_station <= cfg.stop_distance
     v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status == "no_path",
@@ -209,4 +219,4 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
                          lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
                          fit_error=fit_error, status=status)
-    return path, dense
+    return path, dense, np.stack([s, x, y, h, bl_true, br_true], axis=1)

@@ -208,6 +208,8 @@ def solve_spirals(start: np.ndarray, goal: np.ndarray, opts: SpiralOptions = Spi
     sf, p = _initial_guess(gx, gy, gth, k0, k3)
 
     status = np.full(n, -1, dtype=int)  # -1: still iterating
+    # A zero-length guess (goal on the start point): d/dp of the end pose vanishes with s_f.
+    status[~(sf > 1e-9)] = SpiralStatus.SINGULAR
     iters = np.zeros(n, dtype=int)
     # Phase 1 (Apollo): residual and Jacobian by Simpson on 9 points. Phase 2 (``refine``): once a
     # spiral's Simpson residual is below ``switch_pos``, its residual is taken by Gauss-Legendre
@@ -227,6 +229,10 @@ def solve_spirals(start: np.ndarray, goal: np.ndarray, opts: SpiralOptions = Spi
         ex = sf * cm[:, 0] - gx
         ey = sf * sm[:, 0] - gy
         eth = th[:, -1] - gth
+        # Circle (Sec. 3.1.1): the iterate's heading sweeps through a full turn.
+        circle = live & (np.maximum(th.max(axis=1), 0.0) - np.minimum(th.min(axis=1), 0.0) >= opts.circle_turn)
+        status[circle] = SpiralStatus.CIRCLE
+        live &= ~circle
         small_th = np.abs(eth) < opts.tol_heading
         if opts.refine:
             fine |= live & (np.abs(ex) < opts.switch_pos) & (np.abs(ey) < opts.switch_pos) & (

@@ -1,0 +1,199 @@
+"""The upper level end to end (Sec. 3.1): lane choice, forbidden marks, the junction's left turn,
+the fitted reference path and its boundaries, and the reference speed."""
+import pathlib
+import re
+
+import numpy as np
+import pytest
+
+from planners.types import EgoState, PlanningInput, ReferencePath
+from planners.upper.planner import UpperConfig, plan_reference, plan_upper
+from planners.upper.speed import reference_speed
+from planners.upper.spiral import SpiralOptions, sample_spirals
+from roadviews import lane_point, left_turn_view, multilane_view, stationary
+
+
+def crooked(s):
+    """Scenario I-like: gentle bends, then a sharp turn (radius 25 m) from 70 m."""
+    return 0.015 * np.sin(s / 12.0) + np.where((s > 70.0) & (s < 100.0), 0.04, 0.0)
+
+
+def scenario_one(obstacle_station=25.0, forbid=(), v0=6.0):
+    view = multilane_view(crooked, n_lanes=2, ego_lane=0, width=3.75, speed_limit=12.0, forbid=forbid)
+    obs = (stationary(1, *lane_point(view, 0, obstacle_station)),)
+    return view, PlanningInput(ego=EgoState(v=v0), road=view, obstacles=obs)
+
+
+def lateral_in_lane(view, lane, x, y):
+    """Signed lateral offset of points from a lane's centre polyline (nearest sample, refined)."""
+    ln = view.lanes[lane]
+    d2 = (x[:, None] - ln.x) ** 2 + (y[:, None] - ln.y) ** 2
+    i = np.argmin(d2, axis=1)
+    h = ln.heading[i]
+    return -(x - ln.x[i]) * np.sin(h) + (y - ln.y[i]) * np.cos(h), ln.station[i]
+
+
+def spiral_part(plan):
+    """Dense samples of the chosen spirals: (s, x, y, heading)."""
+    chosen = plan.spirals.subset(np.asarray(plan.search.edges))
+    s, x, y, h, _ = sample_spirals(chosen, 101)
+    s = s + np.concatenate(([0.0], np.cumsum(chosen.sf)[:-1]))[:, None]
+    return s.ravel(), x.ravel(), y.ravel(), h.ravel()
+
+
+def test_changes_lane_to_pass_a_stationary_vehicle():
+    view, inp = scenario_one()
+    plan = plan_upper(inp)
+    path = plan.path
+    assert path.status == "ok"
+    assert -1 in path.lane_ids and path.lane_ids[0] == -2  # leaves the ego lane (-2) for -1
+    s = np.linspace(0.0, 45.0, 400)
+    x, y = path.evaluate(s)[:2]
+    ox, oy = inp.obstacles[0].position
+    assert np.min(np.hypot(x - ox, y - oy)) > 3.0  # passes beside it, not through it
+    lat, st = lateral_in_lane(view, 0, x, y)
+    assert lat[np.argmin(np.abs(st - 25.0))] > 3.0  # in the left lane beside the obstacle
+    # without the obstacle it keeps its lane
+    free = plan_upper(PlanningInput(ego=EgoState(v=6.0), road=view))
+    assert set(free.path.lane_ids) == {-2}
+
+
+def test_never_crosses_a_mark_that_forbids_the_change():
+    # a solid mark up to 18 m, the stationary vehicle at 38 m: the change must wait for 18 m
+    view, inp = scenario_one(obstacle_station=38.0, forbid=[(0, "left", -10.0, 18.0)])
+    path = plan_upper(inp).path
+    assert -1 in path.lane_ids  # it does change lane, to pass
+    s = np.linspace(-5.0, 60.0, 800)
+    x, y = path.evaluate(s)[:2]
+    lat, st = lateral_in_lane(view, 0, x, y)
+    mark = 3.75 / 2
+    assert np.all(lat[st <= 18.0] < mark - 0.9)  # the ego body (half width 0.9 m) stays right of it
+    assert np.min(lat[(st > 33.0) & (st < 43.0)]) > mark + 0.9  # and is across, beside the vehicle
+    # the same case without the mark changes earlier, before 18 m
+    free = plan_upper(scenario_one(obstacle_station=38.0)[1]).path
+    lat_free, st_free = lateral_in_lane(view, 0, *free.evaluate(s)[:2])
+    assert np.max(lat_free[st_free <= 18.0]) > mark
+
+
+def test_follows_the_left_turn_connection_through_the_junction():
+    view = left_turn_view()
+    plan = plan_upper(PlanningInput(ego=EgoState(v=5.0), road=view))
+    path = plan.path
+    assert path.status == "ok" and set(path.lane_ids) == {-1}
+    route = view.lanes[0]
+    s = np.linspace(0.0, 70.0, 500)
+    x, y, phi = path.evaluate(s)[:3]
+    d = np.min(np.hypot(x[:, None] - route.x, y[:, None] - route.y), axis=1)
+    # on the turning lane: the spirals cut the centre line's curvature jumps by up to about half
+    # a metre (Remark 3.2), well inside the 5 m lane with the 1.8 m wide ego
+    assert d.max() < 0.6
+    assert phi[-1] == pytest.approx(np.pi / 2, abs=0.02)  # heading north after the turn
+    straight = view.lanes[1]
+    ds = np.min(np.hypot(x[:, None] - straight.x, y[:, None] - straight.y), axis=1)
+    assert ds[s > 45.0].min() > 5.0  # never goes straight on
+
+
+@pytest.mark.parametrize("case", ["overtake", "left_turn", "three_lanes_fast"])
+def test_fit_stays_within_5cm_of_the_spiral_path(case):
+    if case == "overtake":
+        inp = scenario_one()[1]
+    elif case == "left_turn":
+        inp = PlanningInput(ego=EgoState(v=5.0, delta=0.05), road=left_turn_view())
+    else:
+        view = multilane_view(crooked, n_lanes=3, ego_lane=1)
+        inp = PlanningInput(ego=EgoState(v=14.0), road=view,
+                            obstacles=(stationary(1, *lane_point(view, 1, 40.0)),))
+    plan = plan_upper(inp)
+    s, x, y, h = spiral_part(plan)
+    e = plan.path.evaluate(s)
+    assert np.max(np.hypot(e[0] - x, e[1] - y)) < 0.05
+    # heading: measured 0.015 rad (overtake) and 0.042 rad (where the turn's curvature jumps)
+    assert np.max(np.abs(e[2] - h)) < 0.05
+    assert plan.path.fit_error < 0.05
+
+
+def test_reference_path_domain_and_start():
+    cfg = UpperConfig()
+    for v0 in (0.0, 6.0, 16.0):
+        path = plan_reference(PlanningInput(ego=EgoState(v=v0), road=multilane_view(n_lanes=3, ego_lane=1)), cfg)
+        assert path.coeffs.shape == (5, cfg.fit_pieces, cfg.fit_order + 1)  # fixed: solver built once
+        assert path.breaks[0] <= -cfg.back_length + 1e-9
+        assert path.breaks[-1] >= cfg.vehicle.speed_max * cfg.horizon
+        np.testing.assert_allclose(path.evaluate(0.0)[:3], [0.0, 0.0, 0.0], atol=0.02)
+        back = path.evaluate(np.linspace(-cfg.back_length, 0.0, 20))
+        np.testing.assert_allclose(back[1], 0.0, atol=0.02)  # straight run behind the ego
+        d = path.derivative(np.linspace(0.0, 80.0, 200))
+        np.testing.assert_allclose(np.hypot(d[0], d[1]), 1.0, atol=0.01)  # s_r is arc length
+
+
+def test_boundaries_bound_the_driving_area():
+    view = multilane_view(n_lanes=2, ego_lane=0, forbid=[(0, "left", 40.0, 200.0)])
+    plan = plan_upper(PlanningInput(ego=EgoState(v=6.0), road=view))
+    path = plan.path
+    s = np.linspace(-5.0, path.length, 300)
+    e = path.evaluate(s)
+    bl, br = e[3], e[4]
+    assert np.all(bl > 0) and np.all(br < 0)
+    width = bl - br
+    early, late = (s > 2.0) & (s < 30.0), (s > 45.0) & (s < path.length - 5.0)
+    np.testing.assert_allclose(width[early], 7.5, atol=0.1)  # both lanes: change permitted
+    np.testing.assert_allclose(width[late], 3.75, atol=0.1)  # the solid mark bounds the area
+    np.testing.assert_allclose(br[late], -3.75 / 2, atol=0.1)  # the path keeps the lane centre
+    # the fitted edges never lie outside the true ones by more than 2 cm
+    smp = plan.samples
+    fit = path.evaluate(smp[:, 0])
+    assert np.max(fit[3] - smp[:, 4]) < 0.02 and np.max(smp[:, 5] - fit[4]) < 0.02
+
+
+def test_reference_speed_rule():
+    assert reference_speed(3.0, np.array([12.0, 12.0]), stop=False) == 9.0
+    assert reference_speed(8.0, np.array([12.0, 10.0]), stop=False) == 10.0
+    assert reference_speed(8.0, np.array([12.0]), stop=True) == 0.0
+    view = multilane_view(n_lanes=2, speed_limit=12.0)
+    assert plan_reference(PlanningInput(ego=EgoState(v=6.0), road=view)).v_ref == 12.0
+    assert plan_reference(PlanningInput(ego=EgoState(v=3.0), road=view)).v_ref == 9.0
+    stop = multilane_view(n_lanes=2, stop_station=30.0)
+    assert plan_reference(PlanningInput(ego=EgoState(v=6.0), road=stop)).v_ref == 0.0
+
+
+def test_v_limit_is_the_lowest_limit_on_the_path():
+    view = multilane_view(n_lanes=2, ego_lane=0)
+    slow = view.lanes[1]
+    lanes = (view.lanes[0], type(slow)(**{**slow.__dict__, "speed_limit": np.full(len(slow.station), 8.0)}))
+    view = type(view)(lanes=lanes, ego_lane=0)
+    inp = PlanningInput(ego=EgoState(v=6.0), road=view, obstacles=(stationary(1, *lane_point(view, 0, 25.0)),))
+    path = plan_reference(inp)
+    assert -1 in path.lane_ids and path.v_ref == 8.0
+
+
+def test_no_path_is_reported_and_the_path_stays_usable():
+    cfg = UpperConfig(spiral=SpiralOptions(max_iter=1, tol_pos=1e-13, miss_pos=1e-13))
+    view = multilane_view(crooked, n_lanes=2)  # curved: no spiral is exact at the first guess
+    path = plan_reference(PlanningInput(ego=EgoState(v=6.0), road=view), cfg)
+    assert path.status == "no_path" and path.v_ref == 0.0
+    assert np.all(np.isfinite(path.coeffs))
+    s = np.linspace(0.0, 50.0, 50)
+    x, y = path.evaluate(s)[:2]
+    lat, _ = lateral_in_lane(view, 0, x, y)
+    np.testing.assert_allclose(lat, 0.0, atol=0.05)  # follows the ego lane's centre
+
+
+def test_timings_are_reported():
+    timings = {}
+    plan_reference(scenario_one()[1], timings=timings)
+    assert set(timings) == {"lattice", "spirals", "costs", "search", "fit", "total"}
+    assert all(v >= 0 for v in timings.values())
+
+
+@pytest.mark.parametrize("field,value", [("q_min", 0), ("ds_min", -1.0), ("alpha", (1.0, 2.0)),
+                                         ("w", 1), ("fit_samples", 10), ("horizon", float("nan"))])
+def test_bad_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        UpperConfig(**{field: value})
+
+
+def test_planners_never_import_the_simulator():
+    root = pathlib.Path(__file__).resolve().parents[1] / "planners"
+    for f in root.rglob("*.py"):
+        text = f.read_text()
+        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.M), f
