@@ -167,7 +167,7 @@ def test_v_limit_is_the_lowest_limit_on_the_path():
 
 
 def test_no_path_is_reported_and_the_path_stays_usable():
-    cfg = UpperConfig(spiral=SpiralOptions(max_iter=1, tol_pos=1e-13, miss_pos=1e-13))
+    cfg = UpperConfig(spiral=SpiralOptions(max_iter=1, tol_pos=1e-13, miss_pos=1e-13, accept_pos=1e-13))
     view = multilane_view(crooked, n_lanes=2)  # curved: no spiral is exact at the first guess
     path = plan_reference(PlanningInput(ego=EgoState(v=6.0), road=view), cfg)
     assert path.status == "no_path" and path.v_ref == 0.0

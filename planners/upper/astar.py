@@ -36,10 +36,12 @@ def astar(row: np.ndarray, edges: np.ndarray, cost: np.ndarray, start: int, goal
     if np.any(span <= 0):
         raise ValueError("astar: every edge must go to a later row")
     c_min = float(np.min(cost[finite] / span[finite])) if finite.any() else 0.0
-    out: dict[int, list[tuple[int, int, float]]] = {}
-    for k in np.flatnonzero(finite).tolist():
-        a, b = int(edges[k, 0]), int(edges[k, 1])
-        out.setdefault(a, []).append((b, k, float(cost[k])))
+    # out-edges by source node (CSR): one argsort instead of a Python loop over all edges
+    keep = np.flatnonzero(finite)
+    keep = keep[np.argsort(edges[keep, 0], kind="stable")]
+    src = edges[keep, 0]
+    first = np.searchsorted(src, np.arange(len(row) + 1)).tolist()
+    dst_l, cost_l, k_l = edges[keep, 1].tolist(), cost[keep].tolist(), keep.tolist()
     rows = row.tolist()
 
     def h(n: int) -> float:
@@ -63,8 +65,10 @@ def astar(row: np.ndarray, edges: np.ndarray, cost: np.ndarray, start: int, goal
                 nodes.append(n)
                 eds.append(k)
             return SearchResult("ok", tuple(reversed(nodes)), tuple(reversed(eds)), g[nodes[0]], expanded)
-        for b, k, c in out.get(n, ()):
-            gb = g[n] + c
+        gn = g[n]
+        for j in range(first[n], first[n + 1]):
+            b, k = dst_l[j], k_l[j]
+            gb = gn + cost_l[j]
             if b not in g or gb < g[b] - 1e-12:
                 g[b] = gb
                 parent[b] = (n, k)

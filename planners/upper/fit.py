@@ -70,15 +70,12 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
     segment between them. Returns (2, P, order + 1) coefficients in ascending powers.
     """
     n_p = len(breaks) - 1
-    idx = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, n_p - 1)
-    lo = np.full(n_p, np.inf)
-    hi = np.full(n_p, -np.inf)
-    np.minimum.at(lo, idx, b_left)
-    np.maximum.at(hi, idx, b_right)
-    lo = np.where(np.isfinite(lo), lo, np.nan)  # pieces without samples inherit a neighbour's
-    hi = np.where(np.isfinite(hi), hi, np.nan)
-    lo = np.where(np.isnan(lo), np.nanmin(lo), lo)
-    hi = np.where(np.isnan(hi), np.nanmax(hi), hi)
+    first = np.searchsorted(s, breaks[:-1], side="left")  # s ascending: each piece's first sample
+    has = first < np.append(first[1:], len(s))
+    if not has.all():
+        raise ValueError("conservative_linear: every piece needs at least one sample")
+    lo = np.minimum.reduceat(b_left, first)
+    hi = np.maximum.reduceat(b_right, first)
     v_l = np.minimum(np.concatenate(([lo[0]], lo)), np.concatenate((lo, [lo[-1]])))
     v_r = np.maximum(np.concatenate(([hi[0]], hi)), np.concatenate((hi, [hi[-1]])))
     h = np.diff(breaks)

@@ -105,20 +105,21 @@ class Lattice:
     speed_limit: np.ndarray
     edges: np.ndarray
     modes: tuple[str, ...]
+    n_alg: int  # edges [0, n_alg) are Algorithm 1's, the rest extension edges
+    ext_next: np.ndarray  # per node: the extension edge leaving it, or -1
 
     @property
     def n_search(self) -> int:
         """Number of edges of the search graph (Algorithm 1's); extension edges follow."""
-        return sum(m != EXTENSION for m in self.modes)
+        return self.n_alg
 
     def extension_chain(self, node: int) -> list[int]:
         """Extension edge indices that continue the path from a node of row Q along its lane."""
-        nxt = {int(a): k for k, (a, m) in enumerate(zip(self.edges[:, 0], self.modes)) if m == EXTENSION}
         out = []
-        while node in nxt:
-            k = nxt[node]
+        k = int(self.ext_next[node])
+        while k >= 0:
             out.append(k)
-            node = int(self.edges[k, 1])
+            k = int(self.ext_next[self.edges[k, 1]])
         return out
 
     def pose(self, idx: np.ndarray) -> np.ndarray:
@@ -126,14 +127,14 @@ class Lattice:
 
 
 def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
-                  extend_to: float = 0.0) -> Lattice:
+                  extend_to: float = 0.0, ext_factor: float = 1.0) -> Lattice:
     """Rows of endpoints every ds along the reference line and Algorithm 1's connections.
 
     A lane has an endpoint in row q if its samples cover station q * ds; the lattice stops at
     the first row without any lane (the road view ends). Nodes are ordered by row, then lane
     index, and edges in Algorithm 1's order: the order fixes A*'s tie-breaking.
 
-    ``extend_to`` > Q * ds adds extension rows (every ds, up to one row past it) with only
+    ``extend_to`` > Q * ds adds extension rows (every ext_factor * ds, up to one past it) with only
     same-lane connections (mode EXTENSION, after all Algorithm 1 edges). They are not part of
     the search graph: the reference path follows them after row Q, so it continues on smooth
     spirals rather than on the lane centre line's curvature jumps.
@@ -165,12 +166,15 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
     lane_l = lane.tolist()
     row_lanes = [lane_l[bounds[q]:bounds[q + 1]] for q in range(len(rho))]
     conns = connect(row_lanes, seg_l, seg_r)
-    edges = [(int(bounds[qa] + ia), int(bounds[qb] + ib)) for qa, ia, qb, ib, _ in conns]
+    bl_ = bounds.tolist()
+    edges = [(bl_[qa] + ia, bl_[qb] + ib) for qa, ia, qb, ib, _ in conns]
     modes = [c[4] for c in conns]
+    n_alg = len(edges)
 
-    n_ext = int(np.ceil((extend_to - q_built * ds) / ds)) + 1 if q_built == rows and extend_to > q_built * ds else 0
+    ext_ds = ext_factor * ds
+    n_ext = int(np.ceil((extend_to - q_built * ds) / ext_ds)) + 1 if q_built == rows and extend_to > q_built * ds else 0
     if n_ext > 0:
-        st_ext = (q_built + 1 + np.arange(n_ext)) * ds
+        st_ext = q_built * ds + (1 + np.arange(n_ext)) * ext_ds
         cover = (geo.st_lo[:, None] <= st_ext + 1e-9) & (st_ext <= geo.st_hi[:, None] + 1e-9)
         # a lane's extension stops at its first gap
         cover &= np.cumprod(cover, axis=1).astype(bool)
@@ -179,10 +183,10 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
         if eq.size:
             e_lane = el.astype(int)
             e_row = (q_built + 1 + eq).astype(int)
-            e_st = e_row * ds
+            e_st = st_ext[eq]
             e_arc = geo.arc_at_station(e_lane, e_st)
             base = len(lane)
-            prev = {(q_built, l): int(bounds[q_built] + i) for i, l in enumerate(row_lanes[q_built])}
+            prev = {(q_built, l): bl_[q_built] + i for i, l in enumerate(row_lanes[q_built])}
             for k, (r, l) in enumerate(zip(e_row.tolist(), e_lane.tolist())):
                 edges.append((prev[(r - 1, l)], base + k))
                 modes.append(EXTENSION)
@@ -196,6 +200,9 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
             kappa = np.concatenate([kappa, geo.at(geo.kappa, e_arc)])
             vlim = np.concatenate([vlim, geo.at(geo.speed_limit, e_arc)])
             lane_id = np.concatenate([lane_id, np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[e_lane]])
+    edges_arr = np.asarray(edges, dtype=int).reshape(-1, 2)
+    ext_next = np.full(len(lane), -1, dtype=int)
+    ext_next[edges_arr[n_alg:, 0]] = np.arange(n_alg, len(edges_arr))
     return Lattice(ds=float(ds), rows=q_built, rho=rho, row=row, lane=lane, x=x, y=y,
                    heading=heading, kappa=kappa, station=station, lane_id=lane_id, speed_limit=vlim,
-                   edges=np.asarray(edges, dtype=int).reshape(-1, 2), modes=tuple(modes))
+                   edges=edges_arr, modes=tuple(modes), n_alg=n_alg, ext_next=ext_next)

@@ -114,7 +114,7 @@ def boundaries(path: DensePath, s: np.ndarray, x: np.ndarray, y: np.ndarray,
     """
     st = np.interp(s, path.s, path.station)
     lanes = np.asarray(path.lanes)[:, None] * np.ones((1, len(s)), dtype=int)  # (U, n)
-    arc, lat = geo.project(lanes, x, y, geo.arc_at_station(lanes, st))
+    arc, lat = geo.project(lanes, x, y, geo.arc_at_station(lanes, st), iters=1)
     lo, hi = geo.lo[lanes], geo.hi[lanes]
     ac = np.minimum(np.maximum(arc, lo), hi)
     half = geo.at(geo.width, ac) / 2.0
