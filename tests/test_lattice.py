@@ -33,8 +33,8 @@ def test_algorithm1_as_printed_for_rho_12212():
 def test_connections_for_rho_12212_match_the_hand_worked_set():
     a, b = 0, 1  # lane a and its left neighbour b; changes permitted everywhere
     rows = [[a], [a, b], [a, b], [a], [a, b]]
-    seg_left = [[b] * 4, [-1] * 4]
-    seg_right = [[-1] * 4, [a] * 4]
+    seg_left = np.array([[b] * 4, [-1] * 4])
+    seg_right = np.array([[-1] * 4, [a] * 4])
     got = {((qa, rows[qa][ia]), (qb, rows[qb][ib])) for qa, ia, qb, ib, _ in connect(rows, seg_left, seg_right)}
     A, B = "ab"
     name = {a: A, b: B}
@@ -53,8 +53,8 @@ def test_connections_for_rho_12212_match_the_hand_worked_set():
 def test_connections_only_between_adjacent_lanes():
     # three lanes 0 | 1 | 2: lane 0 and lane 2 are never joined
     rows = [[1]] + [[0, 1, 2]] * 4
-    seg_left = [[1] * 4, [2] * 4, [-1] * 4]
-    seg_right = [[-1] * 4, [0] * 4, [1] * 4]
+    seg_left = np.array([[1] * 4, [2] * 4, [-1] * 4])
+    seg_right = np.array([[-1] * 4, [0] * 4, [1] * 4])
     for qa, ia, qb, ib, _ in connect(rows, seg_left, seg_right):
         assert abs(rows[qa][ia] - rows[qb][ib]) <= 1
 
@@ -111,7 +111,7 @@ def test_astar_is_optimal_on_random_lattices():
     for trial in range(30):
         rho = (1,) + tuple(rng.integers(1, 4, 6))
         rows = [list(range(r)) for r in rho]
-        seg = [[l + 1] * 6 for l in range(3)], [[l - 1] * 6 for l in range(3)]
+        seg = np.array([[l + 1] * 6 for l in range(3)]), np.array([[l - 1] * 6 for l in range(3)])
         conns = connect(rows, *seg)
         bounds = np.concatenate(([0], np.cumsum(rho)))
         edges = np.array([(bounds[qa] + ia, bounds[qb] + ib) for qa, ia, qb, ib, _ in conns])

@@ -39,12 +39,16 @@ class SpiralCosts:
 def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
                  station_a: np.ndarray, station_b: np.ndarray, lane_id_a: np.ndarray,
                  lane_id_b: np.ndarray, geo: RoadGeometry, obstacles_xy: np.ndarray, w: int,
-                 alpha: tuple[float, ...], r_dynamic: float) -> SpiralCosts:
-    """Eq. (6) for every spiral of ``batch``; lane_* / station_* / lane_id_* per endpoint."""
+                 alpha: tuple[float, ...], r_dynamic: float,
+                 samples: tuple[np.ndarray, ...] | None = None) -> SpiralCosts:
+    """Eq. (6) for every spiral of ``batch``; lane_* / station_* / lane_id_* per endpoint.
+
+    ``samples`` may pass in ``sample_spirals(batch, w)`` when the caller has it already.
+    """
     if w < 2:
         raise ValueError(f"spiral_costs: w must be >= 2, got {w}")
     e = len(batch.sf)
-    _, px, py, _, kappa = sample_spirals(batch, w)
+    _, px, py, _, kappa = sample_spirals(batch, w) if samples is None else samples
     length = np.where(batch.sf > 0, batch.sf, np.inf)
     dcurv = np.abs(np.diff(kappa, axis=1)).sum(axis=1) / length
     curv = np.abs(kappa).sum(axis=1) / length

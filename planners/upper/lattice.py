@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -54,30 +55,64 @@ def algorithm1(rho: tuple[int, ...] | list[int]) -> list[tuple[int, int, str]]:
     return out
 
 
-def connect(row_lanes: list[list[int]], seg_left: list[list[int]], seg_right: list[list[int]]
+@lru_cache(maxsize=64)
+def _candidates(rho: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """Algorithm 1's row pairs expanded to all endpoint pairs: (qa, ia, qb, ib, mode code).
+
+    Depends on rho only, which repeats from cycle to cycle, hence the cache.
+    """
+    parts = []
+    for qa, qb, mode in algorithm1(rho):
+        ia, ib = np.meshgrid(np.arange(rho[qa]), np.arange(rho[qb]), indexing="ij")
+        m = _MODE_CODE[mode]
+        parts.append(np.stack([np.full(ia.size, qa), ia.ravel(), np.full(ia.size, qb), ib.ravel(),
+                               np.full(ia.size, m)], axis=1))
+    out = np.concatenate(parts) if parts else np.zeros((0, 5), dtype=int)
+    return tuple(np.ascontiguousarray(c) for c in out.T)
+
+
+_MODE_CODE = {DIRECT: 0, INDIRECT: 1, FULL: 2}
+_MODE_NAME = (DIRECT, INDIRECT, FULL)
+
+
+def connect(row_lanes: list[list[int]], seg_left: np.ndarray, seg_right: np.ndarray
             ) -> list[tuple[int, int, int, int, str]]:
     """Algorithm 1 expanded to endpoints: (row a, index in row a, row b, index in row b, mode).
 
-    ``row_lanes[q]`` lists the lanes of row q's endpoints; ``seg_left[lane][q]`` is the left
+    ``row_lanes[q]`` lists the lanes of row q's endpoints; ``seg_left[lane, q]`` is the left
     neighbour into which ``lane`` may change over the stretch from row q to row q + 1 (-1: none
     or forbidden), likewise ``seg_right``. Direct connections join the same lane, indirect ones
     different lanes, full ones both; a pair of different lanes is joined only if the second is
     the first's permitted neighbour over every stretch between the two rows.
     """
-    rho = tuple(len(r) for r in row_lanes)
-    out: list[tuple[int, int, int, int, str]] = []
-    for qa, qb, mode in algorithm1(rho):
-        span = qb - qa
-        for ia, la in enumerate(row_lanes[qa]):
-            left, right = seg_left[la][qa:qb], seg_right[la][qa:qb]
-            for ib, lb in enumerate(row_lanes[qb]):
-                if la == lb:
-                    if mode == INDIRECT:
-                        continue
-                elif mode == DIRECT or (left.count(lb) != span and right.count(lb) != span):
-                    continue  # not adjacent, or the change is not permitted all the way
-                out.append((qa, ia, qb, ib, mode))
-    return out
+    qa, ia, qb, ib, mode = _candidates(tuple(len(r) for r in row_lanes))
+    keep = connect_mask(row_lanes, np.asarray(seg_left), np.asarray(seg_right), qa, ia, qb, ib, mode)
+    names = [_MODE_NAME[m] for m in mode[keep].tolist()]
+    return list(zip(qa[keep].tolist(), ia[keep].tolist(), qb[keep].tolist(), ib[keep].tolist(), names))
+
+
+def connect_mask(row_lanes: list[list[int]], seg_left: np.ndarray, seg_right: np.ndarray,
+                 qa: np.ndarray, ia: np.ndarray, qb: np.ndarray, ib: np.ndarray, mode: np.ndarray
+                 ) -> np.ndarray:
+    """Which candidate pairs of :func:`_candidates` survive the lane rules (vectorised)."""
+    width = max(len(r) for r in row_lanes)
+    table = np.array([r + [-1] * (width - len(r)) for r in row_lanes])
+    la, lb = table[qa, ia], table[qb, ib]
+    same = la == lb
+    ok_l = np.ones(len(la), dtype=bool)
+    ok_r = np.ones(len(la), dtype=bool)
+    n_seg = seg_left.shape[1] if seg_left.ndim == 2 else 0
+    for k in range(int((qb - qa).max()) if len(qa) else 0):
+        q = np.minimum(qa + k, max(n_seg - 1, 0))
+        inside = qa + k < qb
+        if n_seg:
+            ok_l &= ~inside | (seg_left[la, q] == lb)
+            ok_r &= ~inside | (seg_right[la, q] == lb)
+        else:
+            ok_l &= ~inside
+            ok_r &= ~inside
+    change = ~same & (mode != 0) & (ok_l | ok_r)
+    return (same & (mode != 1)) | change
 
 
 @dataclass(frozen=True)
@@ -160,7 +195,7 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
     lane_id = np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[lane]
 
     stations = np.arange(q_built + 1) * ds
-    seg_l, seg_r = (v.tolist() for v in geo.segment_neighbours(stations))
+    seg_l, seg_r = geo.segment_neighbours(stations)
     rho = (1,) + tuple(int(v) for v in present.sum(axis=0))
     bounds = np.concatenate(([0], np.cumsum(rho)))
     lane_l = lane.tolist()

@@ -50,13 +50,14 @@ class DensePath:
 
 def compose_path(spirals: SpiralBatch, stations: np.ndarray, geo: RoadGeometry, last_lane: int,
                  last_station: float, lanes: tuple[int, ...], back_length: float, s_end: float,
-                 nodes_per_spiral: int = 17) -> DensePath:
+                 nodes_per_spiral: int = 17, samples: tuple[np.ndarray, ...] | None = None) -> DensePath:
     """Join the chosen spirals (in path order; ``stations`` (S + 1,) at their endpoints) into
     one path from s = -back_length - 1 to at least s_end.
 
     After the spirals the path follows ``last_lane``'s centre from ``last_station`` on, then a
     straight line if the lane view ends. With no spirals it starts on that lane at that station
-    instead of at the ego. The back run is straight, along the start heading.
+    instead of at the ego. The back run is straight, along the start heading. ``samples`` may
+    pass in ``sample_spirals(spirals, n)`` (then nodes_per_spiral is n).
     """
     # Last lane from the last endpoint on.
     a_q = float(geo.arc_at_station(last_lane, last_station))
@@ -70,9 +71,9 @@ def compose_path(spirals: SpiralBatch, stations: np.ndarray, geo: RoadGeometry, 
     lk = np.concatenate(([geo.at(geo.kappa, a_q)], geo.kappa[sel]))
     lst = np.concatenate(([last_station], geo.skey[sel] - last_lane * LANE_OFFSET))
     if len(spirals.sf):
-        ss, xs, ys, hs, ks = sample_spirals(spirals, nodes_per_spiral)
+        ss, xs, ys, hs, ks = sample_spirals(spirals, nodes_per_spiral) if samples is None else samples
         ss = ss + np.concatenate(([0.0], np.cumsum(spirals.sf)[:-1]))[:, None]
-        t = np.linspace(0.0, 1.0, nodes_per_spiral)
+        t = np.linspace(0.0, 1.0, ss.shape[1])
         st = stations[:-1, None] + np.diff(stations)[:, None] * t
         # each spiral's last node is the next one's first: keep it only for the last spiral
         body = [a[:, :-1].ravel() for a in (ss, xs, ys, hs, ks, st)]

@@ -20,7 +20,7 @@ from planners.upper.fit import conservative_linear, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
 from planners.upper.speed import reference_speed
-from planners.upper.spiral import SpiralBatch, SpiralOptions, solve_spirals
+from planners.upper.spiral import SpiralBatch, SpiralOptions, sample_spirals, solve_spirals
 
 
 @dataclass(frozen=True)
@@ -55,12 +55,12 @@ class UpperConfig:
     back_length: float = 5.0  # straight run behind the ego [m]
     end_margin: float = 10.0  # beyond v_max * horizon [m]
     b_min: float = 0.05  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
-    nodes_per_spiral: int = 17  # dense nodes of each chosen spiral for the fit
+    nodes_per_spiral: int = 0  # nodes per chosen spiral for the fit; 0: reuse the w points
     spiral: SpiralOptions = field(default_factory=SpiralOptions)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 
     def __post_init__(self) -> None:
-        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_samples", "nodes_per_spiral"):
+        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_samples"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"UpperConfig.{name} must be a positive integer, got {v!r}")
@@ -83,8 +83,11 @@ class UpperConfig:
         if self.fit_samples < 2 * (self.fit_pieces + self.fit_order):
             raise ValueError(f"UpperConfig.fit_samples must be >= 2 * (fit_pieces + fit_order), "
                              f"got {self.fit_samples}")
-        if self.nodes_per_spiral < 3:
-            raise ValueError(f"UpperConfig.nodes_per_spiral must be >= 3, got {self.nodes_per_spiral}")
+        if self.nodes_per_spiral != 0 and not (isinstance(self.nodes_per_spiral, int) and self.nodes_per_spiral >= 3):
+            raise ValueError(f"UpperConfig.nodes_per_spiral must be 0 or >= 3, got {self.nodes_per_spiral!r}")
+        if self.nodes_per_spiral == 0 and self.w < 6:
+            raise ValueError(f"UpperConfig.w must be >= 6 to reuse its points for the path "
+                             f"(nodes_per_spiral=0), got {self.w}")
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -135,9 +138,11 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
 
     ns = lat.n_search  # eq. (6) and A* on Algorithm 1's edges; extension edges only extend
     obs = np.array([o.position for o in inp.obstacles]).reshape(-1, 2)
+    pts = sample_spirals(spirals, cfg.w)  # the w evaluation points; the path reuses them
     costs = spiral_costs(spirals.subset(np.arange(ns)), lat.lane[ea[:ns]], lat.lane[eb[:ns]],
                          lat.station[ea[:ns]], lat.station[eb[:ns]], lat.lane_id[ea[:ns]],
-                         lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic)
+                         lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic,
+                         samples=tuple(a[:ns] for a in pts))
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges[:ns], costs.total, 0, lat.rows)
@@ -151,7 +156,7 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
             status = "no_path"
     t4 = time.perf_counter()
 
-    path, dense, samples = _fit_path(inp, cfg, lat, spirals, res, geo, status)
+    path, dense, samples = _fit_path(inp, cfg, lat, spirals, res, geo, status, pts)
     t5 = time.perf_counter()
     ms = {"lattice": t1 - t0, "spirals": t2 - t1, "costs": t3 - t2, "search": t4 - t3,
           "fit": t5 - t4, "total": t5 - t0}
@@ -181,16 +186,17 @@ def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
 
 
 def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: SpiralBatch,
-              res: SearchResult, geo: RoadGeometry, status: str
-              ) -> tuple[ReferencePath, DensePath, np.ndarray]:
+              res: SearchResult, geo: RoadGeometry, status: str,
+              pts: tuple[np.ndarray, ...] | None = None) -> tuple[ReferencePath, DensePath, np.ndarray]:
     """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
     road = inp.road
     if res.status == "ok":
         nodes = np.asarray(res.nodes)
         used = list(res.edges)
         if status == "ok":  # continue on the extension spirals of the last lane while they solved
+            ok = spirals.ok
             for k in lat.extension_chain(int(nodes[-1])):
-                if not spirals.ok[k]:
+                if not ok[k]:
                     break
                 used.append(k)
         chosen = spirals.subset(np.asarray(used, dtype=int))
@@ -204,8 +210,11 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     lanes = tuple(sorted(set(lat.lane[path_nodes].tolist())))
     s_lat = float(chosen.sf.sum())
     s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
+    reuse = pts is not None and cfg.nodes_per_spiral == 0
+    idx = np.asarray(used if res.status == "ok" else [], dtype=int)
     dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
-                         lanes, cfg.back_length, s_end, cfg.nodes_per_spiral)
+                         lanes, cfg.back_length, s_end, max(cfg.nodes_per_spiral, 3),
+                         samples=tuple(a[idx] for a in pts) if reuse else None)
     s0 = -cfg.back_length
     s = np.linspace(s0, s_end, cfg.fit_samples)
     x, y, h = dense.resample(s)
