@@ -76,11 +76,11 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
         raise ValueError("conservative_linear: every piece needs at least one sample")
     lo = np.minimum.reduceat(b_left, first)
     hi = np.maximum.reduceat(b_right, first)
-    v_l = np.minimum(np.concatenate(([lo[0]], lo)), np.concatenate((lo, [lo[-1]])))
-    v_r = np.maximum(np.concatenate(([hi[0]], hi)), np.concatenate((hi, [hi[-1]])))
-    h = np.diff(breaks)
+    v = np.empty((2, n_p + 1))
+    v[0, 1:-1] = np.minimum(lo[:-1], lo[1:])  # a break takes the tighter of its two pieces
+    v[1, 1:-1] = np.maximum(hi[:-1], hi[1:])
+    v[:, 0], v[:, -1] = (lo[0], hi[0]), (lo[-1], hi[-1])
     out = np.zeros((2, n_p, order + 1))
-    for r, v in enumerate((v_l, v_r)):
-        out[r, :, 0] = v[:-1]
-        out[r, :, 1] = (v[1:] - v[:-1]) / h
+    out[:, :, 0] = v[:, :-1]
+    out[:, :, 1] = np.diff(v, axis=1) / np.diff(breaks)
     return out

@@ -184,60 +184,52 @@ def build_lattice(geo: RoadGeometry, ego_kappa: float, rows: int, ds: float,
     empty = np.flatnonzero(~present.any(axis=0))
     q_built = int(empty[0]) if empty.size else rows
     present = present[:, :q_built]
-    qq, ll = np.nonzero(present.T)  # row-major: by row, then lane
-    lane = np.concatenate(([ego], ll)).astype(int)
-    row = np.concatenate(([0], qq + 1)).astype(int)
-    station = row * ds
+    n_ext = 0
+    if q_built == rows and extend_to > q_built * ds:
+        ext_ds = ext_factor * ds
+        n_ext = int(np.ceil((extend_to - q_built * ds) / ext_ds)) + 1
+        st_ext = q_built * ds + (1 + np.arange(n_ext)) * ext_ds
+        cover = (geo.st_lo[:, None] <= st_ext + 1e-9) & (st_ext <= geo.st_hi[:, None] + 1e-9)
+        cover &= np.cumprod(cover, axis=1).astype(bool)  # a lane's extension stops at its first gap
+        cover &= present[:, -1:]  # and only lanes of row Q continue
+        all_st = np.concatenate([st_rows[:q_built], st_ext])
+        all_p = np.concatenate([present, cover], axis=1)
+    else:
+        all_st, all_p = st_rows[:q_built], present
+    qq, ll = np.nonzero(all_p.T)  # row-major: by row, then lane
+    lane = np.concatenate(([ego], ll))
+    row = np.concatenate(([0], qq + 1))
+    station = np.concatenate(([0.0], all_st[qq]))
     arc = geo.arc_at_station(lane, station)
     x, y, heading = geo.at(geo.x, arc), geo.at(geo.y, arc), geo.at(geo.heading, arc)
     kappa, vlim = geo.at(geo.kappa, arc), geo.at(geo.speed_limit, arc)
-    x[0], y[0], heading[0], kappa[0], station[0] = 0.0, 0.0, 0.0, ego_kappa, 0.0
+    x[0], y[0], heading[0], kappa[0] = 0.0, 0.0, 0.0, ego_kappa
     lane_id = np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[lane]
 
-    stations = np.arange(q_built + 1) * ds
-    seg_l, seg_r = geo.segment_neighbours(stations)
-    rho = (1,) + tuple(int(v) for v in present.sum(axis=0))
+    seg_l, seg_r = geo.segment_neighbours(np.arange(q_built + 1) * ds)
+    rho = (1,) + tuple(present.sum(axis=0).tolist())
     bounds = np.concatenate(([0], np.cumsum(rho)))
-    lane_l = lane.tolist()
+    n_main = int(bounds[-1])
+    lane_l = lane[:n_main].tolist()
     row_lanes = [lane_l[bounds[q]:bounds[q + 1]] for q in range(len(rho))]
-    conns = connect(row_lanes, seg_l, seg_r)
-    bl_ = bounds.tolist()
-    edges = [(bl_[qa] + ia, bl_[qb] + ib) for qa, ia, qb, ib, _ in conns]
-    modes = [c[4] for c in conns]
-    n_alg = len(edges)
-
-    ext_ds = ext_factor * ds
-    n_ext = int(np.ceil((extend_to - q_built * ds) / ext_ds)) + 1 if q_built == rows and extend_to > q_built * ds else 0
-    if n_ext > 0:
-        st_ext = q_built * ds + (1 + np.arange(n_ext)) * ext_ds
-        cover = (geo.st_lo[:, None] <= st_ext + 1e-9) & (st_ext <= geo.st_hi[:, None] + 1e-9)
-        # a lane's extension stops at its first gap
-        cover &= np.cumprod(cover, axis=1).astype(bool)
-        cover &= present[:, -1:]  # and only lanes of row Q continue
-        eq, el = np.nonzero(cover.T)
-        if eq.size:
-            e_lane = el.astype(int)
-            e_row = (q_built + 1 + eq).astype(int)
-            e_st = st_ext[eq]
-            e_arc = geo.arc_at_station(e_lane, e_st)
-            base = len(lane)
-            prev = {(q_built, l): bl_[q_built] + i for i, l in enumerate(row_lanes[q_built])}
-            for k, (r, l) in enumerate(zip(e_row.tolist(), e_lane.tolist())):
-                edges.append((prev[(r - 1, l)], base + k))
-                modes.append(EXTENSION)
-                prev[(r, l)] = base + k
-            lane = np.concatenate([lane, e_lane])
-            row = np.concatenate([row, e_row])
-            station = np.concatenate([station, e_st])
-            x = np.concatenate([x, geo.at(geo.x, e_arc)])
-            y = np.concatenate([y, geo.at(geo.y, e_arc)])
-            heading = np.concatenate([heading, geo.at(geo.heading, e_arc)])
-            kappa = np.concatenate([kappa, geo.at(geo.kappa, e_arc)])
-            vlim = np.concatenate([vlim, geo.at(geo.speed_limit, e_arc)])
-            lane_id = np.concatenate([lane_id, np.array([ln.lane_id for ln in geo.road.lanes], dtype=int)[e_lane]])
-    edges_arr = np.asarray(edges, dtype=int).reshape(-1, 2)
+    qa, ia, qb, ib, mode = _candidates(rho)
+    keep = connect_mask(row_lanes, seg_l, seg_r, qa, ia, qb, ib, mode)
+    alg = np.stack([bounds[qa[keep]] + ia[keep], bounds[qb[keep]] + ib[keep]], axis=1)
+    modes = [_MODE_NAME[m] for m in mode[keep].tolist()]
+    n_alg = len(alg)
     ext_next = np.full(len(lane), -1, dtype=int)
-    ext_next[edges_arr[n_alg:, 0]] = np.arange(n_alg, len(edges_arr))
+    if n_ext and len(lane) > n_main:
+        # extension edges: each extension node from the same lane's node one row earlier
+        table = np.full((row[-1] + 1, geo.n_lanes), -1, dtype=int)
+        table[row, lane] = np.arange(len(lane))
+        dst = np.arange(n_main, len(lane))
+        src = table[row[dst] - 1, lane[dst]]
+        ext = np.stack([src, dst], axis=1)
+        edges_arr = np.concatenate([alg, ext])
+        modes += [EXTENSION] * len(ext)
+        ext_next[src] = np.arange(n_alg, len(edges_arr))
+    else:
+        edges_arr = alg.reshape(-1, 2)
     return Lattice(ds=float(ds), rows=q_built, rho=rho, row=row, lane=lane, x=x, y=y,
                    heading=heading, kappa=kappa, station=station, lane_id=lane_id, speed_limit=vlim,
                    edges=edges_arr, modes=tuple(modes), n_alg=n_alg, ext_next=ext_next)

@@ -139,7 +139,7 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     ns = lat.n_search  # eq. (6) and A* on Algorithm 1's edges; extension edges only extend
     obs = np.array([o.position for o in inp.obstacles]).reshape(-1, 2)
     pts = sample_spirals(spirals, cfg.w)  # the w evaluation points; the path reuses them
-    costs = spiral_costs(spirals.subset(np.arange(ns)), lat.lane[ea[:ns]], lat.lane[eb[:ns]],
+    costs = spiral_costs(spirals.subset(slice(0, ns)), lat.lane[ea[:ns]], lat.lane[eb[:ns]],
                          lat.station[ea[:ns]], lat.station[eb[:ns]], lat.lane_id[ea[:ns]],
                          lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic,
                          samples=tuple(a[:ns] for a in pts))
