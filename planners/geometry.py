@@ -79,6 +79,7 @@ class RoadGeometry:
     st_lo: np.ndarray  # (L,) first and last station of each lane
     st_hi: np.ndarray
     start: np.ndarray
+    index: np.ndarray  # 0, 1, .., n - 1 as floats: np.interp onto it locates samples
 
     @classmethod
     def from_view(cls, road: RoadView) -> "RoadGeometry":
@@ -131,7 +132,8 @@ class RoadGeometry:
             left_edge=_edges(skey, lane, width, codes[0], st_lo, st_hi),
             right_edge=-_edges(skey, lane, width, codes[1], st_lo, st_hi),
             code_left=codes[0], code_right=codes[1], lane=lane, lo=arc[start[:-1]],
-            hi=arc[start[1:] - 1], st_lo=st_lo, st_hi=st_hi, start=start)
+            hi=arc[start[1:] - 1], st_lo=st_lo, st_hi=st_hi, start=start,
+            index=np.arange(len(arc), dtype=float))
 
     @property
     def n_lanes(self) -> int:
@@ -143,10 +145,6 @@ class RoadGeometry:
         lane = np.asarray(lane)
         st = np.minimum(np.maximum(station, self.st_lo[lane]), self.st_hi[lane])
         return np.interp(st + lane * LANE_OFFSET, self.skey, self.arc)
-
-    def station_at_arc(self, arc: np.ndarray) -> np.ndarray:
-        lane = np.floor((np.asarray(arc) + LANE_OFFSET / 2) / LANE_OFFSET)
-        return np.interp(arc, self.arc, self.skey) - lane * LANE_OFFSET
 
     def at(self, values: np.ndarray, arc: np.ndarray) -> np.ndarray:
         """Interpolate a per-sample array (e.g. ``self.width``) at global arcs."""
@@ -164,10 +162,11 @@ class RoadGeometry:
         a = np.minimum(np.maximum(arc_guess, lo), hi)
         last = len(self.arc) - 2
         for k in range(iters + 1):
-            # one search, four gathers: cheaper than four np.interp calls
-            i = np.minimum(np.maximum(np.searchsorted(self.arc, a, side="right") - 1, 0), last)
-            a0 = self.arc[i]
-            u = (a - a0) / (self.arc[i + 1] - a0)
+            # one search (np.interp onto the sample index: it reuses the previous bracket, and
+            # the points come in runs along each spiral), then four gathers
+            f = np.interp(a, self.arc, self.index)
+            i = np.minimum(f.astype(np.intp), last)
+            u = f - i
             dx = px - (self.x[i] + u * (self.x[i + 1] - self.x[i]))
             dy = py - (self.y[i] + u * (self.y[i + 1] - self.y[i]))
             c = self.cos[i] + u * (self.cos[i + 1] - self.cos[i])

@@ -197,3 +197,22 @@ def test_planners_never_import_the_simulator():
     for f in root.rglob("*.py"):
         text = f.read_text()
         assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.M), f
+
+
+def test_casadi_evaluation_matches_numpy():
+    import casadi as ca
+
+    from planners.upper.fit import casadi_evaluate, path_parameter_size, path_parameters
+
+    cfg = UpperConfig()
+    path = plan_reference(scenario_one()[1], cfg)
+    n = path_parameter_size(cfg.fit_pieces, cfg.fit_order)
+    s, prm = ca.SX.sym("s"), ca.SX.sym("p", n)
+    expr = ca.vertcat(*casadi_evaluate(s, prm, cfg.fit_pieces, cfg.fit_order))
+    f = ca.Function("ref", [s, prm], [expr, ca.jacobian(expr, s)])
+    values = path_parameters(path.breaks, path.coeffs)
+    assert values.shape == (n,)
+    for si in np.linspace(-8.0, path.length + 5.0, 37):  # including extrapolation at both ends
+        v, d = f(si, values)
+        np.testing.assert_allclose(np.asarray(v).ravel(), path.evaluate(si), atol=1e-9)
+        np.testing.assert_allclose(np.asarray(d).ravel(), path.derivative(si), atol=1e-9)

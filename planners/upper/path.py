@@ -59,50 +59,45 @@ def compose_path(spirals: SpiralBatch, stations: np.ndarray, geo: RoadGeometry, 
     instead of at the ego. The back run is straight, along the start heading. ``samples`` may
     pass in ``sample_spirals(spirals, n)`` (then nodes_per_spiral is n).
     """
-    # Last lane from the last endpoint on.
-    a_q = float(geo.arc_at_station(last_lane, last_station))
-    i0, i1 = geo.start[last_lane], geo.start[last_lane + 1]
-    arcs = geo.arc[i0:i1]
-    sel = slice(i0 + int(np.searchsorted(arcs, a_q + 1e-6)), i1)
-    ax = np.concatenate(([a_q], geo.arc[sel]))
-    lx = np.concatenate(([geo.at(geo.x, a_q)], geo.x[sel]))
-    ly = np.concatenate(([geo.at(geo.y, a_q)], geo.y[sel]))
-    lh = np.concatenate(([geo.at(geo.heading, a_q)], geo.heading[sel]))
-    lk = np.concatenate(([geo.at(geo.kappa, a_q)], geo.kappa[sel]))
-    lst = np.concatenate(([last_station], geo.skey[sel] - last_lane * LANE_OFFSET))
     if len(spirals.sf):
         ss, xs, ys, hs, ks = sample_spirals(spirals, nodes_per_spiral) if samples is None else samples
+        n = ss.shape[1]
         ss = ss + np.concatenate(([0.0], np.cumsum(spirals.sf)[:-1]))[:, None]
-        t = np.linspace(0.0, 1.0, ss.shape[1])
-        st = stations[:-1, None] + np.diff(stations)[:, None] * t
-        # each spiral's last node is the next one's first: keep it only for the last spiral
-        body = [a[:, :-1].ravel() for a in (ss, xs, ys, hs, ks, st)]
-        s_q = float(spirals.sf.sum())
-        x0, y0, h0 = float(xs[0, 0]), float(ys[0, 0]), float(hs[0, 0])
+        st = stations[:-1, None] + np.diff(stations)[:, None] * (np.arange(n) / (n - 1))
+        # each spiral's last node is the next one's first: drop it, except after the last spiral
+        body = [np.append(a[:, :-1].ravel(), a[-1, -1]) for a in (ss, xs, ys, hs, ks, st)]
+        s_q = float(ss[-1, -1])
     else:
-        body = [np.zeros(0)] * 6
+        a0 = np.atleast_1d(geo.arc_at_station(last_lane, last_station))
+        body = [np.zeros(1), geo.at(geo.x, a0), geo.at(geo.y, a0), geo.at(geo.heading, a0),
+                geo.at(geo.kappa, a0), np.full(1, float(last_station))]
         s_q = 0.0
-        x0, y0, h0 = float(lx[0]), float(ly[0]), float(lh[0])
-    le_s = s_q + ax - a_q
-    if le_s[-1] < s_end:  # lane view ends: straight on along its last heading
-        extra = s_end - le_s[-1] + 1.0
-        le_s = np.append(le_s, le_s[-1] + extra)
-        lx = np.append(lx, lx[-1] + extra * np.cos(lh[-1]))
-        ly = np.append(ly, ly[-1] + extra * np.sin(lh[-1]))
-        lh = np.append(lh, lh[-1])
-        lk = np.append(lk, 0.0)
-        lst = np.append(lst, lst[-1] + extra)
-    else:  # keep just past s_end
-        m = int(np.searchsorted(le_s, s_end)) + 2
-        le_s, lx, ly, lh, lk, lst = le_s[:m], lx[:m], ly[:m], lh[:m], lk[:m], lst[:m]
-    b = max(back_length, 0.0) + 1.0
-    st0 = float(body[5][0]) if len(body[5]) else last_station
-    back = (np.array([-b]), np.array([x0 - b * np.cos(h0)]), np.array([y0 - b * np.sin(h0)]),
-            np.array([h0]), np.array([0.0]), np.array([st0 - b]))
-    cols = [np.concatenate([bk, bd, le]) for bk, bd, le in zip(back, body, (le_s, lx, ly, lh, lk, lst))]
+    parts = [body]
+    if s_q < s_end:  # the last lane's centre line from the last node on, then straight on
+        a_q = float(geo.arc_at_station(last_lane, last_station))
+        i1 = geo.start[last_lane + 1]
+        i0 = min(int(np.searchsorted(geo.arc, a_q + 1e-6)), i1)
+        i1 = min(i1, int(np.searchsorted(geo.arc, a_q + (s_end - s_q))) + 2)
+        sel = slice(i0, i1)
+        lane_part = [s_q + geo.arc[sel] - a_q, geo.x[sel], geo.y[sel], geo.heading[sel], geo.kappa[sel],
+                     geo.skey[sel] - last_lane * LANE_OFFSET]
+        parts.append(lane_part)
+        end = [c[-1] if len(c) else b[-1] for c, b in zip(lane_part, body)]
+        if end[0] < s_end:  # lane view ends: straight on along its last heading
+            extra = s_end - end[0] + 1.0
+            parts.append([np.array([end[0] + extra]), np.array([end[1] + extra * np.cos(end[3])]),
+                          np.array([end[2] + extra * np.sin(end[3])]), np.array([end[3]]), np.zeros(1),
+                          np.array([end[5] + extra])])
+    x0, y0, h0 = float(body[1][0]), float(body[2][0]), float(body[3][0])
+    b = max(back_length, 0.0) + 1.0  # straight run behind the start
+    back = [np.array([-b, 0.0]), np.array([x0 - b * np.cos(h0), x0]), np.array([y0 - b * np.sin(h0), y0]),
+            np.array([h0, h0]), np.zeros(2), np.array([body[5][0] - b, body[5][0]])]
+    cols = [np.concatenate([bk[:1], *c]) for bk, *c in zip(back, *parts)]
     s, x, y, h, k, st = cols
     good = np.concatenate(([True], np.diff(s) > 1e-9))
-    return DensePath(s[good], x[good], y[good], h[good], k[good], st[good], lanes)
+    if not good.all():
+        s, x, y, h, k, st = (c[good] for c in cols)
+    return DensePath(s, x, y, h, k, st, lanes)
 
 
 def boundaries(path: DensePath, s: np.ndarray, x: np.ndarray, y: np.ndarray,
@@ -114,14 +109,17 @@ def boundaries(path: DensePath, s: np.ndarray, x: np.ndarray, y: np.ndarray,
     through permitted changes). Values are clamped to at least ``b_min`` in magnitude.
     """
     st = np.interp(s, path.s, path.station)
-    lanes = np.asarray(path.lanes)[:, None] * np.ones((1, len(s)), dtype=int)  # (U, n)
+    lanes = np.repeat(np.asarray(path.lanes), len(s)).reshape(-1, len(s))  # (U, n)
     arc, lat = geo.project(lanes, x, y, geo.arc_at_station(lanes, st), iters=1)
     lo, hi = geo.lo[lanes], geo.hi[lanes]
     ac = np.minimum(np.maximum(arc, lo), hi)
-    half = geo.at(geo.width, ac) / 2.0
-    score = np.abs(lat) / half + np.where(arc != ac, 10.0 + np.abs(arc - ac), 0.0)
-    best = np.argmin(score, axis=0)
-    pick = (best, np.arange(len(s)))
-    bl = geo.at(geo.left_edge, ac[pick]) - lat[pick]
-    br = geo.at(geo.right_edge, ac[pick]) - lat[pick]
+    if len(lanes) > 1:
+        half = geo.at(geo.width, ac) / 2.0
+        score = np.abs(lat) / half + np.where(arc != ac, 10.0 + np.abs(arc - ac), 0.0)
+        pick = (np.argmin(score, axis=0), np.arange(len(s)))
+        ac, lat = ac[pick], lat[pick]
+    else:
+        ac, lat = ac[0], lat[0]
+    bl = geo.at(geo.left_edge, ac) - lat
+    br = geo.at(geo.right_edge, ac) - lat
     return np.maximum(bl, b_min), np.minimum(br, -b_min)

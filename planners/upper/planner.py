@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -88,10 +88,6 @@ class UpperConfig:
         if self.nodes_per_spiral == 0 and self.w < 6:
             raise ValueError(f"UpperConfig.w must be >= 6 to reuse its points for the path "
                              f"(nodes_per_spiral=0), got {self.w}")
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
 
 
 @dataclass(frozen=True)
