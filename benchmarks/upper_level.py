@@ -28,7 +28,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from planners.types import EgoState, ObstacleTrack, PlanningInput, ReferencePath  # noqa: E402
-from planners.upper.fit import fit_piecewise  # noqa: E402
+from planners.upper.fit import fit_breaks, fit_operator, fit_piecewise  # noqa: E402
 from planners.upper.planner import UpperConfig, plan_upper  # noqa: E402
 from roadviews import lane_point, left_turn_view, multilane_view  # noqa: E402
 
@@ -82,20 +82,23 @@ def time_plans(inputs: list[PlanningInput], cfg: UpperConfig, reps: int) -> dict
 
 def fit_study(cases: dict[str, PlanningInput], cfg: UpperConfig) -> list[dict]:
     """Max position / heading error of fit forms against the composed spiral path."""
-    forms = [(1, 8), (4, 8), (8, 5), (16, 5), (24, 3), (24, 5)]
+    forms = [(1, 8, 0.0), (4, 8, 0.0), (8, 5, 0.0), (16, 5, 0.0), (24, 3, 0.0), (24, 5, 0.0),
+             (24, 3, cfg.fit_first_piece), (16, 3, cfg.fit_first_piece)]
     rows = []
     for name, inp in cases.items():
         plan = plan_upper(inp, cfg)
         d, s0, s1 = plan.dense, float(plan.path.breaks[0]), float(plan.path.breaks[-1])
         s = np.linspace(s0, s1, 4000)
         x, y, h = d.resample(s)
-        for pieces, order in forms:
-            n = max(cfg.fit_samples, 2 * (pieces + order))
-            ss = np.linspace(s0, s1, n)
+        for pieces, order, first in forms:
+            br = fit_breaks(s0, s1, pieces, first)
+            per = max(cfg.fit_per_piece, int(np.ceil(2 * (pieces + order) / pieces)) + 1, 200 // pieces)
+            ss = fit_operator(br, order, per)[0]
             xs, ys, hs = d.resample(ss)
-            br, c, _ = fit_piecewise(s0, s1, np.stack([xs, ys, hs, hs, hs], axis=1), pieces, order)
+            c, _ = fit_piecewise(br, np.stack([xs, ys, hs, hs, hs], axis=1), order, per)
             e = ReferencePath(br, c, 0.0).evaluate(s)
-            rows.append({"case": name, "pieces": pieces, "order": order, "coeffs_per_row": pieces * (order + 1),
+            rows.append({"case": name, "pieces": pieces, "order": order, "first_piece_m": first,
+                         "coeffs_per_row": pieces * (order + 1),
                          "max_pos_err_m": float(np.max(np.hypot(e[0] - x, e[1] - y))),
                          "max_heading_err_rad": float(np.max(np.abs(e[2] - h)))})
     return rows
@@ -129,15 +132,17 @@ def main(argv: list[str] | None = None) -> int:
     }
     study = fit_study(cases, cfg)
     print(f"\nfit forms over the whole path (-{cfg.back_length:g} m to v_max * 5 s + margin)")
-    print(f"{'case':<20}{'pieces':>7}{'order':>6}{'pos err cm':>12}{'heading err deg':>17}")
+    print(f"{'case':<20}{'pieces':>7}{'order':>6}{'breaks':>10}{'pos err cm':>12}{'heading err deg':>17}")
     for r in study:
-        print(f"{r['case']:<20}{r['pieces']:>7}{r['order']:>6}{100 * r['max_pos_err_m']:>12.2f}"
+        kind = "uniform" if r["first_piece_m"] == 0 else f"geo {r['first_piece_m']:g}m"
+        print(f"{r['case']:<20}{r['pieces']:>7}{r['order']:>6}{kind:>10}{100 * r['max_pos_err_m']:>12.2f}"
               f"{np.degrees(r['max_heading_err_rad']):>17.2f}")
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
             "cpus": os.cpu_count(), "loadavg": os.getloadavg(), "reps": args.reps,
-            "config": {"fit_pieces": cfg.fit_pieces, "fit_order": cfg.fit_order, "w": cfg.w}}
+            "config": {"fit_pieces": cfg.fit_pieces, "fit_order": cfg.fit_order,
+                       "fit_first_piece": cfg.fit_first_piece, "w": cfg.w}}
     args.out.write_text(json.dumps({"meta": meta, "timing": res, "fit_study": study}, indent=2))
     print(f"\nwrote {args.out}")
     return 0

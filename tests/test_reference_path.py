@@ -186,7 +186,7 @@ def test_timings_are_reported():
 
 
 @pytest.mark.parametrize("field,value", [("q_min", 0), ("ds_min", -1.0), ("alpha", (1.0, 2.0)),
-                                         ("w", 1), ("fit_samples", 10), ("horizon", float("nan"))])
+                                         ("w", 1), ("fit_per_piece", 1), ("horizon", float("nan"))])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         UpperConfig(**{field: value})
@@ -216,3 +216,39 @@ def test_casadi_evaluation_matches_numpy():
         v, d = f(si, values)
         np.testing.assert_allclose(np.asarray(v).ravel(), path.evaluate(si), atol=1e-9)
         np.testing.assert_allclose(np.asarray(d).ravel(), path.derivative(si), atol=1e-9)
+
+
+def test_random_views_give_usable_paths():
+    """Random roads (1-4 lanes, bends, solid stretches, short views), an ego off its lane centre
+    with a heading error and some steering, random parked vehicles: always a path, finite,
+    B_l > 0 > B_r, and a fit within a few centimetres."""
+    from planners.types import LaneView, RoadView
+
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(60):
+        nl = int(rng.integers(1, 5))
+        ego = int(rng.integers(0, nl))
+        a, f, c = rng.uniform(0, 0.03), rng.uniform(8, 30), rng.uniform(-0.03, 0.03)
+        forbid = ([(int(rng.integers(0, nl)), str(rng.choice(["left", "right"])),
+                    float(rng.uniform(0, 60)), float(rng.uniform(60, 150)))] if rng.random() < 0.5 else [])
+        view = multilane_view(lambda s: a * np.sin(s / f) + c, n_lanes=nl, ego_lane=ego,
+                              width=float(rng.uniform(3, 5)), forbid=forbid, length=float(rng.uniform(40, 160)))
+        dy, dh = rng.uniform(-0.8, 0.8), rng.uniform(-0.1, 0.1)  # the ego's offset and heading error
+        cs, sn = np.cos(-dh), np.sin(-dh)
+        lanes = tuple(LaneView(**{**ln.__dict__, "x": cs * ln.x - sn * (ln.y - dy),
+                                  "y": sn * ln.x + cs * (ln.y - dy), "heading": ln.heading - dh})
+                      for ln in view.lanes)
+        view = RoadView(lanes, ego)
+        obs = tuple(stationary(i, *lane_point(view, int(rng.integers(0, nl)), float(rng.uniform(5, 80))))
+                    for i in range(int(rng.integers(0, 5))))
+        inp = PlanningInput(ego=EgoState(v=float(rng.uniform(0, 16.67)), delta=float(rng.uniform(-0.1, 0.1))),
+                            road=view, obstacles=obs)
+        path = plan_reference(inp)
+        assert path.status == "ok"
+        assert np.all(np.isfinite(path.coeffs))
+        e = path.evaluate(np.linspace(path.breaks[0], path.breaks[-1], 300))
+        assert np.all(e[3] > 0) and np.all(e[4] < 0)
+        np.testing.assert_allclose(path.evaluate(0.0)[:2], 0.0, atol=0.05)  # starts at the ego
+        worst = max(worst, path.fit_error)
+    assert worst < 0.06

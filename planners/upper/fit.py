@@ -1,10 +1,12 @@
 """Piecewise polynomial fits of the reference path, Sec. 3.1.3 and Remark 3.3.
 
-X(s_r), Y(s_r), Phi(s_r) are fitted by linear least squares on a fixed number of equal pieces
-with a fixed order k, as a B-spline with simple interior knots, so the pieces join with
-C^{k-1} continuity. P = 1, k = 8 is Remark 3.3's single eighth-order polynomial. The samples
-are taken at fixed fractions of the fitted interval, so the whole fit is one precomputed
-matrix product: coefficients = Op(P, k, n) @ samples.
+X(s_r), Y(s_r), Phi(s_r) are fitted by linear least squares with a fixed number of pieces and
+a fixed order k, as a B-spline with simple interior knots at the breaks, so the pieces join
+with C^{k-1} continuity. P = 1, k = 8 is Remark 3.3's single eighth-order polynomial. The
+breaks (:func:`fit_breaks`): one piece for the straight run behind the ego, then pieces that
+grow geometrically from ``first_piece`` at the ego, where the lower level needs the path most
+and where the spirals that take the ego back to its lane bend hardest. The samples are fixed
+fractions of each piece, so for given breaks the whole fit is one cached matrix product.
 
 B_l(s_r), B_r(s_r) are steps wherever a mark turns solid, and a least-squares spline rings
 around a step, outwards too (measured: 0.1-0.4 m). They are therefore continuous piecewise
@@ -20,45 +22,73 @@ from scipy.interpolate import BSpline
 
 
 @lru_cache(maxsize=32)
-def fit_operator(pieces: int, order: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(Op, Hat) for samples at tau_i = pieces * i / (n - 1), tau in piece units.
+def _breaks(s0: float, s1: float, pieces: int, first_piece: float) -> tuple[float, ...]:
+    if pieces < 1 or not s1 > s0:
+        raise ValueError(f"fit_breaks: need pieces >= 1 and s1 > s0, got {pieces}, [{s0}, {s1}]")
+    if pieces == 1 or s0 >= 0.0 or first_piece <= 0.0:
+        return tuple(np.linspace(s0, s1, pieces + 1).tolist())
+    m, length = pieces - 1, s1  # pieces after s = 0
+    if first_piece * m >= length:
+        return tuple([s0] + np.linspace(0.0, s1, m + 1).tolist())
+    lo, hi = 1.0, 2.0  # geometric ratio r: first_piece * (r^m - 1) / (r - 1) = length
+    while first_piece * (hi**m - 1) / (hi - 1) < length:
+        hi *= 2.0
+    for _ in range(60):
+        r = 0.5 * (lo + hi)
+        lo, hi = (r, hi) if first_piece * (r**m - 1) / (r - 1) < length else (lo, r)
+    h = first_piece * r ** np.arange(m)
+    b = np.concatenate(([0.0], np.cumsum(h)))
+    b *= s1 / b[-1]
+    return tuple([s0] + b.tolist())
 
-    Op (pieces * (order + 1), n) maps sample values to power coefficients of each piece in the
-    normalised variable (tau - p); Hat (n, n) maps samples to the fit's values at the samples.
-    """
+
+def fit_breaks(s0: float, s1: float, pieces: int, first_piece: float) -> np.ndarray:
+    """Breaks on [s0, s1]: with s0 < 0 < s1, one piece [s0, 0], then pieces - 1 pieces on
+    [0, s1] growing geometrically from ``first_piece`` (uniform if that cannot cover s1, or
+    if first_piece <= 0: all pieces equal)."""
+    return np.array(_breaks(float(s0), float(s1), int(pieces), float(first_piece)))
+
+
+@lru_cache(maxsize=32)
+def _operator(breaks: tuple[float, ...], order: int, per_piece: int) -> tuple[np.ndarray, ...]:
+    b = np.asarray(breaks)
+    pieces = len(b) - 1
     if pieces < 1 or order < 1:
         raise ValueError(f"fit_operator: pieces and order must be >= 1, got {pieces}, {order}")
-    nb = pieces + order
-    if n < 2 * nb:
-        raise ValueError(f"fit_operator: need at least {2 * nb} samples for {nb} coefficients, got {n}")
-    knots = np.concatenate([np.zeros(order), np.arange(pieces + 1, dtype=float), np.full(order, float(pieces))])
-    tau = np.linspace(0.0, pieces, n)
-    a = BSpline.design_matrix(tau, knots, order).toarray()  # (n, nb)
+    if per_piece * pieces < 2 * (pieces + order) or per_piece < 2:
+        raise ValueError(f"fit_operator: {per_piece} samples per piece are too few for "
+                         f"{pieces} pieces of order {order}")
+    knots = np.concatenate([np.full(order, b[0]), b, np.full(order, b[-1])])
+    frac = np.arange(per_piece) / per_piece
+    s = np.append((b[:-1, None] + np.diff(b)[:, None] * frac).ravel(), b[-1])
+    a = BSpline.design_matrix(s, knots, order).toarray()  # (n, P + k)
     pinv = np.linalg.pinv(a)
-    # Power coefficients of every basis function on every piece, from k+1 interior points.
+    # Power coefficients (in u = s - b_p) of every basis function on every piece.
     u = (np.arange(order + 1) + 0.5) / (order + 1)
-    vinv = np.linalg.inv(np.vander(u, order + 1, increasing=True))
-    t = np.zeros((pieces * (order + 1), nb))
+    t = np.zeros((pieces * (order + 1), pieces + order))
     for p in range(pieces):
-        vals = BSpline.design_matrix(p + u, knots, order).toarray()  # (order+1, nb)
-        t[p * (order + 1):(p + 1) * (order + 1)] = vinv @ vals
-    return t @ pinv, a @ pinv
+        h = b[p + 1] - b[p]
+        vinv = np.linalg.inv(np.vander(u * h, order + 1, increasing=True))
+        t[p * (order + 1):(p + 1) * (order + 1)] = vinv @ BSpline.design_matrix(b[p] + u * h, knots, order).toarray()
+    return s, t @ pinv, a @ pinv
 
 
-def fit_piecewise(s0: float, s1: float, values: np.ndarray, pieces: int, order: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fit ``values`` (n, R), sampled at n equally spaced s in [s0, s1].
+def fit_operator(breaks: np.ndarray, order: int, per_piece: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(samples s (n,), Op (P (order + 1), n), Hat (n, n)) for a least-squares fit on ``breaks``:
+    coefficients = Op @ values at s; Hat @ values are the fitted values at s. Cached."""
+    return _operator(tuple(float(v) for v in breaks), int(order), int(per_piece))
 
-    Returns (breaks (P + 1,), coeffs (R, P, order + 1) in ascending powers of s - breaks[p],
-    fitted values at the samples (n, R)).
+
+def fit_piecewise(breaks: np.ndarray, values: np.ndarray, order: int, per_piece: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Fit ``values`` (n, R) taken at ``fit_operator(breaks, order, per_piece)[0]``.
+
+    Returns (coeffs (R, P, order + 1) in ascending powers of s - breaks[p], fitted values (n, R)).
     """
+    _, op, hat = fit_operator(breaks, order, per_piece)
     values = np.asarray(values, dtype=float)
-    n, r = values.shape
-    op, hat = fit_operator(pieces, order, n)
-    h = (s1 - s0) / pieces
-    c = (op @ values).reshape(pieces, order + 1, r)  # normalised: u = (s - b_p) / h
-    c = c / (h ** np.arange(order + 1))[None, :, None]
-    return np.linspace(s0, s1, pieces + 1), np.ascontiguousarray(c.transpose(2, 0, 1)), hat @ values
+    c = (op @ values).reshape(len(breaks) - 1, order + 1, values.shape[1])
+    return np.ascontiguousarray(c.transpose(2, 0, 1)), hat @ values
 
 
 def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, breaks: np.ndarray,

@@ -16,7 +16,7 @@ from planners.geometry import RoadGeometry
 from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
-from planners.upper.fit import conservative_linear, fit_piecewise
+from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
 from planners.upper.speed import reference_speed
@@ -33,7 +33,8 @@ class UpperConfig:
     J_dynamic, J_bound; w points per spiral; J_dynamic counts points closer than r_dynamic.
     Reference speed (Sec. 3.1.4): v_ref = min(v0 + speed_gain, v_limit), 0 when stopping.
     Fit (Sec. 3.1.3, Remark 3.3): ``fit_pieces`` pieces of order ``fit_order`` over
-    [-back_length, max(vehicle.speed_max * horizon + end_margin, lattice end)].
+    [-back_length, max(vehicle.speed_max * horizon + end_margin, lattice end)]: one piece
+    behind the ego, then pieces growing geometrically from ``fit_first_piece``.
     """
 
     q_min: int = 6  # Q in {6..10}, Remark 3.2
@@ -49,9 +50,10 @@ class UpperConfig:
     r_dynamic: float = math.sqrt(6.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
     speed_gain: float = 6.0  # v0 + 6 of Sec. 3.1.4 [m/s]
     stop_distance: float = math.inf  # stop_station closer than this sets v_ref = 0 (paper: any)
-    fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within ~3 cm where one 8th-order
-    fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.7 m (benchmarks/upper_level.py)
-    fit_samples: int = 200
+    fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
+    fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
+    fit_first_piece: float = 2.5  # [m] first piece after the ego; later ones grow geometrically
+    fit_per_piece: int = 8  # least-squares samples per piece
     back_length: float = 5.0  # straight run behind the ego [m]
     end_margin: float = 10.0  # beyond v_max * horizon [m]
     b_min: float = 0.05  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
@@ -60,7 +62,7 @@ class UpperConfig:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 
     def __post_init__(self) -> None:
-        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_samples"):
+        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_per_piece"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"UpperConfig.{name} must be a positive integer, got {v!r}")
@@ -80,9 +82,11 @@ class UpperConfig:
             raise ValueError(f"UpperConfig.alpha must be five non-negative weights, got {self.alpha!r}")
         if self.w < 2:
             raise ValueError(f"UpperConfig.w must be >= 2, got {self.w}")
-        if self.fit_samples < 2 * (self.fit_pieces + self.fit_order):
-            raise ValueError(f"UpperConfig.fit_samples must be >= 2 * (fit_pieces + fit_order), "
-                             f"got {self.fit_samples}")
+        if self.fit_per_piece * self.fit_pieces < 2 * (self.fit_pieces + self.fit_order) or self.fit_per_piece < 2:
+            raise ValueError(f"UpperConfig.fit_per_piece: {self.fit_per_piece} samples per piece are "
+                             f"too few for {self.fit_pieces} pieces of order {self.fit_order}")
+        if not (isinstance(self.fit_first_piece, (int, float)) and self.fit_first_piece >= 0):
+            raise ValueError(f"UpperConfig.fit_first_piece must be >= 0, got {self.fit_first_piece!r}")
         if self.nodes_per_spiral != 0 and not (isinstance(self.nodes_per_spiral, int) and self.nodes_per_spiral >= 3):
             raise ValueError(f"UpperConfig.nodes_per_spiral must be 0 or >= 3, got {self.nodes_per_spiral!r}")
         if self.nodes_per_spiral == 0 and self.w < 6:
@@ -204,18 +208,22 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     last = int(path_nodes[-1])
     stations = lat.station[path_nodes]
     lanes = tuple(sorted(set(lat.lane[path_nodes].tolist())))
-    s_lat = float(chosen.sf.sum())
+    # s_end: v_max * horizon + margin, or past the lattice if that is longer, rounded up to 5 m
+    # so that the cached fit operator (it depends on the breaks) is reused cycle after cycle
+    s_lat = float(spirals.sf[list(res.edges)].sum()) if res.status == "ok" else 0.0
     s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
+    s_end = 5.0 * math.ceil(s_end / 5.0)
     reuse = pts is not None and cfg.nodes_per_spiral == 0
     idx = np.asarray(used if res.status == "ok" else [], dtype=int)
     dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
                          lanes, cfg.back_length, s_end, max(cfg.nodes_per_spiral, 3),
                          samples=tuple(a[idx] for a in pts) if reuse else None)
     s0 = -cfg.back_length
-    s = np.linspace(s0, s_end, cfg.fit_samples)
+    breaks = fit_breaks(s0, s_end, cfg.fit_pieces, cfg.fit_first_piece)
+    s = fit_operator(breaks, cfg.fit_order, cfg.fit_per_piece)[0]
     x, y, h = dense.resample(s)
     bl_true, br_true = boundaries(dense, s, x, y, geo, cfg.b_min)
-    breaks, coeffs, fitted = fit_piecewise(s0, s_end, np.stack([x, y, h], axis=1), cfg.fit_pieces, cfg.fit_order)
+    coeffs, fitted = fit_piecewise(breaks, np.stack([x, y, h], axis=1), cfg.fit_order, cfg.fit_per_piece)
     coeffs = np.concatenate([coeffs, conservative_linear(s, bl_true, br_true, breaks, cfg.fit_order)])
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
     stop = road.stop_station is not None and road.stop_station <= cfg.stop_distance
