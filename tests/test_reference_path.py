@@ -252,3 +252,14 @@ def test_random_views_give_usable_paths():
         np.testing.assert_allclose(path.evaluate(0.0)[:2], 0.0, atol=0.05)  # starts at the ego
         worst = max(worst, path.fit_error)
     assert worst < 0.06
+
+
+def test_heading_stays_continuous_when_lanes_disagree_by_a_full_turn():
+    view, inp = scenario_one()
+    left = view.lanes[1]
+    lanes = (view.lanes[0], type(left)(**{**left.__dict__, "heading": left.heading + 2 * np.pi}))
+    inp2 = PlanningInput(ego=inp.ego, road=type(view)(lanes=lanes, ego_lane=0), obstacles=inp.obstacles)
+    a, b = plan_reference(inp), plan_reference(inp2)
+    assert a.lane_ids == b.lane_ids and -1 in b.lane_ids
+    s = np.linspace(-5.0, 90.0, 300)
+    np.testing.assert_allclose(b.evaluate(s)[:3], a.evaluate(s)[:3], atol=1e-6)

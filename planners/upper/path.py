@@ -94,9 +94,10 @@ def compose_path(spirals: SpiralBatch, stations: np.ndarray, geo: RoadGeometry, 
             np.array([h0, h0]), np.zeros(2), np.array([body[5][0] - b, body[5][0]])]
     cols = [np.concatenate([bk[:1], *c]) for bk, *c in zip(back, *parts)]
     s, x, y, h, k, st = cols
+    h = np.unwrap(h)  # lanes may carry headings 2 pi apart; the path's Phi must be continuous
     good = np.concatenate(([True], np.diff(s) > 1e-9))
     if not good.all():
-        s, x, y, h, k, st = (c[good] for c in cols)
+        s, x, y, h, k, st = (c[good] for c in (s, x, y, h, k, st))
     return DensePath(s, x, y, h, k, st, lanes)
 
 
