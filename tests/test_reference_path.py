@@ -107,7 +107,7 @@ def test_fit_stays_within_5cm_of_the_spiral_path(case):
     s, x, y, h = spiral_part(plan)
     e = plan.path.evaluate(s)
     assert np.max(np.hypot(e[0] - x, e[1] - y)) < 0.05
-    # heading: measured 0.015 rad (overtake) and 0.042 rad (where the turn's curvature jumps)
+    # heading: measured 0.014 rad (overtake) and 0.037 rad (where the turn's curvature jumps)
     assert np.max(np.abs(e[2] - h)) < 0.05
     assert plan.path.fit_error < 0.05
 

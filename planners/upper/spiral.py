@@ -27,12 +27,19 @@ class SpiralStatus(IntEnum):
     CIRCLE = 1  # a Newton iterate turns by a full circle (|theta - theta0| >= circle_turn)
     ITERATION_LIMIT = 2  # Newton did not converge within max_iter
     SINGULAR = 3  # the Newton Jacobian cannot be inverted
-    ENDPOINT_MISS = 4  # converged on Simpson's rule, but an accurate integration misses the goal
+    ENDPOINT_MISS = 4  # Simpson's rule converged, an accurate integration misses the goal by more
+    # than miss_pos / miss_heading (refine=0: checked after Newton; refine=1: phase 2 ran out)
 
 
 @dataclass(frozen=True)
 class SpiralOptions:
-    """Newton settings. Tolerances are on the Simpson residual; the miss check is separate."""
+    """Newton settings (Sec. 3.1.1).
+
+    Phase 1 is Apollo's Newton with Simpson's rule on 9 points; with ``refine`` = 1 a spiral whose
+    Simpson residual is below ``switch_pos`` continues on a Gauss-Legendre residual (phase 2)
+    until that is below ``tol_pos`` (or below ``accept_pos`` before one last step). ``refine`` = 0
+    is Apollo's method alone, with the miss check against an accurate integration afterwards.
+    """
 
     max_iter: int = 20
     tol_pos: float = 1e-4  # [m]
@@ -48,9 +55,11 @@ class SpiralOptions:
 
     def __post_init__(self) -> None:
         for name in ("max_iter", "tol_pos", "tol_heading", "miss_pos", "miss_heading",
-                     "singular_det", "circle_turn"):
+                     "singular_det", "circle_turn", "switch_pos", "switch_heading", "accept_pos"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SpiralOptions.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.refine not in (0, 1):
+            raise ValueError(f"SpiralOptions.refine must be 0 or 1, got {self.refine!r}")
 
 
 # Lagrange basis on t = s / s_f at the knots 0, 1/3, 2/3, 1: kappa(t) = sum_j a_j t^j, a = VINV @ p.
@@ -200,7 +209,6 @@ def solve_spirals(start: np.ndarray, goal: np.ndarray, opts: SpiralOptions = Spi
     gy = -s0 * (goal[:, 0] - x0) + c0 * (goal[:, 1] - y0)
     gth = goal[:, 2] - th0
     k3 = goal[:, 3]
-    chord = np.hypot(gx, gy)
     sf, p = _initial_guess(gx, gy, gth, k0, k3)
 
     status = np.full(n, -1, dtype=int)  # -1: still iterating
