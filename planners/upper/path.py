@@ -1,5 +1,6 @@
-"""The chosen path as dense samples: a straight run behind the ego, the A* spirals, then the
-last lane's centre line (and a straight run if the lane view ends), Sec. 3.1.3.
+"""The chosen path as dense samples (Sec. 3.1.3): a straight run behind the ego, the A*
+spirals, the extension spirals along the last lane (lattice.build_lattice), then, if still
+short, that lane's centre line and a straight run where the lane view ends.
 
 Nodes carry (s, x, y, heading, kappa); positions between nodes are cubic Hermite
 interpolants with the exact tangents (cos, sin heading), so resampling a spiral path costs no
