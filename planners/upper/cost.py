@@ -1,0 +1,72 @@
+"""Spiral costs of eq. (6), Sec. 3.1.2, for a whole lattice at once.
+
+Each spiral is evaluated at w evenly spaced points p_1..p_w with curvatures kappa_1..kappa_w:
+
+    J_dcurv   = sum_{k=2..w} |kappa_k - kappa_{k-1}| / l_len
+    J_curv    = sum_{k=1..w} |kappa_k| / l_len
+    J_lane    = |I_1 - I_2|                       (lane ids of the two endpoints)
+    J_dynamic = sum_i sum_k [ ||p_k - z^i_pos|| < r_dyn ]   (r_dyn = sqrt(6) m)
+    J_bound   = card(p_{1:w} in O)                (points outside the driving area)
+    J_spiral  = a1 J_dcurv + a2 J_curv + a3 J_lane + a4 J_dynamic + a5 J_bound      (6)
+
+A point is inside the driving area when it lies between the driving-area edges of the lane of
+the nearer endpoint (the first half of the points: the start's lane, the rest: the end's), see
+:class:`planners.geometry.RoadGeometry`.
+Failed spirals cost +inf.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.geometry import RoadGeometry
+from planners.upper.spiral import SpiralBatch, sample_spirals
+
+
+@dataclass(frozen=True)
+class SpiralCosts:
+    """Per-spiral terms of eq. (6) (E,) and their weighted sum ``total`` (inf where failed)."""
+
+    dcurv: np.ndarray
+    curv: np.ndarray
+    lane: np.ndarray
+    dynamic: np.ndarray
+    bound: np.ndarray
+    total: np.ndarray
+
+
+def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
+                 station_a: np.ndarray, station_b: np.ndarray, lane_id_a: np.ndarray,
+                 lane_id_b: np.ndarray, geo: RoadGeometry, obstacles_xy: np.ndarray, w: int,
+                 alpha: tuple[float, ...], r_dynamic: float,
+                 samples: tuple[np.ndarray, ...] | None = None) -> SpiralCosts:
+    """Eq. (6) for every spiral of ``batch``; lane_* / station_* / lane_id_* per endpoint.
+
+    ``samples`` may pass in ``sample_spirals(batch, w)`` when the caller has it already.
+    """
+    if w < 2:
+        raise ValueError(f"spiral_costs: w must be >= 2, got {w}")
+    e = len(batch.sf)
+    _, px, py, _, kappa = sample_spirals(batch, w) if samples is None else samples
+    length = np.where(batch.sf > 0, batch.sf, np.inf)
+    dcurv = np.abs(np.diff(kappa, axis=1)).sum(axis=1) / length
+    curv = np.abs(kappa).sum(axis=1) / length
+    lane = np.abs(lane_id_a - lane_id_b).astype(float)
+    obs = np.asarray(obstacles_xy, dtype=float).reshape(-1, 2)
+    if len(obs):
+        d2 = (px[:, :, None] - obs[:, 0]) ** 2 + (py[:, :, None] - obs[:, 1]) ** 2
+        dynamic = (d2 < r_dynamic**2).sum(axis=(1, 2)).astype(float)
+    else:
+        dynamic = np.zeros(e)
+    # Each point is projected onto the lane of its nearer endpoint, starting from a station
+    # guess linear between the endpoint stations.
+    t = np.linspace(0.0, 1.0, w)
+    st_guess = station_a[:, None] + (station_b - station_a)[:, None] * t
+    lanes = np.where(t < 0.5, lane_a[:, None], lane_b[:, None])
+    arc, lat = geo.project(lanes, px, py, geo.arc_at_station(lanes, st_guess), iters=1)
+    bound = (~geo.inside(lanes, arc, lat)).sum(axis=1).astype(float)
+    a1, a2, a3, a4, a5 = alpha
+    total = a1 * dcurv + a2 * curv + a3 * lane + a4 * dynamic + a5 * bound
+    total = np.where(batch.ok, total, np.inf)
+    return SpiralCosts(dcurv, curv, lane, dynamic, bound, total)
