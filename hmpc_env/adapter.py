@@ -16,6 +16,9 @@ from hmpc_env.road.network import LaneNetwork, LaneSpan
 from planners.types import EgoState, Horizon, HumanInput, LaneView, ObstacleTrack, PlanningInput, RoadView
 
 
+TIGHT_CURVATURE = 1.0 / 15.0  # [1/m]
+
+
 @dataclass(frozen=True)
 class AdapterConfig:
     lookahead: float = 110.0  # road ahead of the ego in the view [m]; covers 5 s at 16.67 m/s + lattice
@@ -29,11 +32,14 @@ def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
     """Map-frame samples along a chain of lane spans, with per-sample lane metadata."""
     cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane")}
     for k, span in enumerate(spans):
-        n = max(int(np.ceil((span.s_to - span.s_from) / spacing)), 1)
+        lane = net.lane(span.index)
+        # the upper level treats lanes as straight between samples: halve the spacing in tight curves
+        tight = np.abs(lane.curvature_at(np.linspace(span.s_from, span.s_to, 9))).max() > TIGHT_CURVATURE
+        step = 0.5 * spacing if tight else spacing
+        n = max(int(np.ceil((span.s_to - span.s_from) / step)), 1)
         last = k == len(spans) - 1
         s = np.linspace(span.s_from, span.s_to, n + 1)
         s = s if last else s[:-1]
-        lane = net.lane(span.index)
         pts = lane.map_points(s)
         has_left = net.neighbour(span.index, "left") is not None
         has_right = net.neighbour(span.index, "right") is not None
