@@ -15,7 +15,6 @@ from hmpc_env.frames import map_to_ego, sim_to_map
 from hmpc_env.road.network import LaneNetwork, LaneSpan
 from planners.types import EgoState, Horizon, HumanInput, LaneView, ObstacleTrack, PlanningInput, RoadView
 
-
 TIGHT_CURVATURE = 1.0 / 15.0  # [1/m]
 
 
@@ -131,8 +130,7 @@ class PlannerAdapter:
                 key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
                 x=x, y=y, heading=h, kappa=c["kappa"], width=c["w"], speed_limit=c["v"],
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right))
-        remaining = env.tracker.length - pos.progress
-        stop = remaining if remaining < cfg.lookahead else None
+        stop = pos.remaining if pos.remaining < cfg.lookahead else None
         return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop)
 
     # ---- other vehicles ----------------------------------------------------------------
@@ -141,10 +139,10 @@ class PlannerAdapter:
         pose = self.ego_pose
         times = self.horizon.times
         tracks = []
-        for ident, v in enumerate(env.nearby_vehicles(cfg.perception)[: cfg.max_obstacles]):
+        for v in env.nearby_vehicles(cfg.perception)[: cfg.max_obstacles]:
             states = self.predict(v, times)
             x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
-            tracks.append(ObstacleTrack(ident=ident, length=float(v.LENGTH), width=float(v.WIDTH),
+            tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH),
                                         states=np.column_stack([x, y, h, states[:, 3]])))
         return tuple(tracks)
 

@@ -38,11 +38,27 @@ def parse_sets(items: list[str]) -> dict:
             value = yaml.safe_load(raw)
         except yaml.YAMLError:
             value = raw
-        if key.startswith("planner."):
-            out.setdefault("planner", {})[key.split(".", 1)[1]] = value
-        else:
-            out[key] = value
+        *parents, leaf = key.split(".")
+        node = out
+        for part in parents:  # planner.lower.n_obstacles=6 -> {"planner": {"lower": {...}}}
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: '{part}' is both a value and a section")
+        node[leaf] = value
     return out
+
+
+def _finite(obj):
+    """JSON has no inf / nan: write them as null."""
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _finite(obj.item())
+    return obj
 
 
 def _make_env(scenario: str, overrides: dict, render: bool):
@@ -58,8 +74,22 @@ def _make_env(scenario: str, overrides: dict, render: bool):
     cls = env_class(env_id)
     base = load_scenario(scenario, cls.Config)  # validates the file
     if "planner" in overrides:
-        overrides = {**overrides, "planner": {**base.planner, **overrides["planner"]}}
+        overrides = {**overrides, "planner": _merge(base.planner, overrides["planner"])}
     return gym.make(env_id, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def _positive(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
 
 
 def _format(value) -> str:
@@ -104,9 +134,9 @@ def cmd_eval(args) -> int:
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"scenario": args.scenario, "controller": args.controller,
-                                    "human": base.scenario.human, "episodes": rows, "summary": summary},
-                                   indent=2, default=float))
+        doc = {"scenario": args.scenario, "controller": args.controller, "human": base.scenario.human,
+               "episodes": rows, "summary": summary}
+        path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
         print(f"wrote {path}")
     if args.plot:
         from hmpc_env.plots import plot_cycle_times, plot_steering, plot_trajectory
@@ -115,7 +145,8 @@ def cmd_eval(args) -> int:
         name = Path(args.scenario).stem
         written = [plot_trajectory(env, episodes[0], out / f"{name}-{args.controller}-trajectory.png"),
                    plot_steering(env, episodes[0], out / f"{name}-{args.controller}-steering.png")]
-        cyc = plot_cycle_times({name: episodes}, out / f"{name}-{args.controller}-cycle-times.png")
+        cyc = plot_cycle_times({name: episodes}, out / f"{name}-{args.controller}-cycle-times.png",
+                               dt=1.0 / base.scenario.policy_frequency)
         written += [cyc] if cyc else []
         print("wrote " + ", ".join(str(w) for w in written))
     if args.video and frames:
@@ -142,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("scenario", help="a scenario name (see `hmpc list`) or a YAML path")
     ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
     ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
-    ev.add_argument("--episodes", type=int, default=1)
+    ev.add_argument("--episodes", type=_positive, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
     ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario key (planner.KEY for planner settings)")
@@ -159,7 +190,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ConfigError as err:
+    except (ConfigError, ValueError) as err:  # bad input: a message, not a traceback
         print(f"hmpc: error: {err}", file=sys.stderr)
         return 2
 

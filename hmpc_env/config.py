@@ -11,7 +11,7 @@ import dataclasses
 import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_origin, get_type_hints
+from typing import Any, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -58,12 +58,16 @@ class ScenarioConfig:
 def _check_value(f: dataclasses.Field, hint, value, where: str):
     meta = f.metadata
     if get_origin(hint) is tuple:  # a list of numbers in YAML
-        if not isinstance(value, (list, tuple)) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            raise ConfigError(f"{where}: key '{f.name}' must be a list of numbers, got {value!r}")
+        item = get_args(hint)[0]
+        ok = int if item is int else (int, float)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, ok) and not isinstance(v, bool) for v in value):
+            kind = "integers" if item is int else "numbers"
+            raise ConfigError(f"{where}: key '{f.name}' must be a list of {kind}, got {value!r}")
         for v in value:
-            _check_range(f, float(v), where)
-        return tuple(float(v) for v in value)
+            _check_range(f, v, where)
+            if f.metadata.get("choices") is not None and v not in f.metadata["choices"]:
+                raise ConfigError(f"{where}: key '{f.name}' entries must be in {list(f.metadata['choices'])}, got {v!r}")
+        return tuple(item(v) for v in value)
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if isinstance(hint, type) and (not isinstance(value, hint) or (hint in (int, float) and isinstance(value, bool))):

@@ -81,7 +81,7 @@ def plot_steering(env, episode, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path) -> Path | None:
+def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path, dt: float = 0.1) -> Path | None:
     """Fig. 12: cycle time per step, per scenario, with the paper's 60 ms mean and 120 ms max."""
     fig, ax = plt.subplots(figsize=(8, 3.5))
     drawn = False
@@ -89,7 +89,7 @@ def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path) -> Pat
         for ep in episodes[:1]:
             ms = [s.get("cycle_ms", np.nan) for s in ep.steps]
             if np.isfinite(ms).any():
-                ax.plot(np.arange(len(ms)) * 0.1, ms, label=name, lw=0.9)
+                ax.plot(np.arange(len(ms)) * dt, ms, label=name, lw=0.9)
                 drawn = True
     if not drawn:
         plt.close(fig)

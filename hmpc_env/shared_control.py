@@ -52,6 +52,7 @@ class PlannerController:
                           "solver_status": res.plan.solver_status})
         if res.path is not None:
             extra["v_ref"] = res.path.v_ref
+            extra["upper_status"] = res.path.status
         if pose is not None:
             self._drawing = plan_drawing(self.policy, pose)
             extra["_plan_map"] = self._drawing

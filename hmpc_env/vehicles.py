@@ -8,7 +8,7 @@ planner's first input delta_dot_0 maps onto a command exactly (DESIGN.md).
 """
 from __future__ import annotations
 
-from math import atan, cos, sin, tan
+from math import atan, copysign, cos, sin, tan
 
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
@@ -77,10 +77,8 @@ class EgoVehicle(Vehicle):
         if self.crashed:
             self.accel, self.steer_rate = p.accel_min, 0.0
         # stop the actuator at the commanded angle
-        rate = self.steer_rate
         remaining = self.command[1] - self.delta
-        if rate * dt > 0 and abs(rate * dt) > abs(remaining):
-            rate = remaining / dt
+        rate = copysign(min(abs(self.steer_rate), abs(remaining) / dt), remaining)
         accel = self.accel
         if self.speed + accel * dt < 0.0:
             accel = -self.speed / dt

@@ -35,5 +35,8 @@ class SharedControl(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(command)
         self._obs = obs
         res = self.policy.last
-        info = dict(info, human_input=human, planner_status=res.status, cycle_ms=res.timings.total_ms)
+        applied = info["applied_action"]
+        info = dict(info, human_input=human, planner_status=res.status, cycle_ms=res.timings.total_ms,
+                    # the intervention is against the agent driving as the human, not the scripted one
+                    intervention_accel=float(applied[0] - human[0]), intervention_steer=float(applied[1] - human[1]))
         return obs, reward, terminated, truncated, info

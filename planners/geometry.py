@@ -82,7 +82,7 @@ class RoadGeometry:
     index: np.ndarray  # 0, 1, .., n - 1 as floats: np.interp onto it locates samples
 
     @classmethod
-    def from_view(cls, road: RoadView) -> "RoadGeometry":
+    def from_view(cls, road: RoadView) -> RoadGeometry:
         lanes = road.lanes
         if not lanes:
             raise ValueError("RoadView: no lanes")

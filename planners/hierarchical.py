@@ -30,6 +30,8 @@ class PlannerConfig:
     mode: str = "hmpc"
     blend_lambda: float = 0.5
     replan_period: int = 1  # upper-level runs every N cycles
+    command_dt: float | None = None  # how long the command is held (the env's policy period); None: dts[0]
+    reuse_max_offset: float = 1.0  # a kept reference path must pass within this of the ego [m]
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -38,6 +40,8 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.blend_lambda must be in [0, 1], got {self.blend_lambda!r}")
         if not isinstance(self.replan_period, int) or self.replan_period < 1:
             raise ValueError(f"PlannerConfig.replan_period must be an integer >= 1, got {self.replan_period!r}")
+        if self.command_dt is not None and not (0.0 < self.command_dt <= 1.0):
+            raise ValueError(f"PlannerConfig.command_dt must be in (0, 1] s, got {self.command_dt!r}")
 
     @classmethod
     def from_dict(cls, values: dict, where: str = "planner") -> PlannerConfig:
@@ -97,11 +101,13 @@ def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> Referen
     return dataclasses.replace(path, coeffs=coeffs)
 
 
-def project_origin(path: ReferencePath, samples: int = 400) -> float:
-    """Arc length of the point of the path nearest to the origin (the ego)."""
+def project_origin(path: ReferencePath, samples: int = 400) -> tuple[float, float]:
+    """Arc length of the point of the path nearest to the origin (the ego), and its distance."""
     s = np.linspace(path.breaks[0], path.breaks[-1], samples)
     xy = path.evaluate(s)[:2]
-    return float(s[int(np.argmin(xy[0] ** 2 + xy[1] ** 2))])
+    d2 = xy[0] ** 2 + xy[1] ** 2
+    k = int(np.argmin(d2))
+    return float(s[k]), float(np.sqrt(d2[k]))
 
 
 class HierarchicalPlanner:
@@ -130,9 +136,22 @@ class HierarchicalPlanner:
             c, s = math.cos(p0), math.sin(p0)
             dx, dy = c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0)
             path = move_path(self._path, dx, dy, p1 - p0)
-            return path, project_origin(path), False
+            s0, offset = project_origin(path)
+            horizon = sum(cfg.lower.horizon.dts) * max(inp.ego.v, 1.0)
+            if offset <= cfg.reuse_max_offset and path.length - s0 >= horizon:  # still valid: keep it
+                return path, s0, False
         upper: dict[str, float] = {}
-        path = plan_reference(inp, cfg.upper, self._path, timings=upper)
+        try:
+            path = plan_reference(inp, cfg.upper, self._path, timings=upper)
+        except Exception as exc:
+            if self._path is None:
+                raise
+            x0, y0, p0 = self._pose or (0.0, 0.0, 0.0)
+            x1, y1, p1 = inp.world_pose or (0.0, 0.0, 0.0)
+            c, s = math.cos(p0), math.sin(p0)
+            path = move_path(self._path, c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), p1 - p0)
+            path = dataclasses.replace(path, status=f"upper_error: {type(exc).__name__}: {exc}")
+            return path, project_origin(path)[0], False
         stages.update({f"upper_{k}": v for k, v in upper.items()})
         self._path, self._pose = path, inp.world_pose
         return path, 0.0, True
@@ -145,13 +164,20 @@ class HierarchicalPlanner:
             ms = 1e3 * (time.perf_counter() - t0)
             return CycleResult(None, None, human, "human", CycleTimings(0.0, 0.0, ms), replanned=False)
         stages: dict[str, float] = {}
-        path, s0, replanned = self._reference(inp, stages)
+        try:
+            path, s0, replanned = self._reference(inp, stages)
+        except Exception as exc:  # noqa: BLE001 - no previous path to fall back on: brake in place
+            ms = 1e3 * (time.perf_counter() - t0)
+            p = cfg.lower.vehicle
+            brake = (max(-cfg.lower.brake_decel, p.accel_min) if inp.ego.v > 0 else 0.0, float(inp.ego.delta))
+            return CycleResult(None, None, brake, f"upper_error: {type(exc).__name__}: {exc}",
+                               CycleTimings(ms, 0.0, ms), replanned=False)
         t1 = time.perf_counter()
         ego = inp.ego if s0 == 0.0 else EgoState(v=inp.ego.v, delta=inp.ego.delta, s=max(s0, 0.0))
         weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
         plan = self.mpcc.solve(ego, path, inp.obstacles, inp.human, weights=weights)
         t2 = time.perf_counter()
-        accel, steer = plan.command()
+        accel, steer = plan.command(cfg.command_dt)
         if cfg.mode == "blend":
             lam = cfg.blend_lambda
             accel = lam * human[0] + (1 - lam) * accel
@@ -159,4 +185,5 @@ class HierarchicalPlanner:
         self._cycle += 1
         timings = CycleTimings(upper_ms=1e3 * (t1 - t0), lower_ms=1e3 * (t2 - t1), total_ms=1e3 * (t2 - t0),
                                stages=stages)
-        return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned)
+        status = "fallback_upper" if plan.ok and path.status.startswith("upper_error") else plan.status
+        return CycleResult(path, plan, (float(accel), float(steer)), status, timings, replanned)

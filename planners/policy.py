@@ -41,10 +41,13 @@ class HMPCPolicy:
         base = env.unwrapped
         if config is None:
             config = PlannerConfig.from_dict(base.scenario.planner, where="scenario key 'planner'")
-        if mode is not None:
-            import dataclasses
+        import dataclasses
 
+        if mode is not None:
             config = dataclasses.replace(config, mode=mode)
+        # the command is held for one env step: plan and warm-start shift on that period
+        dt = 1.0 / base.scenario.policy_frequency
+        config = dataclasses.replace(config, command_dt=dt, lower=dataclasses.replace(config.lower, cycle_dt=dt))
         adapter = PlannerAdapter(env, horizon=config.lower.horizon)
         return cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
 

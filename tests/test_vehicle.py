@@ -38,6 +38,11 @@ def test_steering_actuator_rate_limit_and_exact_small_steps():
     ego.act({"acceleration": 0.0, "steering": target})
     ego.step(0.05), ego.step(0.05)
     assert np.isclose(ego.delta, target, atol=1e-12)  # reachable within one 0.1 s step: exact
+    for sign in (1.0, -1.0):  # held past its period, the actuator stops at the command on both sides
+        ego.act({"acceleration": 0.0, "steering": sign * radians(0.5)})
+        for _ in range(40):
+            ego.step(0.05)
+        assert np.isclose(ego.delta, sign * radians(0.5), atol=1e-12)
 
 
 def test_bounds_of_section_4_1_3():

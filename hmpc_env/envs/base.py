@@ -82,7 +82,7 @@ class EgoObservation(ObservationType):
         pos = env.route_position
         lane = env.road.network.lane(pos.index)
         feats = [ego.speed, ego.delta, ego.command[0], pos.lateral_left, pos.heading_error,
-                 lane.width_at(pos.longitudinal), lane.speed_limit, env.tracker.length - pos.progress]
+                 lane.width_at(pos.longitudinal), lane.speed_limit, pos.remaining]
         n = env.scenario.observed_vehicles
         table = np.zeros((n, len(VEHICLE_FEATURES)))
         if n:
@@ -138,9 +138,21 @@ class HMPCEnv(AbstractEnv):
             if self.scenario.human not in HUMANS:
                 raise ConfigError(f"config override: key 'human' = {self.scenario.human!r} is not a driver; "
                                   f"known: {', '.join(sorted(HUMANS))}")
+        self._check_planner_section()
         super().configure(None)
         self.config["policy_frequency"] = self.scenario.policy_frequency
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
+
+    def _check_planner_section(self) -> None:
+        """The ``planner:`` keys are validated when the env is made, not when a planner first runs."""
+        if not self.scenario.planner:
+            return
+        from planners.hierarchical import PlannerConfig
+
+        try:
+            PlannerConfig.from_dict(self.scenario.planner, where="key 'planner'")
+        except ValueError as err:
+            raise ConfigError(f"{self.SCENARIO or 'scenario'}: {err}") from None
 
     def define_spaces(self) -> None:
         self.observation_type = EgoObservation(self)
@@ -238,7 +250,7 @@ class HMPCEnv(AbstractEnv):
         m = {
             "collided": bool(ego.crashed),
             "offroad": bool(margin < 0.0),
-            "arrived": bool(self.route_position.progress >= self.tracker.length - self.scenario.arrive_margin),
+            "arrived": bool(self.route_position.remaining <= self.scenario.arrive_margin),
             "boundary_margin_m": margin,
             "clearance_m": clearance(ego, self.road.vehicles + self.road.objects),
             "speed_mps": float(ego.speed),

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hmpc_env.config import ScenarioConfig, option
+from hmpc_env.config import ConfigError, ScenarioConfig, option
 from hmpc_env.envs.base import HMPCEnv
 from hmpc_env.road import builders
 from hmpc_env.vehicles import ConstantSpeedVehicle
@@ -28,7 +28,7 @@ class OvertakeConfig(ScenarioConfig):
     ego_start: float = option(10.0, "ego start along the road [m]", min=0.0, max=100.0)
     ego_lane: int = option(1, "ego start lane (0 = left, 1 = right)", choices=(0, 1))
     obstacle_s: tuple[float, ...] = option([45.0, 100.0], "stationary vehicles' positions along the road [m]", min=0.0, max=400.0)
-    obstacle_lanes: tuple[float, ...] = option([1, 0], "their lanes (0 = left, 1 = right)", min=0, max=1)
+    obstacle_lanes: tuple[int, ...] = option([1, 0], "their lanes (0 = left, 1 = right)", choices=(0, 1))
     obstacle_jitter: float = option(5.0, "per-seed shift of each stationary vehicle, +/- [m]", min=0.0, max=20.0)
 
 
@@ -56,8 +56,12 @@ class OvertakeEnv(HMPCEnv):
         edge = ("start", "end")
         self._make_ego((*edge, c.ego_lane), c.ego_start, c.ego_speed + _jitter(rng, c, 0.5))
         if len(c.obstacle_s) != len(c.obstacle_lanes):
-            from hmpc_env.config import ConfigError
             raise ConfigError(f"{self.SCENARIO}: keys 'obstacle_s' and 'obstacle_lanes' need the same length")
+        length = self.road.network.lane((*edge, 0)).length
+        for s in c.obstacle_s:
+            if not c.ego_start < s < length - 10.0:
+                raise ConfigError(f"{self.SCENARIO}: key 'obstacle_s' entry {s} must lie between the ego's start "
+                                  f"({c.ego_start} m) and 10 m before the road's end ({length - 10.0:.0f} m)")
         for s, lane in zip(c.obstacle_s, c.obstacle_lanes):
             self._add_stationary((*edge, int(lane)), s + _jitter(rng, c, c.obstacle_jitter))
         self._spawn_traffic(c.traffic, [(*edge, 0), (*edge, 1)], rng)

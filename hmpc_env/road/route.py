@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 from highway_env.road.road import LaneIndex
 
+from hmpc_env.frames import wrap_angle
 from hmpc_env.road.network import LaneNetwork
 
 
@@ -15,6 +16,7 @@ class RoutePosition:
     lateral_left: float  # offset from the lane centre, positive to the driver's left [m]
     heading_error: float  # vehicle heading minus lane heading (map frame, left positive) [rad]
     progress: float  # distance along the route from its start [m]
+    remaining: float  # distance to the route's end along the lane the vehicle is in [m]
 
 
 class RouteTracker:
@@ -34,6 +36,7 @@ class RouteTracker:
                 raise ValueError(f"route edge ({f!r}, {t!r}) is not in the road network")
         lengths = [self._lanes(k)[0][1].length for k in range(len(self.route))]
         self.offsets = [sum(lengths[:k]) for k in range(len(lengths))]
+        self.after = [sum(lengths[k + 1:]) for k in range(len(lengths))]  # edges after edge k
         self.length = sum(lengths)
         self.k = 0
 
@@ -59,9 +62,8 @@ class RouteTracker:
                     best = (score, k, index, lane, lon, lat)
         _, k, index, lane, lon, lat = best
         self.k = k
-        err = -(heading - lane.heading_at(lon))  # sim headings are mirrored
-        err = (err + 3.141592653589793) % 6.283185307179586 - 3.141592653589793
-        return RoutePosition(index, lon, -lat, err, self.offsets[k] + lon)
+        err = float(wrap_angle(lane.heading_at(lon) - heading))  # sim headings are mirrored
+        return RoutePosition(index, lon, -lat, err, self.offsets[k] + lon, lane.length - lon + self.after[k])
 
     def lane_ahead(self, index: LaneIndex) -> LaneIndex | None:
         """The route's lane after ``index`` (keeping the lane position within multi-lane edges)."""
