@@ -1,0 +1,133 @@
+"""What the lower level does when the MPCC fails (DESIGN.md, "Measured facts").
+
+A solve fails when the solver does not converge, returns non-finite numbers, or needs slack
+above a small threshold on the boundary or collision constraints (L1 slack keeps the problem
+feasible but can hide a collision).  The chain is then: the previous plan shifted by one cycle,
+if it still satisfies the constraints in numpy, else a braking plan along the reference path.
+Both are plain numpy and always finite.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from planners.lower.model import NX, rk4_step, yaw_rate
+from planners.lower.problem import circle_layout, reference_point
+from planners.types import ReferencePath, VehicleParams
+
+
+def shift_trajectory(
+    times: np.ndarray, z: np.ndarray, u: np.ndarray, dt: float, new_times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A trajectory planned at t_0 seen one cycle (dt) later, in the new ego frame.
+
+    States are interpolated at new_times + dt (the grid is not uniform), inputs held piecewise
+    constant; positions, heading and s are re-expressed relative to the predicted pose at dt
+    (the new ego axis system).  Times beyond the old horizon repeat its last node.
+    """
+    t = new_times + dt
+    zs = np.stack([np.interp(t, times, z[:, j]) for j in range(z.shape[1])], axis=1)
+    o = np.array([np.interp(dt, times, z[:, j]) for j in range(z.shape[1])])
+    c, s = np.cos(o[3]), np.sin(o[3])
+    dx, dy = zs[:, 0] - o[0], zs[:, 1] - o[1]
+    zs[:, 0], zs[:, 1] = c * dx + s * dy, -s * dx + c * dy
+    zs[:, 3] -= o[3]
+    zs[:, 5] -= o[5]
+    idx = np.clip(np.searchsorted(times, t[:-1], side="right") - 1, 0, len(u) - 1)
+    return zs, u[idx].copy()
+
+
+def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams) -> np.ndarray:
+    """Eq. (14): min over both sides of the safe distance to the boundaries, per node."""
+    ref = reference_point(path, z)
+    dphi = np.abs(z[:, 3] - ref["Phi"])
+    w = vehicle.width / 2 * np.cos(dphi) + max(vehicle.front_overhang, vehicle.rear_overhang) * np.sin(dphi)
+    return np.minimum(ref["e_c"] - ref["B_r"] - w, ref["B_l"] - w - ref["e_c"])
+
+
+def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:
+    """Eq. (16) at nodes 1..m: min over active obstacles and circles of sqrt(ellipse) - 1."""
+    offsets, r = circle_layout(vehicle, n_circles)
+    out = np.full(len(z) - 1, np.inf)
+    for i in np.flatnonzero(active):
+        ox, oy, ophi, a, b = obstacle_data[i].T
+        for off in offsets:
+            cx = z[1:, 0] + off * np.cos(z[1:, 3]) - ox
+            cy = z[1:, 1] + off * np.sin(z[1:, 3]) - oy
+            lon = np.cos(ophi) * cx + np.sin(ophi) * cy
+            lat = -np.sin(ophi) * cx + np.cos(ophi) * cy
+            out = np.minimum(out, np.sqrt((lon / (a + r)) ** 2 + (lat / (b + r)) ** 2) - 1.0)
+    return out
+
+
+def plan_is_safe(
+    z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float
+) -> bool:
+    """Boundaries (14), rollover (17e) and ellipses (16) hold within tol on nodes 1..m."""
+    if not np.all(np.isfinite(z)):
+        return False
+    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
+    return bool(
+        np.min(boundary_margin(z[1:], path, vehicle)) >= -tol
+        and np.min(collision_margin(z, obstacle_data, active, vehicle), initial=np.inf) >= -tol
+        and np.max(lat) <= vehicle.lat_max + tol
+    )
+
+
+def braking_plan(
+    z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float, lookahead: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
+    with look-ahead max(3 m, lookahead * v)), steering rate within its bound.  Never raises."""
+    z0 = np.nan_to_num(np.asarray(z0, dtype=float))
+    z0[2] = max(z0[2], 0.0)
+    m = len(dts)
+    z = np.empty((m + 1, 6))
+    u = np.zeros((m, 2))
+    z[0] = z0
+    for k, dt in enumerate(dts):
+        zk = z[k]
+        try:
+            s_c = float(reference_point(path, zk[None, :])["s_c"][0])
+            ld = max(3.0, lookahead * zk[2])
+            tx, ty = path.evaluate(s_c + ld)[:2]
+            alpha = np.arctan2(ty - zk[1], tx - zk[0]) - zk[3]
+            target = np.arctan2(2 * vehicle.wheelbase * np.sin(alpha), ld)
+            target = float(np.clip(target, -vehicle.steer_max, vehicle.steer_max))
+            ddelta = np.clip((target - zk[4]) / dt, -vehicle.steer_rate_max, vehicle.steer_rate_max)
+            if not np.isfinite(ddelta):
+                ddelta = 0.0
+        except Exception:  # noqa: BLE001 - a broken path must not stop the brake
+            ddelta = 0.0
+        acc = -min(decel, zk[2] / dt)  # reach v = 0 exactly, never reverse
+        u[k] = (ddelta, acc)
+        z[k + 1] = rk4_step(zk, u[k], dt, vehicle)
+        z[k + 1, 2] = max(z[k + 1, 2], 0.0)
+    return z, u
+
+
+class Replay:
+    """Inputs applied from z_0 on the horizon grid, speeds kept >= 0 by capping the
+    deceleration and steering rates clipped to their bound: (z0, u) -> (z, u_used).
+
+    One CasADi function built per grid (about 50x faster than looping over numpy RK4 steps).
+    """
+
+    def __init__(self, dts: Sequence[float], vehicle: VehicleParams) -> None:
+        z0 = ca.SX.sym("z0", NX)
+        u = ca.SX.sym("u", len(dts), 2)
+        zk, zs, us = z0, [z0.T], []
+        for k, dt in enumerate(dts):
+            ddelta = ca.fmin(ca.fmax(u[k, 0], -vehicle.steer_rate_max), vehicle.steer_rate_max)
+            acc = ca.fmax(u[k, 1], -zk[2] / dt)
+            uk = ca.vertcat(ddelta, acc)
+            zk = rk4_step(zk, uk, dt, vehicle)
+            zs.append(zk.T)
+            us.append(uk.T)
+        self._fn = ca.Function("replay", [z0, u], [ca.vertcat(*zs), ca.vertcat(*us)])
+
+    def __call__(self, z0: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z, uu = self._fn(z0, u)
+        return np.asarray(z), np.asarray(uu)

@@ -1,0 +1,541 @@
+"""The lower level's optimal control problem, eq. (17), described independently of any solver.
+
+:func:`build_problem` turns a :class:`ProblemShape` into an :class:`OCP`: the decision vector
+``w = [z_0, u_0, z_1, u_1, ..., z_m]`` ordered stage by stage (what hpipm needs), a parameter
+vector ``p`` that holds everything that changes from cycle to cycle or from one experiment to
+the next (human input, v_ref, every weight, the reference path's coefficients, the obstacles'
+predicted ellipses), the objective as a sum of squares plus an L1 slack term (so a
+Gauss-Newton Hessian is exact up to the constraints' curvature), and the constraints
+``g = [gap_0, con_0, gap_1, con_1, ...]``.
+
+Each stage's input is ``u_k = [delta_dot_k, v_dot_k, sigma_b_k, sigma_c_k]``: the paper's two
+inputs plus one slack for the road boundaries (14) and one for the collision constraints (16)
+of the *next* node z_{k+1}, which is written as f(z_k, u_k) inside con_k.  Thus con_k covers
+the nodes 1..m exactly as (16) asks (z_0 is given and cannot be changed), and every stage has
+a slack.  The rollover bound (17e) is hard, also on z_{k+1}.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from planners.lower.model import NX, rk4_step, yaw_rate
+from planners.types import ObstacleTrack, ReferencePath, VehicleParams
+
+NU = 4  # [delta_dot, v_dot, sigma_boundary, sigma_collision]
+N_WEIGHTS = 7  # beta1, beta21, beta22, beta23, beta3, beta41, beta42 (beta5, beta6 enter per stage)
+OBS_FIELDS = 5  # x, y, phi, a, b of one obstacle at one node
+FAR = 1.0e3  # where unused obstacle slots are parked [m]
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """Everything that fixes the symbolic problem; its hash names the compiled solver."""
+
+    dts: tuple[float, ...]
+    n_obstacles: int
+    window: int  # pieces of the reference path visible to one node (see select_windows)
+    order: int
+    vehicle: VehicleParams
+    n_circles: int = 4
+    abs_smoothing: float = 1e-3  # |x| ~ sqrt(x^2 + eps^2) inside eq. (13)
+    terminal_cost: bool = True
+    regularisation: float = 1e-4  # tiny L2 weight on every input: keeps the QP Hessian regular
+
+    def __post_init__(self) -> None:
+        for name in ("n_obstacles", "window", "order", "n_circles"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (0 if name in ("n_obstacles", "order") else 1):
+                raise ValueError(f"ProblemShape.{name} must be a valid integer, got {value!r}")
+        if not self.dts or min(self.dts) <= 0:
+            raise ValueError(f"ProblemShape.dts must be positive step lengths, got {self.dts!r}")
+
+    @property
+    def m(self) -> int:
+        return len(self.dts)
+
+    def key(self) -> str:
+        """Stable hash of the shape (part of the compiled solver's file name)."""
+        blob = json.dumps(asdict(self), sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry shared by the OCP and the numpy side
+# --------------------------------------------------------------------------------------------
+
+
+def circle_layout(vehicle: VehicleParams, n: int = 4) -> tuple[np.ndarray, float]:
+    """Centres (offsets along the body axis from the centroid) and radius of the n circles
+    covering the ego's L_v x W_v rectangle (Fig. 7)."""
+    half = vehicle.length / (2 * n)
+    offsets = -vehicle.length / 2 + half * (2 * np.arange(n) + 1)
+    return offsets, float(np.hypot(half, vehicle.width / 2))
+
+
+def ellipse_axes(
+    speed: np.ndarray,
+    a_min: float,
+    b_min: float,
+    growth: float = 3.0,
+    rate: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Semi-axes of an obstacle's ellipse, eq. (15): a = a_min + 3 (1 - e^{-0.05 v}) v, b = b_min."""
+    v = np.abs(np.asarray(speed, dtype=float))
+    return a_min + growth * (1.0 - np.exp(-rate * v)) * v, np.full_like(v, b_min)
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ParamLayout:
+    """Slices of the parameter vector p."""
+
+    human: slice  # (a_h, delta_h) of eq. (11)
+    v_ref: slice
+    weights: slice  # beta1, beta21, beta22, beta23, beta3, beta41, beta42
+    w_track: slice  # (m + 1,) per-stage factor of J_r + J_c + J_s, eq. (12)
+    w_human: slice  # (m + 1,) per-stage factor of J_h, eq. (12)
+    slack: slice  # (rho_1, rho_2): L1 and L2 slack penalties
+    ref: slice  # per node 0..m: window + 1 breaks, then 5 * window * (order + 1) coeffs
+    obstacles: slice  # n_obs * m * 5: (x, y, phi, a, b) at nodes 1..m
+    size: int
+
+
+def ref_block(shape: ProblemShape) -> int:
+    """Parameters per node for its window of the reference path."""
+    return shape.window + 1 + 5 * shape.window * (shape.order + 1)
+
+
+def param_layout(shape: ProblemShape) -> ParamLayout:
+    sizes = [
+        ("human", 2),
+        ("v_ref", 1),
+        ("weights", N_WEIGHTS),
+        ("w_track", shape.m + 1),
+        ("w_human", shape.m + 1),
+        ("slack", 2),
+        ("ref", (shape.m + 1) * ref_block(shape)),
+        ("obstacles", shape.n_obstacles * shape.m * OBS_FIELDS),
+    ]
+    out, i = {}, 0
+    for name, n in sizes:
+        out[name] = slice(i, i + n)
+        i += n
+    return ParamLayout(size=i, **out)
+
+
+def obstacle_params(
+    shape: ProblemShape,
+    obstacles: Sequence[ObstacleTrack],
+    a_min: float | None,
+    b_min: float | None,
+    growth: float = 3.0,
+    rate: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n_obs, m, 5) ellipse data at nodes 1..m and an (n_obs,) activity mask.
+
+    Obstacles beyond the number of slots are dropped nearest-first order is the caller's job;
+    unused slots are parked far away and flagged inactive (their constraints get lbg = -inf).
+    """
+    m, n = shape.m, shape.n_obstacles
+    data = np.zeros((n, m, OBS_FIELDS))
+    data[:, :, 0] = FAR
+    data[:, :, 3] = 1.0
+    data[:, :, 4] = 1.0
+    active = np.zeros(n, dtype=bool)
+    for i, ob in enumerate(list(obstacles)[:n]):
+        st = np.asarray(ob.states, dtype=float)
+        if st.shape != (m + 1, 4):
+            raise ValueError(f"ObstacleTrack.states must have shape {(m + 1, 4)}, got {st.shape}")
+        am = ob.length / np.sqrt(2.0) if a_min is None else a_min
+        bm = ob.width / np.sqrt(2.0) if b_min is None else b_min
+        a, b = ellipse_axes(st[1:, 3], am, bm, growth, rate)
+        data[i, :, 0:3] = st[1:, 0:3]
+        data[i, :, 3] = a
+        data[i, :, 4] = b
+        active[i] = True
+    return data, active
+
+
+def stage_factors(dts: Sequence[float], beta5: float, beta6: float, index: str) -> tuple[np.ndarray, np.ndarray]:
+    """(1 - e^{-beta5 k}) and beta6 e^{-beta5 k} of eq. (12) at the nodes 0..m.
+
+    ``index="step"`` uses the node number k (the paper's notation k = t_k); ``"time"`` uses
+    t_k / dts[0], i.e. k counted in units of the first step, which differs on the coarse tail.
+    """
+    if index == "step":
+        k = np.arange(len(dts) + 1, dtype=float)
+    elif index == "time":
+        k = np.concatenate(([0.0], np.cumsum(dts))) / dts[0]
+    else:
+        raise ValueError(f"decay_index must be 'step' or 'time', got {index!r}")
+    decay = np.exp(-beta5 * k)
+    return 1.0 - decay, beta6 * decay
+
+
+def pack_params(
+    shape: ProblemShape,
+    path: ReferencePath,
+    human: tuple[float, float],
+    weights: Sequence[float],
+    w_track: np.ndarray,
+    w_human: np.ndarray,
+    slack: tuple[float, float],
+    obstacle_data: np.ndarray,
+    windows: np.ndarray,
+) -> np.ndarray:
+    """Fill p (see :class:`ParamLayout`); ``windows`` from :func:`select_windows`."""
+    lay = param_layout(shape)
+    p = np.zeros(lay.size)
+    p[lay.human] = human
+    p[lay.v_ref] = path.v_ref
+    p[lay.weights] = weights
+    p[lay.w_track] = w_track
+    p[lay.w_human] = w_human
+    p[lay.slack] = slack
+    p[lay.ref] = windows.ravel()
+    p[lay.obstacles] = obstacle_data.ravel()
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# Symbolic pieces
+# --------------------------------------------------------------------------------------------
+
+
+def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per node, the ``window`` consecutive pieces of the path around the guess s_nodes[k].
+
+    Evaluating all P pieces at every node (indicator sums) makes the generated code grow
+    with P and dominates the solve; instead each node sees a few pieces picked from the warm
+    start, and :func:`windows_cover` checks after the solve that every node's s_k and
+    s_k - e_l stayed inside its window (else the caller re-selects and solves again), so the
+    converged plan uses exactly the path of :meth:`ReferencePath.evaluate`.  A window that
+    holds the path's first or last piece extrapolates it, like ``evaluate``.
+
+    Returns the flat per-node parameter blocks (m + 1, ref_block) and the (m + 1, 2) interval
+    [lo, hi] over which each window equals the path.
+    """
+    breaks = np.asarray(path.breaks, dtype=float)
+    coeffs = np.asarray(path.coeffs, dtype=float)
+    P = len(breaks) - 1
+    if coeffs.ndim != 3 or coeffs.shape[0] != 5 or coeffs.shape[1] != P:
+        raise ValueError(f"ReferencePath.coeffs must be (5, {P}, order + 1), got {coeffs.shape}")
+    if coeffs.shape[2] > order + 1:
+        raise ValueError(f"ReferencePath order {coeffs.shape[2] - 1} exceeds the solver's order {order}")
+    c = np.zeros((5, P, order + 1))
+    c[:, :, : coeffs.shape[2]] = coeffs
+    W = window
+    s = np.asarray(s_nodes, dtype=float)
+    p = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, P - 1)
+    if W > 1:  # keep the guess away from the window's lower end
+        lower_half = (p > 0) & (s - breaks[p] < 0.5 * (breaks[p + 1] - breaks[p]))
+        p = p - lower_half
+    start = np.clip(np.minimum(p, P - W), 0, None)  # (n,)
+    idx = np.minimum(start[:, None] + np.arange(W)[None, :], P - 1)  # (n, W)
+    n_real = np.minimum(W, P - start)  # pieces of the window that exist
+    wb = np.concatenate([breaks[idx], breaks[idx[:, -1] + 1][:, None]], axis=1)  # (n, W + 1)
+    pad = np.arange(W + 1)[None, :] >= n_real[:, None]
+    wb = np.where(pad, 1e4 + np.arange(W + 1)[None, :], wb)  # padding pieces: never selected
+    wc = np.transpose(c[:, idx, :], (1, 0, 2, 3)).reshape(len(s), -1)  # (n, 5 * W * (order + 1))
+    lo = np.where(start == 0, -np.inf, breaks[start])
+    hi = np.where(start + n_real >= P, np.inf, breaks[np.minimum(start + n_real, P)])
+    return np.hstack([wb, wc]), np.stack([lo, hi], axis=1)
+
+
+def piecewise_poly(s: ca.SX, breaks: ca.SX, coeffs: ca.SX, rows: Sequence[int], pieces: int, order: int) -> list:
+    """Rows of a piecewise polynomial at s (symbolic), ``pieces`` pieces with breaks
+    ``breaks`` (pieces + 1) and flat (5, pieces, order + 1) ``coeffs``; the end pieces are
+    extrapolated like :meth:`ReferencePath.evaluate`."""
+    n = order + 1
+    base = 0
+    sel = {r: [0] * n for r in rows}
+    for p_ in range(pieces):
+        lo = 1 if p_ == 0 else (s >= breaks[p_])
+        hi = 1 if p_ == pieces - 1 else (s < breaks[p_ + 1])
+        ind = lo * hi
+        base = base + ind * breaks[p_]
+        for r in rows:
+            for j in range(n):
+                sel[r][j] = sel[r][j] + ind * coeffs[(r * pieces + p_) * n + j]
+    u = s - base
+    out = []
+    for r in rows:
+        acc = sel[r][n - 1]
+        for j in range(n - 2, -1, -1):
+            acc = acc * u + sel[r][j]
+        out.append(acc)
+    return out
+
+
+def contouring(z, ref, shape: ProblemShape) -> dict:
+    """e_l, the corrected reference point s - e_l and e'_c of eqs. (7)-(8), and W' of eq. (13).
+
+    ``ref`` is one node's block of p (window breaks, then coefficients)."""
+    W = shape.window
+    breaks, coeffs = ref[: W + 1], ref[W + 1 :]
+    x, y, phi, s = z[0], z[1], z[3], z[5]
+    X, Y, Phi = piecewise_poly(s, breaks, coeffs, (0, 1, 2), W, shape.order)
+    e_l = -(x - X) * ca.cos(Phi) - (y - Y) * ca.sin(Phi)
+    s_c = s - e_l
+    Xc, Yc, Phic, Bl, Br = piecewise_poly(s_c, breaks, coeffs, (0, 1, 2, 3, 4), W, shape.order)
+    e_c = -(x - Xc) * ca.sin(Phic) + (y - Yc) * ca.cos(Phic)
+    veh = shape.vehicle
+    dphi = phi - Phic
+    abs_dphi = ca.sqrt(dphi**2 + shape.abs_smoothing**2) - shape.abs_smoothing
+    w_proj = veh.width / 2 * ca.cos(dphi) + max(veh.front_overhang, veh.rear_overhang) * ca.sin(abs_dphi)
+    return {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "W": w_proj}
+
+
+def collision_terms(z, obs, offsets: np.ndarray, radius: float) -> list:
+    """Eq. (16) for one obstacle at one node: for each ego circle,
+    sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
+    Minkowski sum with the ellipse approximated by the enlarged ellipse, as in [27]).  The
+    square root keeps far obstacles' values small: QP solvers replace infinite bounds by a
+    finite number (1e4 for hpipm here), which the squared form exceeds beyond ~200 m."""
+    ox, oy, ophi, a, b = (obs[i] for i in range(OBS_FIELDS))
+    c, s_ = ca.cos(ophi), ca.sin(ophi)
+    out = []
+    for off in offsets:
+        cx = z[0] + off * ca.cos(z[3])
+        cy = z[1] + off * ca.sin(z[3])
+        dx, dy = cx - ox, cy - oy
+        lon = c * dx + s_ * dy
+        lat = -s_ * dx + c * dy
+        out.append(ca.sqrt((lon / (a + radius)) ** 2 + (lat / (b + radius)) ** 2 + 1e-6) - 1.0)
+    return out
+
+
+@dataclass(frozen=True)
+class OCP:
+    """The symbolic problem and its numeric constraint structure.
+
+    The NLP is an MX graph that calls one SX function per stage (and one for the terminal
+    node), so generated C holds each stage once instead of m times: it compiles in seconds.
+    """
+
+    shape: ProblemShape
+    w: ca.MX
+    p: ca.MX
+    f: ca.MX
+    g: ca.MX
+    hessian: ca.MX  # Gauss-Newton 2 J_r^T J_r of the sum-of-squares part, block diagonal
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n_con: int  # rows of con_k (per stage, without the gap)
+    layout: ParamLayout
+
+    @property
+    def nw(self) -> int:
+        return self.w.numel()
+
+    def hpipm_dims(self) -> dict:
+        m = self.shape.m
+        return {"N": m, "nx": [NX] * (m + 1), "nu": [NU] * m + [0], "ng": [self.n_con] * m + [0]}
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(z (m + 1, 6), u (m, 4)) from w."""
+        m = self.shape.m
+        w = np.asarray(w, dtype=float).ravel()
+        u = w[: m * (NX + NU)].reshape(m, NX + NU)
+        z = np.vstack([u[:, :NX], w[m * (NX + NU):][None, :]])
+        return z, u[:, NX:]
+
+    def join(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        m = self.shape.m
+        return np.concatenate([np.hstack([z[:m], u]).ravel(), z[m]])
+
+    def constraint_bounds(self, active: np.ndarray, inf: float) -> tuple[np.ndarray, np.ndarray]:
+        """lbg/ubg with inactive obstacle slots switched off."""
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        nc = self.shape.n_circles
+        per = NX + self.n_con
+        for k in range(self.shape.m):
+            base = k * per + NX + 3
+            for i, on in enumerate(active):
+                if not on:
+                    lbg[base + i * nc : base + (i + 1) * nc] = -inf
+        return np.clip(lbg, -inf, inf), np.clip(ubg, -inf, inf)
+
+    def variable_bounds(self, z0: np.ndarray, inf: float) -> tuple[np.ndarray, np.ndarray]:
+        """(17b)-(17c) as box bounds; z_0 fixed to the measured state."""
+        veh = self.shape.vehicle
+        zlo = np.array([-veh.xy_max, -veh.xy_max, 0.0, -np.pi, -veh.steer_max, 0.0])
+        zhi = np.array([veh.xy_max, veh.xy_max, veh.speed_max, np.pi, veh.steer_max, inf])
+        ulo = np.array([-veh.steer_rate_max, veh.accel_min, 0.0, 0.0])
+        uhi = np.array([veh.steer_rate_max, veh.accel_max, inf, inf])
+        m = self.shape.m
+        z_lo = np.tile(zlo, (m + 1, 1))
+        z_hi = np.tile(zhi, (m + 1, 1))
+        z_lo[0] = z_hi[0] = z0
+        lbw = self.join(z_lo, np.tile(ulo, (m, 1)))
+        ubw = self.join(z_hi, np.tile(uhi, (m, 1)))
+        return lbw, ubw
+
+
+def clip_initial_state(z0: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
+    """Measured z_0 moved into the bounds of (17c) (else the OCP is infeasible by definition)."""
+    z = np.array(z0, dtype=float)
+    z[2] = np.clip(z[2], 0.0, vehicle.speed_max)
+    z[4] = np.clip(z[4], -vehicle.steer_max, vehicle.steer_max)
+    return z
+
+
+N_GLOBAL = 2 + 1 + N_WEIGHTS + 2  # human, v_ref, weights, slack penalties
+
+
+def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    """SX functions of one stage k and of the terminal node.
+
+    stage(z_k, u_k, z_{k+1}, glob, w_t, w_h, ref_k, ref_{k+1}, obs_{k+1}, dt)
+        -> (gap, con, residual, l1); stage_hess(...) -> 2 J^T J w.r.t. [z_k; u_k];
+    term(z_m, glob, w_t, ref_m) -> residual; term_hess -> 2 J^T J w.r.t. z_m.
+    """
+    veh = shape.vehicle
+    offsets, radius = circle_layout(veh, shape.n_circles)
+    nref = ref_block(shape)
+    z, zn = ca.SX.sym("z", NX), ca.SX.sym("zn", NX)
+    u = ca.SX.sym("u", NU)
+    glob = ca.SX.sym("glob", N_GLOBAL)
+    wt, wh, dt = ca.SX.sym("wt"), ca.SX.sym("wh"), ca.SX.sym("dt")
+    ref, ref_n = ca.SX.sym("ref", nref), ca.SX.sym("ref_n", nref)
+    obs = ca.SX.sym("obs", OBS_FIELDS * shape.n_obstacles)
+    a_h, d_h, v_ref = glob[0], glob[1], glob[2]
+    b1, b21, b22, b23, b3, b41, b42 = (glob[3 + i] for i in range(N_WEIGHTS))
+    rho1, rho2 = glob[3 + N_WEIGHTS], glob[4 + N_WEIGHTS]
+    reg = np.sqrt(shape.regularisation)
+
+    def tracking(zz, rr):
+        c = contouring(zz, rr, shape)
+        return [
+            ca.sqrt(wt * b1) * c["e_c"],  # J_r, eq. (7)
+            ca.sqrt(wt * b23) * yaw_rate(zz[2], zz[4], veh),  # J_c's yaw-rate term, eq. (9)
+            ca.sqrt(wt * b3) * (zz[2] - v_ref),  # J_s, eq. (10)
+        ]
+
+    ddelta, acc, sig_b, sig_c = u[0], u[1], u[2], u[3]
+    res = tracking(z, ref) + [
+        ca.sqrt(wt * b21) * acc,  # J_c, eq. (9)
+        ca.sqrt(wt * b22) * ddelta,
+        ca.sqrt(wh * b41) * (acc - a_h),  # J_h, eq. (11)
+        ca.sqrt(wh * b42) * (z[4] - d_h),
+        ca.sqrt(rho2) * sig_b,  # L2 part of the slack penalty
+        ca.sqrt(rho2) * sig_c,
+        reg * ddelta,
+        reg * acc,
+    ]
+    r = ca.vertcat(*res)
+    z_next = rk4_step(z, u[:2], dt, veh)  # (17d)
+    c = contouring(z_next, ref_n, shape)
+    con = [z_next[2] * yaw_rate(z_next[2], z_next[4], veh)]  # (17e)
+    con += [c["e_c"] - c["B_r"] - c["W"] + sig_b, c["B_l"] - c["W"] - c["e_c"] + sig_b]  # (14)
+    for i in range(shape.n_obstacles):  # (16)
+        con += [t + sig_c for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
+    ins = [z, u, zn, glob, wt, wh, ref, ref_n, obs, dt]
+    names = ["z", "u", "zn", "glob", "wt", "wh", "ref", "ref_n", "obs", "dt"]
+    stage = ca.Function(
+        "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * (sig_b + sig_c)], names, ["gap", "con", "r", "l1"]
+    )
+    zu = ca.vertcat(z, u)
+    jac = ca.jacobian(r, zu)
+    stage_hess = ca.Function("mpcc_stage_hess", ins, [2 * ca.mtimes(jac.T, jac)], names, ["hess"])
+    rt = ca.vertcat(*tracking(z, ref)) if shape.terminal_cost else ca.SX.zeros(1)
+    term = ca.Function("mpcc_term", [z, glob, wt, ref], [rt], ["z", "glob", "wt", "ref"], ["r"])
+    jt = ca.jacobian(rt, z)
+    term_hess = ca.Function("mpcc_term_hess", [z, glob, wt, ref], [2 * ca.mtimes(jt.T, jt)], ["z", "glob", "wt", "ref"], ["hess"])
+    return stage, stage_hess, term, term_hess
+
+
+def build_problem(shape: ProblemShape) -> OCP:
+    """Eq. (17) for one shape; see the module docstring for the layout."""
+    m = shape.m
+    lay = param_layout(shape)
+    stage, stage_hess, term, term_hess = _stage_functions(shape)
+    w = ca.MX.sym("w", m * (NX + NU) + NX)
+    p = ca.MX.sym("p", lay.size)
+    glob = ca.vertcat(p[lay.human], p[lay.v_ref], p[lay.weights], p[lay.slack])
+    wt, wh = p[lay.w_track], p[lay.w_human]
+    nref = ref_block(shape)
+    refs = ca.reshape(p[lay.ref], nref, m + 1)
+    no = OBS_FIELDS * shape.n_obstacles
+    # obstacle block is (n_obs, m, 5) in C order: reorder to one column per node
+    obs_all = ca.reshape(p[lay.obstacles], OBS_FIELDS * m, shape.n_obstacles)
+
+    def obs_at(k):
+        return ca.vertcat(*[obs_all[k * OBS_FIELDS : (k + 1) * OBS_FIELDS, i] for i in range(shape.n_obstacles)]) if no else ca.MX(0, 1)
+
+    def zk(k):
+        return w[k * (NX + NU) : k * (NX + NU) + NX]
+
+    def uk(k):
+        return w[k * (NX + NU) + NX : (k + 1) * (NX + NU)]
+
+    f, g, blocks = 0, [], []
+    lbg, ubg = [], []
+    n_con = 3 + shape.n_obstacles * shape.n_circles
+    for k in range(m):
+        args = [zk(k), uk(k), zk(k + 1), glob, wt[k], wh[k], refs[:, k], refs[:, k + 1], obs_at(k), shape.dts[k]]
+        gap, con, r, l1 = stage(*args)
+        f = f + ca.sumsqr(r) + l1
+        g += [gap, con]
+        blocks.append(stage_hess(*args))
+        lbg += [0.0] * NX + [-shape.vehicle.lat_max] + [0.0] * (n_con - 1)
+        ubg += [0.0] * NX + [shape.vehicle.lat_max] + [np.inf] * (n_con - 1)
+    targs = [zk(m), glob, wt[m], refs[:, m]]
+    f = f + ca.sumsqr(term(*targs))
+    blocks.append(term_hess(*targs))
+    return OCP(
+        shape=shape,
+        w=w,
+        p=p,
+        f=f,
+        g=ca.vertcat(*g),
+        hessian=ca.diagcat(*blocks),
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
+        n_con=n_con,
+        layout=lay,
+    )
+
+
+def gauss_newton_hessian(ocp: OCP) -> ca.Function:
+    """hess_lag for sqpmethod: lam_f * 2 J_r^T J_r (the constraints' curvature is dropped)."""
+    sigma = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", ocp.g.numel())
+    return ca.Function(
+        "nlp_hess_l",
+        [ocp.w, ocp.p, sigma, lam_g],
+        [sigma * ocp.hessian],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
+
+
+def reference_point(path: ReferencePath, z: np.ndarray) -> dict:
+    """numpy twin of :func:`contouring` on the whole path (for checks and fallbacks).
+
+    z is (n, 6); returns s - e_l, e'_c and the rows of the path at s - e_l, per node."""
+    z = np.atleast_2d(z)
+    X, Y, Phi = path.evaluate(z[:, 5])[:3]
+    e_l = -(z[:, 0] - X) * np.cos(Phi) - (z[:, 1] - Y) * np.sin(Phi)
+    s_c = z[:, 5] - e_l
+    Xc, Yc, Phic, Bl, Br = path.evaluate(s_c)
+    e_c = -(z[:, 0] - Xc) * np.sin(Phic) + (z[:, 1] - Yc) * np.cos(Phic)
+    return {"s_c": s_c, "e_c": e_c, "Phi": Phic, "B_l": Bl, "B_r": Br}
+
+
+def windows_cover(path: ReferencePath, z: np.ndarray, cover: np.ndarray) -> bool:
+    """True when every node's s_k and s_k - e_l lie where its window equals the path."""
+    s_c = reference_point(path, z)["s_c"]
+    s = z[:, 5]
+    lo, hi = cover[:, 0] - 1e-6, cover[:, 1] + 1e-6
+    return bool(np.all((s >= lo) & (s <= hi) & (s_c >= lo) & (s_c <= hi)))

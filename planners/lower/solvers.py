@@ -1,0 +1,174 @@
+"""Solver backends for the OCP of :mod:`planners.lower.problem`.
+
+* ``"sqp"``: CasADi ``sqpmethod`` with the Gauss-Newton Hessian of the sum-of-squares cost and
+  the structure-exploiting QP solver hpipm (stage-wise variables, dimensions N/nx/nu/ng).
+* ``"rti"``: the same with one SQP iteration per call (real-time iteration); the shifted
+  previous solution carries the convergence over the cycles.
+* ``"ipopt"``: interior point with the exact Hessian, primal-dual warm start: slower, robust.
+
+Each backend's NLP functions are generated as C and compiled once (:mod:`codegen`); without
+a compiler they run in CasADi's virtual machine.  :meth:`NLPSolver.solve` never raises.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from planners.lower.codegen import compiled_library
+from planners.lower.problem import OCP, gauss_newton_hessian
+
+BACKENDS = ("sqp", "rti", "ipopt")
+SQP_FUNCTIONS = ("nlp_fg", "nlp_jac_fg", "nlp_grad")
+IPOPT_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How the OCP is solved (separate from what is solved)."""
+
+    backend: str = "sqp"  # "sqp" | "rti" | "ipopt"
+    max_iter: int = 8  # SQP iterations per solve ("rti" always uses 1)
+    tol_pr: float = 1e-5  # sqpmethod primal tolerance
+    tol_du: float = 1e-3  # sqpmethod dual tolerance (Gauss-Newton converges linearly)
+    accept_pr: float = 1e-3  # an SQP/RTI iterate that hit max_iter is accepted below this infeasibility
+    qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (DESIGN.md)
+    qp_mode: str = "robust"  # hpipm mode
+    qp_iter_max: int = 50
+    ipopt_tol: float = 1e-4
+    ipopt_max_iter: int = 100
+    codegen: bool = True  # generated C, compiled once and cached on disk
+    cache_dir: str | None = None  # default $HMPC_CACHE_DIR or ~/.cache/hmpc
+    compile_flags: tuple[str, ...] = ("-O1",)
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"SolverOptions.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.max_iter < 1:
+            raise ValueError(f"SolverOptions.max_iter must be >= 1, got {self.max_iter}")
+        if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
+            raise ValueError(f"SolverOptions.qp_mode is not an hpipm mode: {self.qp_mode!r}")
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    cost: float
+    compiled: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+class NLPSolver:
+    """One CasADi nlpsol for one OCP and one backend."""
+
+    def __init__(self, ocp: OCP, options: SolverOptions) -> None:
+        self.ocp = ocp
+        self.options = options
+        self.compiled = False
+        nlp = {"x": ocp.w, "p": ocp.p, "f": ocp.f, "g": ocp.g}
+        opts = self._nlpsol_options()
+        name = f"mpcc_{options.backend}"
+        plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
+        solver = ca.nlpsol(name, plugin, nlp, opts)
+        if options.codegen:
+            oracle = ca.Function("nlp", [ocp.w, ocp.p], [ocp.f, ocp.g], ["x", "p"], ["f", "g"])
+            names = IPOPT_FUNCTIONS if plugin == "ipopt" else SQP_FUNCTIONS
+            funcs = [oracle] + [solver.get_function(n) for n in names]
+            if plugin == "sqpmethod":
+                funcs.append(gauss_newton_hessian(ocp))
+            lib = compiled_library(
+                f"mpcc_{plugin}", ocp.shape.key(), funcs, options.compile_flags, options.cache_dir
+            )
+            if lib is not None:
+                opts.pop("hess_lag", None)  # the library exports its own nlp_hess_l
+                solver = ca.nlpsol(name, plugin, str(lib), opts)
+                self.compiled = True
+        self._solver = solver
+
+    def _nlpsol_options(self) -> dict:
+        o = self.options
+        common = {"print_time": False, "error_on_fail": False, "calc_lam_p": False}
+        if o.backend == "ipopt":
+            return {
+                **common,
+                "ipopt": {
+                    "print_level": 0,
+                    "sb": "yes",
+                    "tol": o.ipopt_tol,
+                    "acceptable_tol": 10 * o.ipopt_tol,
+                    "max_iter": o.ipopt_max_iter,
+                    "warm_start_init_point": "yes",
+                    "warm_start_bound_push": 1e-6,
+                    "warm_start_mult_bound_push": 1e-6,
+                    "mu_init": 1e-2,
+                    "linear_solver": "mumps",
+                },
+            }
+        qp = {
+            **self.ocp.hpipm_dims(),
+            "inf": o.qp_inf,
+            "hpipm": {"mode": o.qp_mode, "iter_max": o.qp_iter_max},
+            "error_on_fail": False,
+            "print_problem": False,
+        }
+        return {
+            **common,
+            "qpsol": "hpipm",
+            "qpsol_options": qp,
+            "hess_lag": gauss_newton_hessian(self.ocp),
+            "max_iter": 1 if o.backend == "rti" else o.max_iter,
+            "tol_pr": o.tol_pr,
+            "tol_du": o.tol_du,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+        }
+
+    def solve(
+        self,
+        w0: np.ndarray,
+        p: np.ndarray,
+        lbw: np.ndarray,
+        ubw: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        lam_x0: np.ndarray | None = None,
+        lam_g0: np.ndarray | None = None,
+    ) -> SolveResult:
+        """Run the backend once; numerical failure is reported, not raised."""
+        args = {"x0": w0, "p": p, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg}
+        if lam_x0 is not None and lam_g0 is not None:
+            args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
+        try:
+            sol = self._solver(**args)
+            stats = self._solver.stats()
+        except RuntimeError as exc:  # e.g. NaN in a function evaluation
+            nan = np.full_like(np.asarray(w0, dtype=float), np.nan)
+            return SolveResult(nan, nan, np.full(len(lbg), np.nan), False, f"exception: {exc}", 0, math.nan, self.compiled)
+        w = np.asarray(sol["x"]).ravel()
+        status = str(stats.get("return_status", "unknown"))
+        iters = int(stats.get("iter_count", 0))
+        success = bool(stats.get("success", False))
+        if not success and self.options.backend != "ipopt" and status == "Maximum_Iterations_Exceeded":
+            inf_pr = stats.get("iterations", {}).get("inf_pr", [math.inf])
+            g = np.asarray(sol["g"]).ravel()
+            viol = max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
+            success = bool(np.isfinite(viol) and viol <= self.options.accept_pr) and bool(inf_pr)
+        success = success and bool(np.all(np.isfinite(w)))
+        return SolveResult(
+            w=w,
+            lam_x=np.asarray(sol["lam_x"]).ravel(),
+            lam_g=np.asarray(sol["lam_g"]).ravel(),
+            success=success,
+            status=status,
+            iterations=iters,
+            cost=float(sol["f"]),
+            compiled=self.compiled,
+        )
