@@ -21,6 +21,7 @@ from planners.lower.fallback import Replay, braking_plan, plan_is_safe, shift_tr
 from planners.lower.model import NX
 from planners.lower.problem import (
     NU,
+    OCP,
     ProblemShape,
     build_problem,
     clip_initial_state,
@@ -70,6 +71,7 @@ class MPCCConfig:
     decay_index: str = "step"
     terminal_cost: bool = True  # J_r + J_s + yaw-rate term also on z_m (the sum of (17a) stops at m - 1)
     n_obstacles: int = 4  # obstacle slots of eq. (16); unused slots are inactive, extra obstacles dropped (farthest first)
+    slot_buckets: bool = True  # solve with the smallest of 1, 2, 4, .. slots that holds the obstacles (QP cost grows with slots)
     ellipse_a_min: float | None = None  # a_min of eq. (15); None: the obstacle's length / sqrt(2)
     ellipse_b_min: float | None = None  # b of eq. (15); None: the obstacle's width / sqrt(2)
     ellipse_growth: float = 3.0  # the factor 3 of eq. (15)
@@ -77,9 +79,9 @@ class MPCCConfig:
     n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
     abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) - eps [rad]
     path_window: int = 2  # reference pieces each node sees (problem.select_windows)
-    slack_l1: float = 1e3  # L1 penalty on the slacks of (14) and (16)
-    slack_l2: float = 1e2  # L2 penalty on the same slacks
-    slack_tol: float = 0.02  # slack above this counts as a failed solve [m for (14), 1 for (16)]
+    slack_l1: float = 1e3  # L1 penalty on the per-stage slack of (14) and (16)
+    slack_l2: float = 1e2  # L2 penalty on the same slack
+    slack_tol: float = 0.02  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
     safety_tol: float = 0.02  # tolerance of the numpy check of a shifted fallback plan
     brake_decel: float = 5.0  # deceleration of the braking fallback [m/s^2]
     cycle_dt: float | None = None  # time between solves for the warm-start shift; None: dts[0]
@@ -110,10 +112,19 @@ class MPCCConfig:
         if not self.abs_smoothing > 0:
             raise ValueError(f"MPCCConfig.abs_smoothing must be > 0, got {self.abs_smoothing!r}")
 
-    def shape(self, order: int) -> ProblemShape:
+    def slots(self, n_present: int) -> int:
+        """Obstacle slots of the solver used for n_present obstacles."""
+        if not self.slot_buckets or self.n_obstacles == 0:
+            return self.n_obstacles
+        b = 1
+        while b < min(n_present, self.n_obstacles):
+            b *= 2
+        return min(b, self.n_obstacles)
+
+    def shape(self, order: int, slots: int | None = None) -> ProblemShape:
         return ProblemShape(
             dts=tuple(self.horizon.dts),
-            n_obstacles=self.n_obstacles,
+            n_obstacles=self.n_obstacles if slots is None else slots,
             window=self.path_window,
             order=order,
             vehicle=self.vehicle,
@@ -127,7 +138,7 @@ class MPCCConfig:
 class _WarmStart:
     shape: ProblemShape
     z: np.ndarray  # (m + 1, 6)
-    u: np.ndarray  # (m, 4)
+    u: np.ndarray  # (m, 3): inputs and slack
     lam_x: np.ndarray
     lam_g: np.ndarray
 
@@ -148,9 +159,10 @@ class MPCC:
         self._warm = None
         self._last = None
 
-    def solver(self, order: int = 3) -> NLPSolver:
-        """The built solver for reference paths of polynomial ``order`` (built on first use)."""
-        shape = self.config.shape(order)
+    def solver(self, order: int = 3, n_present: int | None = None) -> NLPSolver:
+        """The solver for reference paths of polynomial ``order`` and n_present obstacles
+        (default: the configured number of slots); built on first use."""
+        shape = self.config.shape(order, None if n_present is None else self.config.slots(n_present))
         if shape not in self._solvers:
             self._solvers[shape] = NLPSolver(build_problem(shape), self.config.solver)
         return self._solvers[shape]
@@ -197,10 +209,12 @@ class MPCC:
         times = cfg.horizon.times
         m = shape.m
         warm = self._warm
-        if warm is not None and warm.shape == shape:
+        if warm is not None and warm.shape.dts == shape.dts:
             dt = cfg.cycle_dt or cfg.horizon.dts[0]
             _, u = shift_trajectory(times, warm.z, warm.u, dt, times)
             z, u[:, :2] = self._replay(z0, u[:, :2])  # no dynamics gaps
+            if warm.shape != shape:  # another obstacle bucket: primal warm start only
+                return z, u, None, None
             idx = np.clip(np.searchsorted(times, times[:-1] + dt, side="right") - 1, 0, m - 1)
             per = NX + NU
             lx = warm.lam_x[: m * per].reshape(m, per)[idx].ravel()
@@ -224,39 +238,48 @@ class MPCC:
     ) -> Plan:
         cfg = self.config
         order = int(np.asarray(path.coeffs).shape[2]) - 1
-        solver = self.solver(max(order, 1))
+        chosen = self._select_obstacles(obstacles)
+        solver = self.solver(max(order, 1), len(chosen))
         ocp, shape = solver.ocp, solver.ocp.shape
         inf = cfg.solver.qp_inf
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
         obs_data, active = obstacle_params(
-            shape, self._select_obstacles(obstacles), cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
+            shape, chosen, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
         )
         w_t, w_h = stage_factors(shape.dts, weights.beta5, weights.beta6, cfg.decay_index)
         lbw, ubw = ocp.variable_bounds(z0, inf)
         lbg, ubg = ocp.constraint_bounds(active, inf)
         data = (weights.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
+        guess = self._guess(shape, z0, path)
+        rti = cfg.solver.backend == "rti" and guess[2] is not None  # one SQP step when warm
         iters, best = 0, None
-        for attempt in range(2 if cfg.retry_from_brake else 1):
-            if attempt == 0:
-                guess = self._guess(shape, z0, path)
-            else:  # a second start that stops before what the first drove through
+        for attempt in ("first", "rescue", "brake"):
+            if attempt == "rescue":  # a rejected real-time iteration: converge from it
+                if not rti or best is None:
+                    continue
+                z, u = ocp.split(best[0].w)
+                guess = (z, u, best[0].lam_x, best[0].lam_g)
+            elif attempt == "brake":  # a second start that stops before what the first drove through
+                if not cfg.retry_from_brake:
+                    break
                 zb, ub = braking_plan(z0, path, np.asarray(shape.dts), cfg.vehicle, cfg.brake_decel)
                 guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
-            res, n = self._attempt(solver, path, human, data, guess, (lbw, ubw, lbg, ubg))
+            one = rti and attempt == "first"
+            res, n = self._attempt(solver, path, human, data, guess, (lbw, ubw, lbg, ubg), one)
             iters += n
-            finite = bool(np.all(np.isfinite(res.w)))
-            slack = float(np.max(ocp.split(res.w)[1][:, 2:])) if finite else math.inf
-            if finite and (best is None or slack < best[1]):
-                best = (res, slack)
-            if finite and res.success and slack <= cfg.slack_tol:
+            ok, slack, z = self._verdict(ocp, res, z0, path, obs_data, active, one)
+            if z is not None and (best is None or slack < best[1]):
+                best = (res, slack, z)
+            if ok:
+                best = (res, slack, z)
                 break
         if best is None:
             self._warm = None
             return self._fallback(ego, path, obs_data, active, t0, res.status, iters, math.nan, res.cost)
-        res, max_slack = best
-        z, u = ocp.split(res.w)
+        res, max_slack, z = best
+        _, u = ocp.split(res.w)
         self._warm = _WarmStart(shape, z, u, res.lam_x, res.lam_g)
-        if not res.success or max_slack > cfg.slack_tol:
+        if not ok:
             return self._fallback(ego, path, obs_data, active, t0, res.status, iters, max_slack, res.cost)
         return Plan(
             times=cfg.horizon.times,
@@ -270,7 +293,28 @@ class MPCC:
             cost=res.cost,
         )
 
-    def _attempt(self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: tuple, guess: tuple, bounds: tuple) -> tuple[SolveResult, int]:
+    def _verdict(
+        self, ocp: OCP, res: SolveResult, z0: np.ndarray, path: ReferencePath, obs_data: np.ndarray, active: np.ndarray, one: bool
+    ) -> tuple[bool, float, np.ndarray | None]:
+        """(accepted, max slack, states) of one solver result.
+
+        A converged SQP/ipopt result is accepted when its slack is below slack_tol.  A single
+        real-time iteration is not converged: its inputs are replayed through the model and the
+        resulting states must also pass the numpy check of (14), (16) and (17e)."""
+        cfg = self.config
+        if not np.all(np.isfinite(res.w)):
+            return False, math.inf, None
+        z, u = ocp.split(res.w)
+        slack = float(np.max(u[:, 2:]))
+        if not one:
+            return res.success and slack <= cfg.slack_tol, slack, z
+        z, _ = self._replay(z0, u[:, :2])
+        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol)
+        return safe and slack <= cfg.slack_tol, slack, z
+
+    def _attempt(
+        self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: tuple, guess: tuple, bounds: tuple, one: bool
+    ) -> tuple[SolveResult, int]:
         """Solve from one initial guess; re-select the reference windows while a node left its own."""
         ocp, shape = solver.ocp, solver.ocp.shape
         z, u, lam_x, lam_g = guess
@@ -279,7 +323,7 @@ class MPCC:
         for _ in range(self.config.max_window_resolves + 1):
             windows, cover = select_windows(path, z[:, 5], shape.window, shape.order)
             p = pack_params(shape, path, (human.accel, human.steer), *data, windows)
-            res = solver.solve(w0, p, *bounds, lam_x, lam_g)
+            res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one)
             iters += res.iterations
             if not np.all(np.isfinite(res.w)):
                 break

@@ -8,9 +8,9 @@ predicted ellipses), the objective as a sum of squares plus an L1 slack term (so
 Gauss-Newton Hessian is exact up to the constraints' curvature), and the constraints
 ``g = [gap_0, con_0, gap_1, con_1, ...]``.
 
-Each stage's input is ``u_k = [delta_dot_k, v_dot_k, sigma_b_k, sigma_c_k]``: the paper's two
-inputs plus one slack for the road boundaries (14) and one for the collision constraints (16)
-of the *next* node z_{k+1}, which is written as f(z_k, u_k) inside con_k.  Thus con_k covers
+Each stage's input is ``u_k = [delta_dot_k, v_dot_k, sigma_k]``: the paper's two inputs plus
+one slack shared by the road boundaries (14) and the collision constraints (16) of the *next*
+node z_{k+1}, which is written as f(z_k, u_k) inside con_k.  Thus con_k covers
 the nodes 1..m exactly as (16) asks (z_0 is given and cannot be changed), and every stage has
 a slack.  The rollover bound (17e) is hard, also on z_{k+1}.
 """
@@ -27,7 +27,7 @@ import numpy as np
 from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.types import ObstacleTrack, ReferencePath, VehicleParams
 
-NU = 4  # [delta_dot, v_dot, sigma_boundary, sigma_collision]
+NU = 3  # [delta_dot, v_dot, sigma]: one slack per stage for (14) and (16)
 N_WEIGHTS = 7  # beta1, beta21, beta22, beta23, beta3, beta41, beta42 (beta5, beta6 enter per stage)
 OBS_FIELDS = 5  # x, y, phi, a, b of one obstacle at one node
 FAR = 1.0e3  # where unused obstacle slots are parked [m]
@@ -343,7 +343,7 @@ class OCP:
         return {"N": m, "nx": [NX] * (m + 1), "nu": [NU] * m + [0], "ng": [self.n_con] * m + [0]}
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(z (m + 1, 6), u (m, 4)) from w."""
+        """(z (m + 1, 6), u (m, 3)) from w."""
         m = self.shape.m
         w = np.asarray(w, dtype=float).ravel()
         u = w[: m * (NX + NU)].reshape(m, NX + NU)
@@ -371,8 +371,8 @@ class OCP:
         veh = self.shape.vehicle
         zlo = np.array([-veh.xy_max, -veh.xy_max, 0.0, -np.pi, -veh.steer_max, 0.0])
         zhi = np.array([veh.xy_max, veh.xy_max, veh.speed_max, np.pi, veh.steer_max, inf])
-        ulo = np.array([-veh.steer_rate_max, veh.accel_min, 0.0, 0.0])
-        uhi = np.array([veh.steer_rate_max, veh.accel_max, inf, inf])
+        ulo = np.array([-veh.steer_rate_max, veh.accel_min, 0.0])
+        uhi = np.array([veh.steer_rate_max, veh.accel_max, inf])
         m = self.shape.m
         z_lo = np.tile(zlo, (m + 1, 1))
         z_hi = np.tile(zhi, (m + 1, 1))
@@ -422,14 +422,13 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
             ca.sqrt(wt * b3) * (zz[2] - v_ref),  # J_s, eq. (10)
         ]
 
-    ddelta, acc, sig_b, sig_c = u[0], u[1], u[2], u[3]
+    ddelta, acc, sig = u[0], u[1], u[2]
     res = tracking(z, ref) + [
         ca.sqrt(wt * b21) * acc,  # J_c, eq. (9)
         ca.sqrt(wt * b22) * ddelta,
         ca.sqrt(wh * b41) * (acc - a_h),  # J_h, eq. (11)
         ca.sqrt(wh * b42) * (z[4] - d_h),
-        ca.sqrt(rho2) * sig_b,  # L2 part of the slack penalty
-        ca.sqrt(rho2) * sig_c,
+        ca.sqrt(rho2) * sig,  # L2 part of the slack penalty
         reg * ddelta,
         reg * acc,
     ]
@@ -437,13 +436,13 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     z_next = rk4_step(z, u[:2], dt, veh)  # (17d)
     c = contouring(z_next, ref_n, shape)
     con = [z_next[2] * yaw_rate(z_next[2], z_next[4], veh)]  # (17e)
-    con += [c["e_c"] - c["B_r"] - c["W"] + sig_b, c["B_l"] - c["W"] - c["e_c"] + sig_b]  # (14)
+    con += [c["e_c"] - c["B_r"] - c["W"] + sig, c["B_l"] - c["W"] - c["e_c"] + sig]  # (14)
     for i in range(shape.n_obstacles):  # (16)
-        con += [t + sig_c for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
+        con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
     ins = [z, u, zn, glob, wt, wh, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "wt", "wh", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(
-        "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * (sig_b + sig_c)], names, ["gap", "con", "r", "l1"]
+        "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * sig], names, ["gap", "con", "r", "l1"]
     )
     zu = ca.vertcat(z, u)
     jac = ca.jacobian(r, zu)

@@ -2,8 +2,9 @@
 
 * ``"sqp"``: CasADi ``sqpmethod`` with the Gauss-Newton Hessian of the sum-of-squares cost and
   the structure-exploiting QP solver hpipm (stage-wise variables, dimensions N/nx/nu/ng).
-* ``"rti"``: the same with one SQP iteration per call (real-time iteration); the shifted
-  previous solution carries the convergence over the cycles.
+* ``"rti"``: the same with one SQP iteration per warm-started call (real-time iteration);
+  the shifted previous solution carries the convergence over the cycles.  Cold starts, and
+  iterates the caller rejects, get the full SQP (``solve(..., one_iteration=False)``).
 * ``"ipopt"``: interior point with the exact Hessian, primal-dual warm start: slower, robust.
 
 Each backend's NLP functions are generated as C and compiled once (:mod:`codegen`); without
@@ -30,13 +31,15 @@ class SolverOptions:
     """How the OCP is solved (separate from what is solved)."""
 
     backend: str = "sqp"  # "sqp" | "rti" | "ipopt"
-    max_iter: int = 8  # SQP iterations per solve ("rti" always uses 1)
+    max_iter: int = 8  # SQP iterations per full solve (also "rti"'s cold starts and rescues)
     tol_pr: float = 1e-5  # sqpmethod primal tolerance
     tol_du: float = 1e-3  # sqpmethod dual tolerance (Gauss-Newton converges linearly)
-    accept_pr: float = 1e-3  # an SQP/RTI iterate that hit max_iter is accepted below this infeasibility
+    accept_pr: float = 1e-3  # an SQP iterate that hit max_iter is accepted below this infeasibility
     qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (DESIGN.md)
     qp_mode: str = "robust"  # hpipm mode
     qp_iter_max: int = 50
+    qp_tol: float | None = None  # hpipm res_g/b/d/m_max; None keeps the mode's defaults
+    qp_warm_start: int = 0  # hpipm warm_start: 0 cold, 1 primal guess, 2 primal-dual
     ipopt_tol: float = 1e-4
     ipopt_max_iter: int = 100
     codegen: bool = True  # generated C, compiled once and cached on disk
@@ -77,20 +80,23 @@ class NLPSolver:
         name = f"mpcc_{options.backend}"
         plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
         solver = ca.nlpsol(name, plugin, nlp, opts)
+        source: dict | str = nlp
         if options.codegen:
             oracle = ca.Function("nlp", [ocp.w, ocp.p], [ocp.f, ocp.g], ["x", "p"], ["f", "g"])
             names = IPOPT_FUNCTIONS if plugin == "ipopt" else SQP_FUNCTIONS
             funcs = [oracle] + [solver.get_function(n) for n in names]
             if plugin == "sqpmethod":
                 funcs.append(gauss_newton_hessian(ocp))
-            lib = compiled_library(
-                f"mpcc_{plugin}", ocp.shape.key(), funcs, options.compile_flags, options.cache_dir
-            )
+            lib = compiled_library(f"mpcc_{plugin}", funcs, options.compile_flags, options.cache_dir)
             if lib is not None:
                 opts.pop("hess_lag", None)  # the library exports its own nlp_hess_l
-                solver = ca.nlpsol(name, plugin, str(lib), opts)
+                source = str(lib)
+                solver = ca.nlpsol(name, plugin, source, opts)
                 self.compiled = True
         self._solver = solver
+        self._one = None
+        if options.backend == "rti":
+            self._one = ca.nlpsol(name + "_one", plugin, source, {**opts, "max_iter": 1})
 
     def _nlpsol_options(self) -> dict:
         o = self.options
@@ -114,7 +120,12 @@ class NLPSolver:
         qp = {
             **self.ocp.hpipm_dims(),
             "inf": o.qp_inf,
-            "hpipm": {"mode": o.qp_mode, "iter_max": o.qp_iter_max},
+            "hpipm": {
+                "mode": o.qp_mode,
+                "iter_max": o.qp_iter_max,
+                "warm_start": o.qp_warm_start,
+                **({} if o.qp_tol is None else {f"res_{x}_max": o.qp_tol for x in "gbdm"}),
+            },
             "error_on_fail": False,
             "print_problem": False,
         }
@@ -123,7 +134,7 @@ class NLPSolver:
             "qpsol": "hpipm",
             "qpsol_options": qp,
             "hess_lag": gauss_newton_hessian(self.ocp),
-            "max_iter": 1 if o.backend == "rti" else o.max_iter,
+            "max_iter": o.max_iter,
             "tol_pr": o.tol_pr,
             "tol_du": o.tol_du,
             "print_header": False,
@@ -141,14 +152,21 @@ class NLPSolver:
         ubg: np.ndarray,
         lam_x0: np.ndarray | None = None,
         lam_g0: np.ndarray | None = None,
+        one_iteration: bool = False,
     ) -> SolveResult:
-        """Run the backend once; numerical failure is reported, not raised."""
+        """Run the backend once; numerical failure is reported, not raised.
+
+        ``one_iteration`` (backend "rti" only) takes a single SQP step and reports success
+        whenever the result is finite: the caller checks the resulting plan itself.
+        """
+        one = one_iteration and self._one is not None
+        solver = self._one if one else self._solver
         args = {"x0": w0, "p": p, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg}
         if lam_x0 is not None and lam_g0 is not None:
             args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
         try:
-            sol = self._solver(**args)
-            stats = self._solver.stats()
+            sol = solver(**args)
+            stats = solver.stats()
         except RuntimeError as exc:  # e.g. NaN in a function evaluation
             nan = np.full_like(np.asarray(w0, dtype=float), np.nan)
             return SolveResult(nan, nan, np.full(len(lbg), np.nan), False, f"exception: {exc}", 0, math.nan, self.compiled)
@@ -156,11 +174,12 @@ class NLPSolver:
         status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", 0))
         success = bool(stats.get("success", False))
-        if not success and self.options.backend != "ipopt" and status == "Maximum_Iterations_Exceeded":
-            inf_pr = stats.get("iterations", {}).get("inf_pr", [math.inf])
+        if one:
+            success = status in ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+        elif not success and self.options.backend != "ipopt" and status == "Maximum_Iterations_Exceeded":
             g = np.asarray(sol["g"]).ravel()
             viol = max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
-            success = bool(np.isfinite(viol) and viol <= self.options.accept_pr) and bool(inf_pr)
+            success = bool(np.isfinite(viol) and viol <= self.options.accept_pr)
         success = success and bool(np.all(np.isfinite(w)))
         return SolveResult(
             w=w,
