@@ -77,7 +77,7 @@ class MPCCConfig:
     ellipse_growth: float = 3.0  # the factor 3 of eq. (15)
     ellipse_rate: float = 0.05  # the rate 0.05 of eq. (15) [s/m]
     n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
-    abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) - eps [rad]
+    abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
     path_window: int = 2  # reference pieces each node sees (problem.select_windows)
     slack_l1: float = 1e3  # L1 penalty on the per-stage slack of (14) and (16)
     slack_l2: float = 1e2  # L2 penalty on the same slack

@@ -29,6 +29,9 @@ from planners.types import ObstacleTrack, ReferencePath, VehicleParams
 
 NU = 3  # [delta_dot, v_dot, sigma]: one slack per stage for (14) and (16)
 N_WEIGHTS = 7  # beta1, beta21, beta22, beta23, beta3, beta41, beta42 (beta5, beta6 enter per stage)
+N_RES_W = 7  # per-node residual scales: sqrt of beta1, beta23, beta3, beta21, beta22 times (1 - e^{-beta5 k}),
+#              and of beta41, beta42 times beta6 e^{-beta5 k} (eq. 12); square roots taken in numpy, since
+#              the derivative of sqrt at a zero weight is NaN and AD would spread it into the Hessian
 OBS_FIELDS = 5  # x, y, phi, a, b of one obstacle at one node
 FAR = 1.0e3  # where unused obstacle slots are parked [m]
 
@@ -43,7 +46,7 @@ class ProblemShape:
     order: int
     vehicle: VehicleParams
     n_circles: int = 4
-    abs_smoothing: float = 1e-3  # |x| ~ sqrt(x^2 + eps^2) inside eq. (13)
+    abs_smoothing: float = 1e-3  # |x| <= sqrt(x^2 + eps^2) inside eq. (13) (conservative)
     terminal_cost: bool = True
     regularisation: float = 1e-4  # tiny L2 weight on every input: keeps the QP Hessian regular
 
@@ -101,10 +104,8 @@ class ParamLayout:
 
     human: slice  # (a_h, delta_h) of eq. (11)
     v_ref: slice
-    weights: slice  # beta1, beta21, beta22, beta23, beta3, beta41, beta42
-    w_track: slice  # (m + 1,) per-stage factor of J_r + J_c + J_s, eq. (12)
-    w_human: slice  # (m + 1,) per-stage factor of J_h, eq. (12)
-    slack: slice  # (rho_1, rho_2): L1 and L2 slack penalties
+    slack: slice  # (rho_1, sqrt(rho_2)): L1 and L2 slack penalties
+    res_w: slice  # (m + 1) x N_RES_W residual scales, node-major (see N_RES_W)
     ref: slice  # per node 0..m: window + 1 breaks, then 5 * window * (order + 1) coeffs
     obstacles: slice  # n_obs * m * 5: (x, y, phi, a, b) at nodes 1..m
     size: int
@@ -119,10 +120,8 @@ def param_layout(shape: ProblemShape) -> ParamLayout:
     sizes = [
         ("human", 2),
         ("v_ref", 1),
-        ("weights", N_WEIGHTS),
-        ("w_track", shape.m + 1),
-        ("w_human", shape.m + 1),
         ("slack", 2),
+        ("res_w", (shape.m + 1) * N_RES_W),
         ("ref", (shape.m + 1) * ref_block(shape)),
         ("obstacles", shape.n_obstacles * shape.m * OBS_FIELDS),
     ]
@@ -198,10 +197,11 @@ def pack_params(
     p = np.zeros(lay.size)
     p[lay.human] = human
     p[lay.v_ref] = path.v_ref
-    p[lay.weights] = weights
-    p[lay.w_track] = w_track
-    p[lay.w_human] = w_human
-    p[lay.slack] = slack
+    b1, b21, b22, b23, b3, b41, b42 = weights
+    track = np.outer(w_track, [b1, b23, b3, b21, b22])
+    human_w = np.outer(w_human, [b41, b42])
+    p[lay.res_w] = np.sqrt(np.hstack([track, human_w])).ravel()
+    p[lay.slack] = (slack[0], np.sqrt(slack[1]))
     p[lay.ref] = windows.ravel()
     p[lay.obstacles] = obstacle_data.ravel()
     return p
@@ -291,7 +291,7 @@ def contouring(z, ref, shape: ProblemShape) -> dict:
     e_c = -(x - Xc) * ca.sin(Phic) + (y - Yc) * ca.cos(Phic)
     veh = shape.vehicle
     dphi = phi - Phic
-    abs_dphi = ca.sqrt(dphi**2 + shape.abs_smoothing**2) - shape.abs_smoothing
+    abs_dphi = ca.sqrt(dphi**2 + shape.abs_smoothing**2)  # >= |dphi|: errs on the safe side
     w_proj = veh.width / 2 * ca.cos(dphi) + max(veh.front_overhang, veh.rear_overhang) * ca.sin(abs_dphi)
     return {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "W": w_proj}
 
@@ -390,15 +390,15 @@ def clip_initial_state(z0: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
     return z
 
 
-N_GLOBAL = 2 + 1 + N_WEIGHTS + 2  # human, v_ref, weights, slack penalties
+N_GLOBAL = 2 + 1 + 2  # human, v_ref, slack penalties
 
 
 def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
     """SX functions of one stage k and of the terminal node.
 
-    stage(z_k, u_k, z_{k+1}, glob, w_t, w_h, ref_k, ref_{k+1}, obs_{k+1}, dt)
+    stage(z_k, u_k, z_{k+1}, glob, rw_k, ref_k, ref_{k+1}, obs_{k+1}, dt)
         -> (gap, con, residual, l1); stage_hess(...) -> 2 J^T J w.r.t. [z_k; u_k];
-    term(z_m, glob, w_t, ref_m) -> residual; term_hess -> 2 J^T J w.r.t. z_m.
+    term(z_m, glob, rw_m, ref_m) -> residual; term_hess -> 2 J^T J w.r.t. z_m.
     """
     veh = shape.vehicle
     offsets, radius = circle_layout(veh, shape.n_circles)
@@ -406,29 +406,29 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     z, zn = ca.SX.sym("z", NX), ca.SX.sym("zn", NX)
     u = ca.SX.sym("u", NU)
     glob = ca.SX.sym("glob", N_GLOBAL)
-    wt, wh, dt = ca.SX.sym("wt"), ca.SX.sym("wh"), ca.SX.sym("dt")
+    rw, dt = ca.SX.sym("rw", N_RES_W), ca.SX.sym("dt")
     ref, ref_n = ca.SX.sym("ref", nref), ca.SX.sym("ref_n", nref)
     obs = ca.SX.sym("obs", OBS_FIELDS * shape.n_obstacles)
     a_h, d_h, v_ref = glob[0], glob[1], glob[2]
-    b1, b21, b22, b23, b3, b41, b42 = (glob[3 + i] for i in range(N_WEIGHTS))
-    rho1, rho2 = glob[3 + N_WEIGHTS], glob[4 + N_WEIGHTS]
+    r_ec, r_yaw, r_v, r_acc, r_ddelta, r_hacc, r_hdelta = (rw[i] for i in range(N_RES_W))
+    rho1, sqrt_rho2 = glob[3], glob[4]
     reg = np.sqrt(shape.regularisation)
 
     def tracking(zz, rr):
         c = contouring(zz, rr, shape)
         return [
-            ca.sqrt(wt * b1) * c["e_c"],  # J_r, eq. (7)
-            ca.sqrt(wt * b23) * yaw_rate(zz[2], zz[4], veh),  # J_c's yaw-rate term, eq. (9)
-            ca.sqrt(wt * b3) * (zz[2] - v_ref),  # J_s, eq. (10)
+            r_ec * c["e_c"],  # J_r, eq. (7)
+            r_yaw * yaw_rate(zz[2], zz[4], veh),  # J_c's yaw-rate term, eq. (9)
+            r_v * (zz[2] - v_ref),  # J_s, eq. (10)
         ]
 
     ddelta, acc, sig = u[0], u[1], u[2]
     res = tracking(z, ref) + [
-        ca.sqrt(wt * b21) * acc,  # J_c, eq. (9)
-        ca.sqrt(wt * b22) * ddelta,
-        ca.sqrt(wh * b41) * (acc - a_h),  # J_h, eq. (11)
-        ca.sqrt(wh * b42) * (z[4] - d_h),
-        ca.sqrt(rho2) * sig,  # L2 part of the slack penalty
+        r_acc * acc,  # J_c, eq. (9)
+        r_ddelta * ddelta,
+        r_hacc * (acc - a_h),  # J_h, eq. (11)
+        r_hdelta * (z[4] - d_h),
+        sqrt_rho2 * sig,  # L2 part of the slack penalty
         reg * ddelta,
         reg * acc,
     ]
@@ -439,8 +439,8 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     con += [c["e_c"] - c["B_r"] - c["W"] + sig, c["B_l"] - c["W"] - c["e_c"] + sig]  # (14)
     for i in range(shape.n_obstacles):  # (16)
         con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
-    ins = [z, u, zn, glob, wt, wh, ref, ref_n, obs, dt]
-    names = ["z", "u", "zn", "glob", "wt", "wh", "ref", "ref_n", "obs", "dt"]
+    ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
+    names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(
         "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * sig], names, ["gap", "con", "r", "l1"]
     )
@@ -448,9 +448,9 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     jac = ca.jacobian(r, zu)
     stage_hess = ca.Function("mpcc_stage_hess", ins, [2 * ca.mtimes(jac.T, jac)], names, ["hess"])
     rt = ca.vertcat(*tracking(z, ref)) if shape.terminal_cost else ca.SX.zeros(1)
-    term = ca.Function("mpcc_term", [z, glob, wt, ref], [rt], ["z", "glob", "wt", "ref"], ["r"])
+    term = ca.Function("mpcc_term", [z, glob, rw, ref], [rt], ["z", "glob", "rw", "ref"], ["r"])
     jt = ca.jacobian(rt, z)
-    term_hess = ca.Function("mpcc_term_hess", [z, glob, wt, ref], [2 * ca.mtimes(jt.T, jt)], ["z", "glob", "wt", "ref"], ["hess"])
+    term_hess = ca.Function("mpcc_term_hess", [z, glob, rw, ref], [2 * ca.mtimes(jt.T, jt)], ["z", "glob", "rw", "ref"], ["hess"])
     return stage, stage_hess, term, term_hess
 
 
@@ -461,8 +461,8 @@ def build_problem(shape: ProblemShape) -> OCP:
     stage, stage_hess, term, term_hess = _stage_functions(shape)
     w = ca.MX.sym("w", m * (NX + NU) + NX)
     p = ca.MX.sym("p", lay.size)
-    glob = ca.vertcat(p[lay.human], p[lay.v_ref], p[lay.weights], p[lay.slack])
-    wt, wh = p[lay.w_track], p[lay.w_human]
+    glob = ca.vertcat(p[lay.human], p[lay.v_ref], p[lay.slack])
+    rws = ca.reshape(p[lay.res_w], N_RES_W, m + 1)
     nref = ref_block(shape)
     refs = ca.reshape(p[lay.ref], nref, m + 1)
     no = OBS_FIELDS * shape.n_obstacles
@@ -482,14 +482,14 @@ def build_problem(shape: ProblemShape) -> OCP:
     lbg, ubg = [], []
     n_con = 3 + shape.n_obstacles * shape.n_circles
     for k in range(m):
-        args = [zk(k), uk(k), zk(k + 1), glob, wt[k], wh[k], refs[:, k], refs[:, k + 1], obs_at(k), shape.dts[k]]
+        args = [zk(k), uk(k), zk(k + 1), glob, rws[:, k], refs[:, k], refs[:, k + 1], obs_at(k), shape.dts[k]]
         gap, con, r, l1 = stage(*args)
         f = f + ca.sumsqr(r) + l1
         g += [gap, con]
         blocks.append(stage_hess(*args))
         lbg += [0.0] * NX + [-shape.vehicle.lat_max] + [0.0] * (n_con - 1)
         ubg += [0.0] * NX + [shape.vehicle.lat_max] + [np.inf] * (n_con - 1)
-    targs = [zk(m), glob, wt[m], refs[:, m]]
+    targs = [zk(m), glob, rws[:, m], refs[:, m]]
     f = f + ca.sumsqr(term(*targs))
     blocks.append(term_hess(*targs))
     return OCP(
