@@ -44,6 +44,36 @@ def left_turn_route(lane: float = 5.0, radius: float = 12.5) -> np.ndarray:
     return np.stack([np.interp(s, d, xy[:, 0]), np.interp(s, d, xy[:, 1])], axis=1)
 
 
+def corners(x: float, y: float, psi: float, length: float, width: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    local = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * [length / 2, width / 2]
+    return np.column_stack([x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]])
+
+
+def rectangle_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex quadrilaterals (corners in order); 0 if they overlap."""
+    for poly in (a, b):  # separating axis test on the edge normals
+        for i in range(4):
+            edge = poly[(i + 1) % 4] - poly[i]
+            n = np.array([-edge[1], edge[0]])
+            pa, pb = a @ n, b @ n
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                break
+        else:
+            continue
+        break
+    else:
+        return 0.0
+
+    def point_segment(p, q, r):
+        t = np.clip(np.dot(p - q, r - q) / np.dot(r - q, r - q), 0.0, 1.0)
+        return np.hypot(*(p - q - t * (r - q)))
+
+    return float(
+        min(point_segment(p, poly[i], poly[(i + 1) % 4]) for src, poly in ((a, b), (b, a)) for p in src for i in range(4))
+    )
+
+
 class LeftTurnLoop:
     """The closed loop of Scenario II; see the module docstring."""
 
@@ -125,8 +155,9 @@ class LeftTurnLoop:
         return self.observe(), done
 
     def clearance(self) -> float:
-        """Centre distance between the ego and the oncoming car [m]."""
-        return float(np.hypot(self.ego[0] - self.other[0], self.ego[1] - self.other[1]))
+        """Body-to-body distance between the ego and the oncoming car [m], 0 when they touch."""
+        L, W = self.vehicle.length, self.vehicle.width
+        return rectangle_gap(corners(*self.ego[[0, 1, 3]], L, W), corners(*self.other[[0, 1, 2]], L, W))
 
     def boundary_margin(self) -> float:
         """Lateral distance of the ego's centroid from the lane edge on the route [m]."""

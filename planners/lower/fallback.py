@@ -8,7 +8,7 @@ Both are plain numpy and always finite.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np

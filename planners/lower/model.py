@@ -6,7 +6,8 @@ fallback plans and the tests' independent checks): the functions dispatch on the
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -36,7 +37,7 @@ def bicycle_rhs(z: Any, u: Any, params: VehicleParams) -> Any:
     sym = _symbolic(z) or _symbolic(u)
     lib = ca if sym else np
     if sym:
-        x_, y_, v, phi, delta, s_ = (z[i] for i in range(NX))
+        v, phi, delta = z[2], z[3], z[4]
         ddelta, dv = u[0], u[1]
     else:
         z, u = np.asarray(z, dtype=float), np.asarray(u, dtype=float)

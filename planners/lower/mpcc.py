@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -152,6 +152,7 @@ class MPCC:
         self._warm: _WarmStart | None = None
         self._last: Plan | None = None
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
+        self._bound_memo: dict[tuple, tuple[np.ndarray, ...]] = {}
 
     # ---------------------------------------------------------------- public
     def reset(self) -> None:
@@ -187,6 +188,17 @@ class MPCC:
         return plan
 
     # ---------------------------------------------------------------- internals
+    def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        """lbw, ubw, lbg, ubg; memoised per shape and activity pattern (only z_0 changes)."""
+        key = (ocp.shape, tuple(bool(a) for a in active))
+        if key not in self._bound_memo:
+            inf = self.config.solver.qp_inf
+            self._bound_memo[key] = ocp.variable_bounds(np.zeros(NX), inf) + ocp.constraint_bounds(active, inf)
+        lbw, ubw, lbg, ubg = self._bound_memo[key]
+        lbw, ubw = lbw.copy(), ubw.copy()
+        lbw[:NX] = ubw[:NX] = z0
+        return lbw, ubw, lbg, ubg
+
     def _weights(self, weights: MPCCWeights | Mapping[str, float] | None) -> MPCCWeights:
         if weights is None:
             return self.config.weights
@@ -241,14 +253,12 @@ class MPCC:
         chosen = self._select_obstacles(obstacles)
         solver = self.solver(max(order, 1), len(chosen))
         ocp, shape = solver.ocp, solver.ocp.shape
-        inf = cfg.solver.qp_inf
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
         obs_data, active = obstacle_params(
             shape, chosen, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
         )
         w_t, w_h = stage_factors(shape.dts, weights.beta5, weights.beta6, cfg.decay_index)
-        lbw, ubw = ocp.variable_bounds(z0, inf)
-        lbg, ubg = ocp.constraint_bounds(active, inf)
+        lbw, ubw, lbg, ubg = self._bounds(ocp, z0, active)
         data = (weights.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
         guess = self._guess(shape, z0, path)
         rti = cfg.solver.backend == "rti" and guess[2] is not None  # one SQP step when warm
@@ -357,7 +367,7 @@ class MPCC:
                 zs, us = self._replay(z0, us)
                 if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol):
                     status, z, u = "fallback_shifted", zs, us
-            except Exception:  # noqa: BLE001 - the fallback itself must not raise
+            except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
         if z is None:
             z, u = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel)

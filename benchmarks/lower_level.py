@@ -1,0 +1,222 @@
+"""Timing of one lower-level MPCC solve per backend over a closed-loop Scenario II run.
+
+    python benchmarks/lower_level.py [--cycles 150] [--json out/benchmarks/lower_level.json]
+
+Each backend of :class:`planners.lower.mpcc.MPCC` drives its own closed loop of the left turn
+(benchmarks/scenario_left_turn.py).  Beside it, a plain ``casadi.Opti`` + ipopt formulation of
+the same problem (same model, costs, constraints and slack, written the way a user would write
+it first: one MX graph, exact Hessian, default ipopt options, warm started from its previous
+solution) solves, in shadow, the very inputs of the SQP loop.  The table gives median, p99 and
+max solve times, the plain formulation's median over each backend's (the speed-up) and what
+happened in each loop.  Build and compile times are measured separately and not in the table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from scenario_left_turn import CycleInput, LeftTurnLoop
+
+from planners.lower.model import rk4_step, yaw_rate
+from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
+from planners.lower.problem import circle_layout, collision_terms, obstacle_params, piecewise_poly, stage_factors
+from planners.lower.solvers import SolverOptions
+from planners.types import Plan
+
+
+class PlainOpti:
+    """Eq. (17) as a first ``casadi.Opti`` formulation: the baseline of the speed-up."""
+
+    def __init__(self, config: MPCCConfig, pieces: int, order: int, n_obstacles: int = 1) -> None:
+        self.config = config
+        veh, dts = config.vehicle, config.horizon.dts
+        m = len(dts)
+        opti = ca.Opti()
+        Z, U, S = opti.variable(6, m + 1), opti.variable(2, m), opti.variable(1, m)
+        z0, hum, v_ref = opti.parameter(6), opti.parameter(2), opti.parameter()
+        w_t, w_h = opti.parameter(m + 1), opti.parameter(m + 1)
+        beta = opti.parameter(7)
+        breaks, coeffs = opti.parameter(pieces + 1), opti.parameter(5 * pieces * (order + 1))
+        obs = opti.parameter(5, n_obstacles * m)
+        offsets, radius = circle_layout(veh, config.n_circles)
+        b1, b21, b22, b23, b3, b41, b42 = (beta[i] for i in range(7))
+
+        def ref(s, rows):
+            return piecewise_poly(s, breaks, coeffs, rows, pieces, order)
+
+        cost = 0
+        opti.subject_to(Z[:, 0] == z0)
+        for k in range(m + 1):
+            z = Z[:, k]
+            X, Y, Phi = ref(z[5], (0, 1, 2))
+            e_l = -(z[0] - X) * ca.cos(Phi) - (z[1] - Y) * ca.sin(Phi)
+            Xc, Yc, Phic, Bl, Br = ref(z[5] - e_l, (0, 1, 2, 3, 4))
+            e_c = -(z[0] - Xc) * ca.sin(Phic) + (z[1] - Yc) * ca.cos(Phic)
+            track = b1 * e_c**2 + b23 * yaw_rate(z[2], z[4], veh) ** 2 + b3 * (z[2] - v_ref) ** 2
+            if k == m:
+                cost += w_t[k] * track
+                break
+            u = U[:, k]
+            cost += w_t[k] * (track + b21 * u[1] ** 2 + b22 * u[0] ** 2)
+            cost += w_h[k] * (b41 * (u[1] - hum[0]) ** 2 + b42 * (z[4] - hum[1]) ** 2)
+            cost += config.slack_l1 * S[k] + config.slack_l2 * S[k] ** 2
+            opti.subject_to(Z[:, k + 1] == rk4_step(z, u, dts[k], veh))
+            opti.subject_to(opti.bounded(-veh.steer_rate_max, u[0], veh.steer_rate_max))
+            opti.subject_to(opti.bounded(veh.accel_min, u[1], veh.accel_max))
+            opti.subject_to(S[k] >= 0)
+            zn = Z[:, k + 1]
+            opti.subject_to(opti.bounded(0, zn[2], veh.speed_max))
+            opti.subject_to(opti.bounded(-veh.steer_max, zn[4], veh.steer_max))
+            opti.subject_to(opti.bounded(-veh.lat_max, zn[2] * yaw_rate(zn[2], zn[4], veh), veh.lat_max))
+            X, Y, Phi = ref(zn[5], (0, 1, 2))
+            e_l = -(zn[0] - X) * ca.cos(Phi) - (zn[1] - Y) * ca.sin(Phi)
+            Xc, Yc, Phic, Bl, Br = ref(zn[5] - e_l, (0, 1, 2, 3, 4))
+            e_c = -(zn[0] - Xc) * ca.sin(Phic) + (zn[1] - Yc) * ca.cos(Phic)
+            d = zn[3] - Phic
+            w = veh.width / 2 * ca.cos(d) + veh.length / 2 * ca.sin(ca.sqrt(d**2 + config.abs_smoothing**2))
+            opti.subject_to(e_c - Br - w + S[k] >= 0)
+            opti.subject_to(Bl - w - e_c + S[k] >= 0)
+            for i in range(n_obstacles):
+                for t in collision_terms(zn, obs[:, i * m + k], offsets, radius):
+                    opti.subject_to(t + S[k] >= 0)
+        opti.minimize(cost)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
+        self.opti, self.Z, self.U, self.S = opti, Z, U, S
+        self.par = dict(z0=z0, hum=hum, v_ref=v_ref, w_t=w_t, w_h=w_h, beta=beta, breaks=breaks, coeffs=coeffs, obs=obs)
+        self.n_obstacles, self.prev = n_obstacles, None
+
+    def solve(self, ci: CycleInput, weights: MPCCWeights) -> tuple[Plan, float]:
+        cfg, o = self.config, self.opti
+        from planners.lower.problem import ProblemShape
+
+        shape = ProblemShape(tuple(cfg.horizon.dts), self.n_obstacles, 1, 3, cfg.vehicle)
+        data, _ = obstacle_params(shape, ci.obstacles, None, None)
+        w_t, w_h = stage_factors(cfg.horizon.dts, weights.beta5, weights.beta6, cfg.decay_index)
+        values = dict(
+            z0=ci.ego.as_array(), hum=[ci.human.accel, ci.human.steer], v_ref=ci.path.v_ref, w_t=w_t, w_h=w_h,
+            beta=weights.tracking_vector(), breaks=ci.path.breaks, coeffs=np.asarray(ci.path.coeffs).ravel(),
+            obs=np.transpose(data, (2, 0, 1)).reshape(5, -1),
+        )
+        for key, val in values.items():
+            o.set_value(self.par[key], val)
+        if self.prev is not None:
+            o.set_initial(self.Z, self.prev[0])
+            o.set_initial(self.U, self.prev[1])
+        t0 = time.perf_counter()
+        try:
+            sol = o.solve()
+            status = "ok"
+            z, u = sol.value(self.Z), sol.value(self.U)
+        except RuntimeError:
+            status = "failed"
+            z, u = o.debug.value(self.Z), o.debug.value(self.U)
+        ms = (time.perf_counter() - t0) * 1e3
+        self.prev = (z, u)
+        return Plan(times=cfg.horizon.times, z=np.asarray(z).T, u=np.asarray(u).T, status=status), ms
+
+
+def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dict:
+    loop = LeftTurnLoop(horizon=planner.config.horizon, vehicle=planner.config.vehicle)
+    ci = loop.reset()
+    ms, iters, status, clear, margin, plain_ms, cmd_diff = [], [], {}, [], [], [], []
+    for _ in range(cycles):
+        plan = planner.solve(ci.ego, ci.path, ci.obstacles, ci.human)
+        ms.append(plan.solve_ms)
+        iters.append(plan.iterations)
+        status[plan.status] = status.get(plan.status, 0) + 1
+        if shadow is not None:
+            ref, t = shadow.solve(ci, planner.config.weights)
+            plain_ms.append(t)
+            if ref.status == "ok" and plan.ok:
+                cmd_diff.append(np.abs(np.subtract(ref.command(), plan.command())).tolist())
+        ci, done = loop.step(float(plan.u[0, 0]), float(plan.u[0, 1]))
+        clear.append(loop.clearance())
+        margin.append(loop.boundary_margin())
+        if done:
+            break
+    out = {
+        "solve_ms": ms,
+        "iterations": iters,
+        "status": status,
+        "min_body_gap_m": float(min(clear)),
+        "min_lane_margin_m": float(min(margin)),
+        "final_time_s": ci.time,
+        "final_speed_mps": ci.ego.v,
+    }
+    if shadow is not None:
+        out["plain_ms"] = plain_ms
+        d = np.array(cmd_diff) if cmd_diff else np.zeros((1, 2))
+        out["plain_vs_sqp_command_diff_median"] = {"accel": float(np.median(d[:, 0])), "steer": float(np.median(d[:, 1]))}
+    return out
+
+
+def stats(ms: list[float]) -> dict:
+    a = np.asarray(ms)
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": int(a.size)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cycles", type=int, default=150, help="closed-loop cycles of 0.1 s (default 150)")
+    ap.add_argument("--backends", default="sqp,rti,ipopt")
+    ap.add_argument("--no-plain", action="store_true", help="skip the plain Opti baseline")
+    ap.add_argument("--json", default="out/benchmarks/lower_level.json")
+    args = ap.parse_args(argv)
+
+    results: dict = {"machine": {"cpus": os.cpu_count(), "casadi": ca.__version__}, "backends": {}, "build_s": {}}
+    plain_loop = None
+    for backend in args.backends.split(","):
+        cfg = MPCCConfig(solver=SolverOptions(backend=backend))
+        planner = MPCC(cfg)
+        t0 = time.perf_counter()
+        built = planner.solver(3, 1)  # Scenario II: one obstacle, cubic pieces
+        results["build_s"][backend] = {"seconds": time.perf_counter() - t0, "compiled": built.compiled}
+        shadow = None
+        if backend == "sqp" and not args.no_plain:
+            t0 = time.perf_counter()
+            shadow = PlainOpti(cfg, pieces=8, order=3)
+            results["build_s"]["plain_opti"] = {"seconds": time.perf_counter() - t0, "compiled": False}
+        res = run_loop(planner, args.cycles, shadow)
+        if shadow is not None:
+            plain_loop = res.pop("plain_ms")
+            results["plain_vs_sqp_command_diff_median"] = res.pop("plain_vs_sqp_command_diff_median")
+        results["backends"][backend] = {**stats(res["solve_ms"]), **{k: v for k, v in res.items() if k != "solve_ms"}}
+        results["backends"][backend]["solve_ms"] = res["solve_ms"]
+    if plain_loop is not None:
+        results["backends"]["plain_opti_ipopt"] = {**stats(plain_loop), "solve_ms": plain_loop}
+
+    plain_median = results["backends"].get("plain_opti_ipopt", {}).get("median", math.nan)
+    print(f"Scenario II closed loop, {args.cycles} cycles of 0.1 s; one MPCC solve per cycle [ms]")
+    print(f"{'backend':<18}{'median':>8}{'p99':>8}{'max':>8}{'speed-up':>10}{'iters':>7}  loop")
+    for name, r in results["backends"].items():
+        ratio = plain_median / r["median"]
+        r["speedup_vs_plain"] = ratio
+        its = np.mean(r["iterations"]) if "iterations" in r else float("nan")
+        loop = ""
+        if "status" in r:
+            loop = f"{r['status']} min body gap {r['min_body_gap_m']:.2f} m, lane margin {r['min_lane_margin_m']:.2f} m"
+        print(f"{name:<18}{r['median']:8.2f}{r['p99']:8.2f}{r['max']:8.2f}{ratio:9.1f}x{its:7.2f}  {loop}")
+    print("build [s]: " + ", ".join(f"{k} {v['seconds']:.2f}{' (C)' if v['compiled'] else ''}" for k, v in results["build_s"].items()))
+    if "plain_vs_sqp_command_diff_median" in results:
+        d = results["plain_vs_sqp_command_diff_median"]
+        print(f"plain vs sqp first command, median |diff|: accel {d['accel']:.3f} m/s^2, steer {d['steer']:.4f} rad")
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
