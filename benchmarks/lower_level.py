@@ -172,12 +172,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backends", default="sqp,rti,ipopt")
     ap.add_argument("--no-plain", action="store_true", help="skip the plain Opti baseline")
     ap.add_argument("--json", default="out/benchmarks/lower_level.json")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="SolverOptions field for every backend, e.g. qp_mode=speed")
     args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        key, _, raw = item.partition("=")
+        default = getattr(SolverOptions(), key)
+        overrides[key] = type(default)(raw) if default is not None else float(raw)
 
-    results: dict = {"machine": {"cpus": os.cpu_count(), "casadi": ca.__version__}, "backends": {}, "build_s": {}}
+    results: dict = {
+        "machine": {"cpus": os.cpu_count(), "casadi": ca.__version__},
+        "solver_overrides": overrides,
+        "backends": {},
+        "build_s": {},
+    }
     plain_loop = None
     for backend in args.backends.split(","):
-        cfg = MPCCConfig(solver=SolverOptions(backend=backend))
+        cfg = MPCCConfig(solver=SolverOptions(backend=backend, **overrides))
         planner = MPCC(cfg)
         t0 = time.perf_counter()
         built = planner.solver(3, 1)  # Scenario II: one obstacle, cubic pieces

@@ -178,3 +178,25 @@ def test_obstacle_slots(monkeypatch: pytest.MonkeyPatch) -> None:
     far = ObstacleTrack(1, 4.7, 1.8, np.tile([60.0, 0.0, 0.0, 0.0], (31, 1)))
     near = ObstacleTrack(2, 4.7, 1.8, np.tile([30.0, 0.0, 0.0, 0.0], (31, 1)))
     assert [o.ident for o in planner._select_obstacles([far, near])] == [2]
+
+
+def test_single_piece_path_and_time_decay() -> None:
+    """P = 1 (shorter than the window) works; decay_index="time" counts k in first-step units."""
+    from planners.lower.problem import stage_factors
+
+    wt_step, wh_step = stage_factors(DTS, 0.25, 6.0, "step")
+    wt_time, wh_time = stage_factors(DTS, 0.25, 6.0, "time")
+    assert wh_step[0] == wh_time[0] == 6.0 and wt_step[0] == 0.0
+    np.testing.assert_allclose(wh_step[:11], wh_time[:11])  # identical on the 0.1 s steps
+    assert wh_time[20] < wh_step[20]  # t_20 = 3 s: k = 30 first-step units, not 20 steps
+    planner = MPCC(MPCCConfig(decay_index="time"))
+    path = straight_path(100.0, 2.5, -2.5, 8.0, pieces=1, order=3)
+    plan = planner.solve(EgoState(v=6.0), path, (), HumanInput())
+    assert plan.ok
+    assert_plan_feasible(plan, path, (), VEH, DTS)
+
+
+def test_prepare_builds_every_bucket() -> None:
+    planner = MPCC(MPCCConfig(n_obstacles=2))
+    solvers = planner.prepare(3)
+    assert [s.ocp.shape.n_obstacles for s in solvers] == [1, 2]

@@ -67,7 +67,7 @@ class MPCCConfig:
     horizon: Horizon = field(default_factory=Horizon)  # Sec. 4.1.1: 10 x 0.1 s + 20 x 0.2 s
     weights: MPCCWeights = field(default_factory=MPCCWeights)  # Table 2
     # Eq. (17a) prints e^{+beta5 k} on J_h, eq. (12) e^{-beta5 k}; we read eq. (12) (DESIGN.md).
-    # "step": k is the node number; "time": k = t_k / dts[0] (slower decay on the 0.2 s tail).
+    # "step": k is the node number; "time": k = t_k / dts[0] (faster decay on the 0.2 s tail).
     decay_index: str = "step"
     terminal_cost: bool = True  # J_r + J_s + yaw-rate term also on z_m (the sum of (17a) stops at m - 1)
     n_obstacles: int = 4  # obstacle slots of eq. (16); unused slots are inactive, extra obstacles dropped (farthest first)
@@ -167,6 +167,12 @@ class MPCC:
         if shape not in self._solvers:
             self._solvers[shape] = NLPSolver(build_problem(shape), self.config.solver)
         return self._solvers[shape]
+
+    def prepare(self, order: int = 3) -> list[NLPSolver]:
+        """Build (and on a fresh machine compile) every obstacle bucket's solver for paths of
+        polynomial ``order`` now, so that no later ``solve`` pays for it."""
+        sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)})
+        return [self.solver(order, n) for n in sizes]
 
     def solve(
         self,
