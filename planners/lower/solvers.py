@@ -97,6 +97,7 @@ class NLPSolver:
         self._one = None
         if options.backend == "rti":
             self._one = ca.nlpsol(name + "_one", plugin, source, {**opts, "max_iter": 1})
+        self._buffers = (_Buffered(solver), _Buffered(self._one) if self._one is not None else None)
 
     def _nlpsol_options(self) -> dict:
         o = self.options
@@ -160,34 +161,56 @@ class NLPSolver:
         whenever the result is finite: the caller checks the resulting plan itself.
         """
         one = one_iteration and self._one is not None
-        solver = self._one if one else self._solver
-        args = {"x0": w0, "p": p, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg}
-        if lam_x0 is not None and lam_g0 is not None:
-            args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
+        buffer = self._buffers[1 if one else 0]
+        nw, ng = self.ocp.nw, len(lbg)
+        args = [w0, p, lbw, ubw, lbg, ubg]
+        args += [np.zeros(nw) if lam_x0 is None else lam_x0, np.zeros(ng) if lam_g0 is None else lam_g0]
         try:
-            sol = solver(**args)
-            stats = solver.stats()
+            sol, stats = buffer(args)
         except RuntimeError as exc:  # e.g. NaN in a function evaluation
-            nan = np.full_like(np.asarray(w0, dtype=float), np.nan)
-            return SolveResult(nan, nan, np.full(len(lbg), np.nan), False, f"exception: {exc}", 0, math.nan, self.compiled)
-        w = np.asarray(sol["x"]).ravel()
+            nan = np.full(nw, np.nan)
+            return SolveResult(nan, nan, np.full(ng, np.nan), False, f"exception: {exc}", 0, math.nan, self.compiled)
+        w = sol["x"]
         status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", 0))
         success = bool(stats.get("success", False))
         if one:
             success = status in ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
         elif not success and self.options.backend != "ipopt" and status == "Maximum_Iterations_Exceeded":
-            g = np.asarray(sol["g"]).ravel()
+            g = sol["g"]
             viol = max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
             success = bool(np.isfinite(viol) and viol <= self.options.accept_pr)
         success = success and bool(np.all(np.isfinite(w)))
         return SolveResult(
             w=w,
-            lam_x=np.asarray(sol["lam_x"]).ravel(),
-            lam_g=np.asarray(sol["lam_g"]).ravel(),
+            lam_x=sol["lam_x"],
+            lam_g=sol["lam_g"],
             success=success,
             status=status,
             iterations=iters,
-            cost=float(sol["f"]),
+            cost=float(sol["f"][0]),
             compiled=self.compiled,
         )
+
+
+class _Buffered:
+    """A CasADi Function called through its zero-copy buffer interface.
+
+    ``f(x0=..., p=...)`` converts every numpy array to a DM and back (~0.5 ms per solve
+    here, a tenth of it); ``Function.buffer`` reads and writes numpy memory directly.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn
+        self._buf, self._trigger = fn.buffer()
+        self._names = fn.name_out()
+        self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, o in enumerate(self._out):
+            self._buf.set_res(i, memoryview(o))
+
+    def __call__(self, args: list[np.ndarray]) -> tuple[dict[str, np.ndarray], dict]:
+        held = [np.ascontiguousarray(a, dtype=float).ravel() for a in args]  # alive until the call returns
+        for i, a in enumerate(held):
+            self._buf.set_arg(i, memoryview(a))
+        self._trigger()
+        return {n: o.copy() for n, o in zip(self._names, self._out)}, self._buf.stats()
