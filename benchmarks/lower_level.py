@@ -161,6 +161,20 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dic
     return out
 
 
+def human_alone(cycles: int, config: MPCCConfig) -> dict:
+    """The same loop driven by the human's input alone (steering at its rate bound)."""
+    veh = config.vehicle
+    loop = LeftTurnLoop(horizon=config.horizon, vehicle=veh)
+    ci, gaps = loop.reset(), []
+    for _ in range(cycles):
+        rate = float(np.clip((ci.human.steer - ci.ego.delta) / config.horizon.dts[0], -veh.steer_rate_max, veh.steer_rate_max))
+        ci, done = loop.step(rate, ci.human.accel)
+        gaps.append(loop.clearance())
+        if done:
+            break
+    return {"min_body_gap_m": float(min(gaps)), "at_s": float(config.horizon.dts[0] * (1 + int(np.argmin(gaps))))}
+
+
 def stats(ms: list[float]) -> dict:
     a = np.asarray(ms)
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": int(a.size)}
@@ -207,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     if plain_loop is not None:
         results["backends"]["plain_opti_ipopt"] = {**stats(plain_loop), "solve_ms": plain_loop}
 
+    results["human_alone"] = human_alone(args.cycles, MPCCConfig())
     plain_median = results["backends"].get("plain_opti_ipopt", {}).get("median", math.nan)
     print(f"Scenario II closed loop, {args.cycles} cycles of 0.1 s; one MPCC solve per cycle [ms]")
     print(f"{'backend':<18}{'median':>8}{'p99':>8}{'max':>8}{'speed-up':>10}{'iters':>7}  loop")
@@ -218,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
         if "status" in r:
             loop = f"{r['status']} min body gap {r['min_body_gap_m']:.2f} m, lane margin {r['min_lane_margin_m']:.2f} m"
         print(f"{name:<18}{r['median']:8.2f}{r['p99']:8.2f}{r['max']:8.2f}{ratio:9.1f}x{its:7.2f}  {loop}")
+    h = results["human_alone"]
+    print(f"the human alone: min body gap {h['min_body_gap_m']:.2f} m at t = {h['at_s']:.1f} s")
     print("build [s]: " + ", ".join(f"{k} {v['seconds']:.2f}{' (C)' if v['compiled'] else ''}" for k, v in results["build_s"].items()))
     if "plain_vs_sqp_command_diff_median" in results:
         d = results["plain_vs_sqp_command_diff_median"]
