@@ -33,7 +33,8 @@ class SolverOptions:
     backend: str = "sqp"  # "sqp" | "rti" | "ipopt"
     max_iter: int = 8  # SQP iterations per full solve (also "rti"'s cold starts and rescues)
     tol_pr: float = 1e-5  # sqpmethod primal tolerance
-    tol_du: float = 1e-2  # sqpmethod dual tolerance (Gauss-Newton converges linearly; 1e-3 costs a 4th iteration)
+    tol_du: float = 0.1  # sqpmethod dual tolerance; over the Scenario II loop the first command stays within
+    # 1e-4 m/s^2 and 5e-5 rad of a tol_du = 1e-5 solve, with 2.5 instead of 3-4 Gauss-Newton iterations
     accept_pr: float = 1e-3  # an SQP iterate that hit max_iter is accepted below this infeasibility
     qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (DESIGN.md)
     qp_mode: str = "robust"  # hpipm mode
