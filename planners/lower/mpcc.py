@@ -79,7 +79,8 @@ class MPCCConfig:
     n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
     abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
     path_window: int = 2  # reference pieces each node sees (problem.select_windows)
-    slack_l1: float = 1e3  # L1 penalty on the per-stage slack of (14) and (16)
+    slack_l1: float = 1e4  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
+    # multipliers: at 1e3 the Scenario II loop bought 3 cm of ellipse rather than brake against the human
     slack_l2: float = 1e2  # L2 penalty on the same slack
     slack_tol: float = 0.02  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
     safety_tol: float = 0.02  # tolerance of the numpy check of a shifted fallback plan

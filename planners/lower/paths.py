@@ -20,7 +20,7 @@ def reference_from_polyline(
     v_ref: float,
     s_origin: float = 0.0,
 ) -> ReferencePath:
-    """Least-squares piecewise polynomials of X, Y, Phi, B_l, B_r in the arc length s.
+    """Piecewise polynomials of X, Y, Phi, B_l, B_r in the arc length s (:func:`spline_fit`).
 
     ``s_origin`` is the arc length of the polyline point that becomes s = 0 (the ego's
     projection); breaks are equally spaced over the whole polyline.  b_left > 0 and
@@ -37,15 +37,43 @@ def reference_from_polyline(
     br = np.broadcast_to(np.asarray(b_right, dtype=float), s.shape)
     rows = np.stack([x, y, phi, bl, br])
     breaks = np.linspace(s[0], s[-1], pieces + 1)
-    coeffs = np.zeros((5, pieces, order + 1))
-    for p in range(pieces):
-        sel = (s >= breaks[p] - 1e-9) & (s <= breaks[p + 1] + 1e-9)
-        if sel.sum() < order + 1:
-            raise ValueError(f"piece {p} has {sel.sum()} samples; sample the polyline more densely")
-        u = s[sel] - breaks[p]
-        vander = np.vander(u, order + 1, increasing=True)
-        coeffs[:, p, :] = np.linalg.lstsq(vander, rows[:, sel].T, rcond=None)[0].T
-    return ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=float(v_ref))
+    coeffs = spline_fit(s, rows, breaks, order)
+    path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=float(v_ref))
+    X, Y = path.evaluate(s)[:2]
+    return ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=float(v_ref), fit_error=float(np.max(np.hypot(X - x, Y - y))))
+
+
+def spline_fit(s: np.ndarray, rows: np.ndarray, breaks: np.ndarray, order: int) -> np.ndarray:
+    """Least-squares piecewise polynomials (ascending powers) of ``rows`` (r, n) sampled at s,
+    continuous with their first min(order - 1, 2) derivatives at the breaks: (r, P, order + 1).
+
+    Continuity matters to the MPCC: a jump between pieces is a kink the SQP can cycle on.
+    Solved as one equality-constrained least-squares (KKT) system for all rows at once.
+    """
+    P, n = len(breaks) - 1, order + 1
+    p = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, P - 1)
+    u = s - breaks[p]
+    A = np.zeros((len(s), P * n))
+    for j in range(n):
+        A[np.arange(len(s)), p * n + j] = u**j
+    cont = []
+    for q in range(1, P):  # value and derivatives of piece q - 1 at its end == piece q at 0
+        h = breaks[q] - breaks[q - 1]
+        for d in range(min(order - 1, 2) + 1):
+            row = np.zeros(P * n)
+            for j in range(d, n):
+                fact = np.prod(np.arange(j - d + 1, j + 1))
+                row[(q - 1) * n + j] = fact * h ** (j - d)
+            row[q * n + d] = -np.prod(np.arange(1, d + 1))
+            cont.append(row)
+    C = np.array(cont).reshape(-1, P * n)
+    counts = np.bincount(p, minlength=P)
+    if np.any(counts == 0):
+        raise ValueError(f"pieces {np.flatnonzero(counts == 0).tolist()} hold no samples; sample more densely")
+    kkt = np.block([[A.T @ A + 1e-12 * np.eye(P * n), C.T], [C, np.zeros((len(C), len(C)))]])
+    rhs = np.vstack([A.T @ rows.T, np.zeros((len(C), rows.shape[0]))])
+    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0][: P * n]
+    return sol.T.reshape(rows.shape[0], P, n)
 
 
 def straight_path(
