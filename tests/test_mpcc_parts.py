@@ -185,7 +185,7 @@ def test_single_piece_path_and_time_decay() -> None:
     from planners.lower.problem import stage_factors
 
     wt_step, wh_step = stage_factors(DTS, 0.25, 6.0, "step")
-    wt_time, wh_time = stage_factors(DTS, 0.25, 6.0, "time")
+    _, wh_time = stage_factors(DTS, 0.25, 6.0, "time")
     assert wh_step[0] == wh_time[0] == 6.0 and wt_step[0] == 0.0
     np.testing.assert_allclose(wh_step[:11], wh_time[:11])  # identical on the 0.1 s steps
     assert wh_time[20] < wh_step[20]  # t_20 = 3 s: k = 30 first-step units, not 20 steps

@@ -75,5 +75,5 @@ def compiled_library(
                 os.replace(out, target)  # atomic on one file system: readers see all or nothing
         return target
     except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
-        warnings.warn(f"hmpc: could not build {name} ({exc}); using the pure-CasADi solver", RuntimeWarning)
+        warnings.warn(f"hmpc: could not build {name} ({exc}); using the pure-CasADi solver", RuntimeWarning, stacklevel=2)
         return None

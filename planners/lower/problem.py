@@ -16,10 +16,8 @@ a slack.  The rollover bound (17e) is hard, also on z_{k+1}.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -38,7 +36,7 @@ FAR = 1.0e3  # where unused obstacle slots are parked [m]
 
 @dataclass(frozen=True)
 class ProblemShape:
-    """Everything that fixes the symbolic problem; its hash names the compiled solver."""
+    """Everything that fixes the symbolic problem (one built solver per shape)."""
 
     dts: tuple[float, ...]
     n_obstacles: int
@@ -62,10 +60,6 @@ class ProblemShape:
     def m(self) -> int:
         return len(self.dts)
 
-    def key(self) -> str:
-        """Stable hash of the shape (part of the compiled solver's file name)."""
-        blob = json.dumps(asdict(self), sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
 
 # --------------------------------------------------------------------------------------------

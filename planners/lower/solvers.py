@@ -214,4 +214,4 @@ class _Buffered:
         for i, a in enumerate(held):
             self._buf.set_arg(i, memoryview(a))
         self._trigger()
-        return {n: o.copy() for n, o in zip(self._names, self._out)}, self._buf.stats()
+        return {n: o.copy() for n, o in zip(self._names, self._out, strict=True)}, self._buf.stats()
