@@ -74,15 +74,20 @@ def test_obstacle_in_lane_is_avoided(planner: MPCC) -> None:
     assert np.max(body_corners(plan.z, VEH)[..., 0]) < 25.0 - VEH.length / 2  # behind its tail
 
 
-def test_obstacle_with_free_neighbour_lane_is_passed(planner: MPCC) -> None:
-    path = straight_path(100.0, LANE + 5.0, -LANE, v_ref=8.0)  # a second lane on the left
+def test_lane_change_reference_passes_the_obstacle(planner: MPCC) -> None:
+    """The upper level routes around a stopped car (an S-curve into the left lane of a two-lane
+    road): the plan follows it past the car at speed, beside it rather than through it."""
+    x = np.linspace(-5.0, 110.0, 600)
+    y = 5.0 * np.clip((x - 3.0) / 17.0, 0.0, 1.0)
+    y = 5.0 * (0.5 - 0.5 * np.cos(np.pi * y / 5.0))  # smooth 5 m shift between x = 3 and 20
+    path = reference_from_polyline(x, y, 7.5 - y, -2.5 - y, pieces=8, order=3, v_ref=8.0, s_origin=5.0)
     obstacles = (static_car(25.0),)
     plan = planner.solve(EgoState(v=8.0), path, obstacles, HumanInput(), weights=MPCCWeights(beta41=0, beta42=0))
-    assert plan.status == "ok", plan.solver_status
+    assert plan.ok, plan.solver_status
     assert_plan_feasible(plan, path, obstacles, VEH, DTS)
-    passing = np.abs(plan.z[:, 0] - 25.0) < 3.0
-    if passing.any():  # any node level with the obstacle is beside it, not in it
-        assert np.min(np.abs(plan.z[passing, 1])) > VEH.width
+    beside = np.abs(plan.z[:, 0] - 25.0) < 5.0
+    assert beside.any() and np.min(plan.z[beside, 1]) > 3.5  # in the left lane while level with it
+    assert np.min(plan.z[:, 2]) > 5.0  # no emergency stop
 
 
 @pytest.mark.parametrize("case", ["straight", "curve", "obstacle"])
