@@ -127,19 +127,20 @@ class PlainOpti:
 
 
 def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dict:
+    """One closed loop driven by ``planner``; ``shadow`` then solves the recorded inputs.
+
+    The shadow runs after the loop, not interleaved with it, so that its large ipopt solves
+    do not evict the fast backend's working set from the caches between two cycles."""
     loop = LeftTurnLoop(horizon=planner.config.horizon, vehicle=planner.config.vehicle)
     ci = loop.reset()
-    ms, iters, status, clear, margin, plain_ms, cmd_diff = [], [], {}, [], [], [], []
+    ms, iters, status, clear, margin, inputs, commands = [], [], {}, [], [], [], []
     for _ in range(cycles):
         plan = planner.solve(ci.ego, ci.path, ci.obstacles, ci.human)
         ms.append(plan.solve_ms)
         iters.append(plan.iterations)
         status[plan.status] = status.get(plan.status, 0) + 1
-        if shadow is not None:
-            ref, t = shadow.solve(ci, planner.config.weights)
-            plain_ms.append(t)
-            if ref.status == "ok" and plan.ok:
-                cmd_diff.append(np.abs(np.subtract(ref.command(), plan.command())).tolist())
+        inputs.append(ci)
+        commands.append(plan.command() if plan.ok else None)
         ci, done = loop.step(float(plan.u[0, 0]), float(plan.u[0, 1]))
         clear.append(loop.clearance())
         margin.append(loop.boundary_margin())
@@ -155,8 +156,14 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dic
         "final_speed_mps": ci.ego.v,
     }
     if shadow is not None:
+        plain_ms, diff = [], []
+        for ci, cmd in zip(inputs, commands, strict=True):
+            ref, t = shadow.solve(ci, planner.config.weights)
+            plain_ms.append(t)
+            if ref.status == "ok" and cmd is not None:
+                diff.append(np.abs(np.subtract(ref.command(), cmd)))
+        d = np.array(diff) if diff else np.zeros((1, 2))
         out["plain_ms"] = plain_ms
-        d = np.array(cmd_diff) if cmd_diff else np.zeros((1, 2))
         out["plain_vs_sqp_command_diff_median"] = {"accel": float(np.median(d[:, 0])), "steer": float(np.median(d[:, 1]))}
     return out
 
