@@ -15,6 +15,7 @@ import numpy as np
 
 from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.lower.problem import circle_layout, reference_point
+from planners.lower.solvers import BufferedFunction
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -126,8 +127,10 @@ class Replay:
             zk = rk4_step(zk, uk, dt, vehicle)
             zs.append(zk.T)
             us.append(uk.T)
-        self._fn = ca.Function("replay", [z0, u], [ca.vertcat(*zs), ca.vertcat(*us)])
+        self._m = len(dts)
+        self._fn = BufferedFunction(ca.Function("replay", [z0, u.T], [ca.vertcat(*zs).T, ca.vertcat(*us).T]))
 
     def __call__(self, z0: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        z, uu = self._fn(z0, u)
-        return np.asarray(z), np.asarray(uu)
+        out, _ = self._fn([z0, np.asarray(u, dtype=float)])  # row-major u is column-major u.T
+        z, uu = out.values()
+        return z.reshape(self._m + 1, NX), uu.reshape(self._m, 2)

@@ -99,7 +99,7 @@ class NLPSolver:
         self._one = None
         if options.backend == "rti":
             self._one = ca.nlpsol(name + "_one", plugin, source, {**opts, "max_iter": 1})
-        self._buffers = (_Buffered(solver), _Buffered(self._one) if self._one is not None else None)
+        self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None)
 
     def _nlpsol_options(self) -> dict:
         o = self.options
@@ -195,7 +195,7 @@ class NLPSolver:
         )
 
 
-class _Buffered:
+class BufferedFunction:
     """A CasADi Function called through its zero-copy buffer interface.
 
     ``f(x0=..., p=...)`` converts every numpy array to a DM and back (~0.5 ms per solve
