@@ -136,7 +136,7 @@ def obstacle_params(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(n_obs, m, 5) ellipse data at nodes 1..m and an (n_obs,) activity mask.
 
-    Obstacles beyond the number of slots are dropped nearest-first order is the caller's job;
+    Obstacles beyond the number of slots are dropped (choosing which is the caller's job);
     unused slots are parked far away and flagged inactive (their constraints get lbg = -inf).
     """
     m, n = shape.m, shape.n_obstacles
@@ -201,11 +201,6 @@ def pack_params(
     return p
 
 
-# --------------------------------------------------------------------------------------------
-# Symbolic pieces
-# --------------------------------------------------------------------------------------------
-
-
 def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order: int) -> tuple[np.ndarray, np.ndarray]:
     """Per node, the ``window`` consecutive pieces of the path around the guess s_nodes[k].
 
@@ -244,6 +239,11 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
     lo = np.where(start == 0, -np.inf, breaks[start])
     hi = np.where(start + n_real >= P, np.inf, breaks[np.minimum(start + n_real, P)])
     return np.hstack([wb, wc]), np.stack([lo, hi], axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# Symbolic pieces
+# --------------------------------------------------------------------------------------------
 
 
 def piecewise_poly(s: ca.SX, breaks: ca.SX, coeffs: ca.SX, rows: Sequence[int], pieces: int, order: int) -> list:
