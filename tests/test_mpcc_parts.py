@@ -200,3 +200,39 @@ def test_prepare_builds_every_bucket() -> None:
     planner = MPCC(MPCCConfig(n_obstacles=2))
     solvers = planner.prepare(3)
     assert [s.ocp.shape.n_obstacles for s in solvers] == [1, 2]
+
+
+def test_rti_rescues_a_rejected_iteration() -> None:
+    """A car appears in the lane: one real-time iteration cannot absorb it, the full SQP does."""
+    planner = MPCC(MPCCConfig(solver=SolverOptions(backend="rti")))
+    path = straight_path(100.0, 2.5, -2.5, 8.0)
+    ego = EgoState(v=8.0)
+    for _ in range(5):
+        plan = planner.solve(ego, path, (), HumanInput())
+        assert plan.ok
+        ego = EgoState(v=float(plan.z[1, 2]), delta=float(plan.z[1, 4]))
+    assert plan.iterations <= 1  # steady state: at most one SQP step per cycle
+    solver, calls = planner.solver(3, 1), []
+    inner = solver.solve
+
+    def spy(*args, **kwargs):
+        res = inner(*args, **kwargs)
+        calls.append((kwargs.get("one_iteration"), res.status))
+        return res
+
+    solver.solve = spy
+    car = ObstacleTrack(3, 4.7, 1.8, np.tile([30.0, 0.0, 0.0, 0.0], (31, 1)))
+    plan = planner.solve(ego, path, (car,), HumanInput())
+    assert plan.ok
+    assert calls[0][0] is True and calls[1][0] is False  # the real-time step, then the full SQP
+    assert_plan_feasible(plan, path, (car,), VEH, DTS)
+
+
+def test_compiled_and_virtual_machine_solvers_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    path = arc_path(40.0, 5.0, np.pi / 2, 2.5, -2.5, 8.0)
+    car = ObstacleTrack(3, 4.7, 1.8, np.tile([20.0, 4.5, 0.0, 0.0], (31, 1)))
+    compiled = MPCC(MPCCConfig()).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    monkeypatch.setattr(codegen, "find_compiler", lambda preferred="gcc": None)
+    vm = MPCC(MPCCConfig()).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    assert compiled.ok and vm.ok
+    np.testing.assert_allclose(compiled.u, vm.u, atol=1e-8)
