@@ -141,7 +141,7 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dic
         status[plan.status] = status.get(plan.status, 0) + 1
         inputs.append(ci)
         commands.append(plan.command() if plan.ok else None)
-        ci, done = loop.step(float(plan.u[0, 0]), float(plan.u[0, 1]))
+        ci, done = loop.step(*plan.command())
         clear.append(loop.clearance())
         margin.append(loop.boundary_margin())
         if done:
@@ -169,13 +169,11 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dic
 
 
 def human_alone(cycles: int, config: MPCCConfig) -> dict:
-    """The same loop driven by the human's input alone (steering at its rate bound)."""
-    veh = config.vehicle
-    loop = LeftTurnLoop(horizon=config.horizon, vehicle=veh)
+    """The same loop driven by the human's input alone."""
+    loop = LeftTurnLoop(horizon=config.horizon, vehicle=config.vehicle)
     ci, gaps = loop.reset(), []
     for _ in range(cycles):
-        rate = float(np.clip((ci.human.steer - ci.ego.delta) / config.horizon.dts[0], -veh.steer_rate_max, veh.steer_rate_max))
-        ci, done = loop.step(rate, ci.human.accel)
+        ci, done = loop.step(ci.human.accel, ci.human.steer)
         gaps.append(loop.clearance())
         if done:
             break

@@ -7,8 +7,9 @@ junction.  Each cycle everything is re-expressed in the ego's axis system: the r
 path is re-fitted as piecewise polynomials, the oncoming car's constant-velocity prediction
 sampled on the horizon grid.  The ego moves by the lower level's numpy RK4 model.
 
-The closed loop only talks through :class:`CycleInput` and ``step(command)``, so the lead can
-swap in the real Scenario II env behind the same two methods.
+The closed loop only talks through ``reset() -> CycleInput`` and
+``step(accel, steer) -> (CycleInput, done)`` with the env's action (a vehicle command), so the
+real Scenario II env can be swapped in behind the same two methods.
 """
 from __future__ import annotations
 
@@ -141,12 +142,15 @@ class LeftTurnLoop:
         accel = float(np.clip(0.8 * (self.ego_speed - ego.v), self.vehicle.accel_min, self.vehicle.accel_max))
         return HumanInput(accel=accel, steer=float(np.clip(steer, -self.vehicle.steer_max, self.vehicle.steer_max)))
 
-    def step(self, steer_rate: float, accel: float) -> tuple[CycleInput, bool]:
-        """Advance 0.1 s with the planner's first input (u_0 = (delta_dot_0, v_dot_0))."""
+    def step(self, accel: float, steer: float) -> tuple[CycleInput, bool]:
+        """Advance one 0.1 s cycle under the vehicle command (acceleration, steering angle),
+        the env's action (DESIGN.md): the steering actuator moves delta towards the commanded
+        angle no faster than the rate bound, so a plan's ``command()`` reproduces its u_0."""
         dt = self.horizon.dts[0]
+        rate = float(np.clip((steer - self.ego[4]) / dt, -self.vehicle.steer_rate_max, self.vehicle.steer_rate_max))
         world = self.ego.copy()
         world[5] = 0.0
-        self.ego = rk4_step(world, np.array([steer_rate, accel]), dt, self.vehicle)
+        self.ego = rk4_step(world, np.array([rate, accel]), dt, self.vehicle)
         self.ego[2] = max(self.ego[2], 0.0)
         self.other[0] += np.cos(self.other[2]) * self.other[3] * dt
         self.other[1] += np.sin(self.other[2]) * self.other[3] * dt
