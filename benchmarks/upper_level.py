@@ -27,10 +27,11 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from planners.types import EgoState, ObstacleTrack, PlanningInput, ReferencePath  # noqa: E402
-from planners.upper.fit import fit_breaks, fit_operator, fit_piecewise  # noqa: E402
-from planners.upper.planner import UpperConfig, plan_upper  # noqa: E402
-from roadviews import lane_point, left_turn_view, multilane_view  # noqa: E402
+from roadviews import lane_point, left_turn_view, multilane_view
+
+from planners.types import EgoState, ObstacleTrack, PlanningInput, ReferencePath
+from planners.upper.fit import fit_breaks, fit_operator, fit_piecewise
+from planners.upper.planner import UpperConfig, plan_upper
 
 STAGES = ("lattice", "spirals", "costs", "search", "fit", "total")
 

@@ -8,29 +8,14 @@ planner's first input delta_dot_0 maps onto a command exactly (DESIGN.md).
 """
 from __future__ import annotations
 
-from math import atan, copysign, cos, sin, tan
+from math import copysign, tan
 
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from planners.lower.model import rk4_step
 from planners.types import VehicleParams
-
-
-def bicycle_rhs(z, u, p: VehicleParams):
-    """Eq. (1): z = (x, y, v, phi, delta, s), u = (delta_dot, v_dot); returns dz/dt (floats)."""
-    x, y, v, phi, delta, s = z
-    beta = atan(p.l_r * tan(delta) / p.wheelbase)
-    return (v * cos(phi + beta), v * sin(phi + beta), u[1], v * tan(delta) / p.wheelbase, u[0], v)
-
-
-def rk4(z, u, dt: float, p: VehicleParams):
-    """Eqs. (2)-(3): one RK4 step of eq. (1) with the input held over dt."""
-    k1 = bicycle_rhs(z, u, p)
-    k2 = bicycle_rhs([a + 0.5 * dt * b for a, b in zip(z, k1)], u, p)
-    k3 = bicycle_rhs([a + 0.5 * dt * b for a, b in zip(z, k2)], u, p)
-    k4 = bicycle_rhs([a + dt * b for a, b in zip(z, k3)], u, p)
-    return [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(z, k1, k2, k3, k4)]
 
 
 class EgoVehicle(Vehicle):
@@ -84,8 +69,8 @@ class EgoVehicle(Vehicle):
             accel = -self.speed / dt
         elif self.speed + accel * dt > p.speed_max:
             accel = (p.speed_max - self.speed) / dt
-        z = [self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s]
-        x, y, v, phi, delta, s = rk4(z, (rate, accel), dt, p)
+        z = np.array([self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s])
+        x, y, v, phi, delta, s = rk4_step(z, np.array([rate, accel]), dt, p).tolist()
         self.position = np.array([x, -y])
         self.speed = min(max(v, 0.0), p.speed_max)
         self.heading = -phi

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
-from planners.types import CycleTimings, EgoState, Plan, PlanningInput, ReferencePath
+from planners.types import CycleTimings, Plan, PlanningInput, ReferencePath
 from planners.upper.planner import UpperConfig, plan_reference
 
 MODES = ("hmpc", "auto", "human", "blend")
@@ -101,6 +101,11 @@ def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> Referen
     return dataclasses.replace(path, coeffs=coeffs)
 
 
+def shift_path(path: ReferencePath, s0: float) -> ReferencePath:
+    """The same path with its arc length counted from s0 (the lower level wants the ego at s = 0)."""
+    return dataclasses.replace(path, breaks=path.breaks - s0)
+
+
 def project_origin(path: ReferencePath, samples: int = 400) -> tuple[float, float]:
     """Arc length of the point of the path nearest to the origin (the ego), and its distance."""
     s = np.linspace(path.breaks[0], path.breaks[-1], samples)
@@ -116,6 +121,7 @@ class HierarchicalPlanner:
     def __init__(self, config: PlannerConfig | None = None):
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
+        self.mpcc.prepare(self.config.upper.fit_order)  # build / load the solvers now, not in the first cycle
         self._auto_weights = dataclasses.replace(self.config.lower.weights, beta41=0.0, beta42=0.0)
         self.reset()
 
@@ -139,7 +145,7 @@ class HierarchicalPlanner:
             s0, offset = project_origin(path)
             horizon = sum(cfg.lower.horizon.dts) * max(inp.ego.v, 1.0)
             if offset <= cfg.reuse_max_offset and path.length - s0 >= horizon:  # still valid: keep it
-                return path, s0, False
+                return shift_path(path, s0), 0.0, False
         upper: dict[str, float] = {}
         try:
             path = plan_reference(inp, cfg.upper, self._path, timings=upper)
@@ -151,7 +157,7 @@ class HierarchicalPlanner:
             c, s = math.cos(p0), math.sin(p0)
             path = move_path(self._path, c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), p1 - p0)
             path = dataclasses.replace(path, status=f"upper_error: {type(exc).__name__}: {exc}")
-            return path, project_origin(path)[0], False
+            return shift_path(path, project_origin(path)[0]), 0.0, False
         stages.update({f"upper_{k}": v for k, v in upper.items()})
         self._path, self._pose = path, inp.world_pose
         return path, 0.0, True
@@ -173,7 +179,7 @@ class HierarchicalPlanner:
             return CycleResult(None, None, brake, f"upper_error: {type(exc).__name__}: {exc}",
                                CycleTimings(ms, 0.0, ms), replanned=False)
         t1 = time.perf_counter()
-        ego = inp.ego if s0 == 0.0 else EgoState(v=inp.ego.v, delta=inp.ego.delta, s=max(s0, 0.0))
+        ego = inp.ego
         weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
         plan = self.mpcc.solve(ego, path, inp.obstacles, inp.human, weights=weights)
         t2 = time.perf_counter()

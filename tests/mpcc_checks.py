@@ -9,6 +9,23 @@ from __future__ import annotations
 import numpy as np
 
 from planners.lower.model import rk4_step
+
+
+def _corner_margins(path: ReferencePath, z: np.ndarray, veh: VehicleParams) -> np.ndarray:
+    """Each body corner's lateral distance inside B_l (left corners) or B_r (right corners),
+    measured at the nearest point of a dense sampling of the path (independent of the OCP's
+    corrected-reference-point formula)."""
+    s = np.linspace(path.breaks[0], path.breaks[-1], 4000)
+    X, Y, Phi, Bl, Br = path.evaluate(s)
+    out = []
+    for fwd, left in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+        lon, lat = fwd * veh.length / 2, left * veh.width / 2
+        px = z[:, 0] + lon * np.cos(z[:, 3]) - lat * np.sin(z[:, 3])
+        py = z[:, 1] + lon * np.sin(z[:, 3]) + lat * np.cos(z[:, 3])
+        k = np.argmin((px[:, None] - X) ** 2 + (py[:, None] - Y) ** 2, axis=1)
+        e = -(px - X[k]) * np.sin(Phi[k]) + (py - Y[k]) * np.cos(Phi[k])
+        out.append(Bl[k] - e if left > 0 else e - Br[k])
+    return np.stack(out, axis=1)
 from planners.types import ObstacleTrack, Plan, ReferencePath, VehicleParams
 
 
@@ -54,6 +71,7 @@ def violations(
     w = veh.width / 2 * np.cos(dphi) + veh.length / 2 * np.sin(np.abs(dphi))  # eq. (13)
     out["right boundary (14a)"] = float(np.max(-(e_c - br - w)))
     out["left boundary (14b)"] = float(np.max(-(bl - w - e_c)))
+    out["body corners (beyond 14)"] = float(np.max(-_corner_margins(path, z[1:], veh)))
     centres, r = _ego_circles(z[1:], veh)
     worst = -np.inf
     for ob in obstacles:

@@ -3,11 +3,11 @@ import itertools
 
 import numpy as np
 import pytest
+from roadviews import multilane_view
 
 from planners.geometry import RoadGeometry
 from planners.upper.astar import astar
 from planners.upper.lattice import DIRECT, FULL, INDIRECT, algorithm1, build_lattice, choose_rows, connect
-from roadviews import multilane_view
 
 
 def test_rows_rule_covers_the_horizon_at_current_speed():

@@ -5,12 +5,12 @@ import re
 
 import numpy as np
 import pytest
+from roadviews import lane_point, left_turn_view, multilane_view, stationary
 
-from planners.types import EgoState, PlanningInput, ReferencePath
+from planners.types import EgoState, PlanningInput
 from planners.upper.planner import UpperConfig, plan_reference, plan_upper
 from planners.upper.speed import reference_speed
 from planners.upper.spiral import SpiralOptions, sample_spirals
-from roadviews import lane_point, left_turn_view, multilane_view, stationary
 
 
 def crooked(s):
@@ -196,7 +196,7 @@ def test_planners_never_import_the_simulator():
     root = pathlib.Path(__file__).resolve().parents[1] / "planners"
     for f in root.rglob("*.py"):
         text = f.read_text()
-        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.M), f
+        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.MULTILINE), f
 
 
 def test_casadi_evaluation_matches_numpy():
@@ -232,7 +232,7 @@ def test_random_views_give_usable_paths():
         a, f, c = rng.uniform(0, 0.03), rng.uniform(8, 30), rng.uniform(-0.03, 0.03)
         forbid = ([(int(rng.integers(0, nl)), str(rng.choice(["left", "right"])),
                     float(rng.uniform(0, 60)), float(rng.uniform(60, 150)))] if rng.random() < 0.5 else [])
-        view = multilane_view(lambda s: a * np.sin(s / f) + c, n_lanes=nl, ego_lane=ego,
+        view = multilane_view(lambda s, a=a, f=f, c=c: a * np.sin(s / f) + c, n_lanes=nl, ego_lane=ego,
                               width=float(rng.uniform(3, 5)), forbid=forbid, length=float(rng.uniform(40, 160)))
         dy, dh = rng.uniform(-0.8, 0.8), rng.uniform(-0.1, 0.1)  # the ego's offset and heading error
         cs, sn = np.cos(-dh), np.sin(-dh)

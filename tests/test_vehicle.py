@@ -6,7 +6,8 @@ from highway_env.road.road import Road
 from scipy.integrate import solve_ivp
 
 from hmpc_env.road import builders
-from hmpc_env.vehicles import EgoVehicle, bicycle_rhs, rk4
+from hmpc_env.vehicles import EgoVehicle
+from planners.lower.model import bicycle_rhs, rk4_step
 from planners.types import VehicleParams
 
 P = VehicleParams()
@@ -16,7 +17,7 @@ def test_rk4_matches_dense_integration():
     z0 = [0.0, 0.0, 8.0, 0.3, radians(10), 0.0]
     u = (radians(5), 1.0)
     sol = solve_ivp(lambda t, z: bicycle_rhs(z, u, P), (0, 0.2), z0, rtol=1e-11, atol=1e-12)
-    assert np.allclose(rk4(z0, u, 0.2, P), sol.y[:, -1], atol=1e-6)
+    assert np.allclose(rk4_step(np.array(z0), np.array(u), 0.2, P), sol.y[:, -1], atol=1e-6)
 
 
 def _ego(speed=5.0):

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 
 from planners.lower.model import NX, rk4_step, yaw_rate
-from planners.lower.problem import circle_layout, reference_point
+from planners.lower.problem import circle_layout, corner_margins, reference_point
 from planners.lower.solvers import BufferedFunction
 from planners.types import ReferencePath, VehicleParams
 
@@ -40,12 +40,14 @@ def shift_trajectory(
     return zs, u[idx].copy()
 
 
-def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams) -> np.ndarray:
-    """Eq. (14): min over both sides of the safe distance to the boundaries, per node."""
+def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, corners: bool = True) -> np.ndarray:
+    """Eq. (14) (and the body corners, see problem.corner_terms): the smallest safe distance to
+    the boundaries, per node."""
     ref = reference_point(path, z)
     dphi = np.abs(z[:, 3] - ref["Phi"])
     w = vehicle.width / 2 * np.cos(dphi) + max(vehicle.front_overhang, vehicle.rear_overhang) * np.sin(dphi)
-    return np.minimum(ref["e_c"] - ref["B_r"] - w, ref["B_l"] - w - ref["e_c"])
+    margin = np.minimum(ref["e_c"] - ref["B_r"] - w, ref["B_l"] - w - ref["e_c"])
+    return np.minimum(margin, corner_margins(path, z, vehicle).min(axis=1)) if corners else margin
 
 
 def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:

@@ -77,6 +77,7 @@ class MPCCConfig:
     ellipse_growth: float = 3.0  # the factor 3 of eq. (15)
     ellipse_rate: float = 0.05  # the rate 0.05 of eq. (15) [s/m]
     n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
+    body_corners: bool = True  # beyond eq. (14): every body corner inside B_l / B_r (problem.corner_terms)
     abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
     path_window: int = 2  # reference pieces each node sees (problem.select_windows)
     slack_l1: float = 1e4  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
@@ -131,6 +132,7 @@ class MPCCConfig:
             vehicle=self.vehicle,
             n_circles=self.n_circles,
             abs_smoothing=self.abs_smoothing,
+            body_corners=self.body_corners,
             terminal_cost=self.terminal_cost,
         )
 

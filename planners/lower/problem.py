@@ -46,6 +46,7 @@ class ProblemShape:
     n_circles: int = 4
     abs_smoothing: float = 1e-3  # |x| <= sqrt(x^2 + eps^2) inside eq. (13) (conservative)
     terminal_cost: bool = True
+    body_corners: bool = True  # also keep each body corner inside B_l / B_r (see corner_terms)
     regularisation: float = 1e-4  # tiny L2 weight on every input: keeps the QP Hessian regular
 
     def __post_init__(self) -> None:
@@ -287,7 +288,51 @@ def contouring(z, ref, shape: ProblemShape) -> dict:
     dphi = phi - Phic
     abs_dphi = ca.sqrt(dphi**2 + shape.abs_smoothing**2)  # >= |dphi|: errs on the safe side
     w_proj = veh.width / 2 * ca.cos(dphi) + max(veh.front_overhang, veh.rear_overhang) * ca.sin(abs_dphi)
-    return {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "W": w_proj}
+    return {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "W": w_proj, "X": X, "Y": Y, "Phi": Phi}
+
+
+BODY_CORNERS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))  # (front +/rear -, left +/right -)
+
+
+def _corner(x, y, phi, lon, lat, lib):
+    c, s = lib.cos(phi), lib.sin(phi)
+    return x + lon * c - lat * s, y + lon * s + lat * c
+
+
+def corner_terms(z, ref, c: dict, shape: ProblemShape) -> list:
+    """Beyond eq. (14): each body corner's own e'_c (eq. 8 with its own corrected reference
+    point) inside B_l (left corners) or B_r (right corners), all >= 0 when inside.
+
+    W' of eq. (13) projects the body at the centroid's reference point; on a curve that misses
+    a corner by up to about L_v^2 / (8 R) (0.28 m at R = 10 m), enough to put a corner off a
+    5 m junction lane while (14) holds. The corners are the rectangle's extreme points, so with
+    (14) kept for the sides this bounds the whole body."""
+    W = shape.window
+    breaks, coeffs = ref[: W + 1], ref[W + 1 :]
+    x, y, phi, s = z[0], z[1], z[3], z[5]
+    veh = shape.vehicle
+    out = []
+    for fwd, left in BODY_CORNERS:
+        px, py = _corner(x, y, phi, fwd * veh.length / 2, left * veh.width / 2, ca)
+        e_l = -(px - c["X"]) * ca.cos(c["Phi"]) - (py - c["Y"]) * ca.sin(c["Phi"])
+        Xc, Yc, Phic, Bl, Br = piecewise_poly(s - e_l, breaks, coeffs, (0, 1, 2, 3, 4), W, shape.order)
+        e_c = -(px - Xc) * ca.sin(Phic) + (py - Yc) * ca.cos(Phic)
+        out.append(Bl - e_c if left > 0 else e_c - Br)
+    return out
+
+
+def corner_margins(path: ReferencePath, z: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
+    """numpy twin of :func:`corner_terms` on the whole path: (n, 4) margins, >= 0 inside."""
+    z = np.atleast_2d(z)
+    X, Y, Phi = path.evaluate(z[:, 5])[:3]
+    out = np.empty((len(z), len(BODY_CORNERS)))
+    for j, (fwd, left) in enumerate(BODY_CORNERS):
+        px, py = _corner(z[:, 0], z[:, 1], z[:, 3], fwd * vehicle.length / 2, left * vehicle.width / 2, np)
+        e_l = -(px - X) * np.cos(Phi) - (py - Y) * np.sin(Phi)
+        Xc, Yc, Phic, Bl, Br = path.evaluate(z[:, 5] - e_l)
+        e_c = -(px - Xc) * np.sin(Phic) + (py - Yc) * np.cos(Phic)
+        out[:, j] = Bl - e_c if left > 0 else e_c - Br
+    return out
 
 
 def collision_terms(z, obs, offsets: np.ndarray, radius: float) -> list:
@@ -433,6 +478,8 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     con += [c["e_c"] - c["B_r"] - c["W"] + sig, c["B_l"] - c["W"] - c["e_c"] + sig]  # (14)
     for i in range(shape.n_obstacles):  # (16)
         con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
+    if shape.body_corners:  # after (16): constraint_bounds indexes the obstacle block from the front
+        con += [t + sig for t in corner_terms(z_next, ref_n, c, shape)]
     ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(
@@ -474,7 +521,7 @@ def build_problem(shape: ProblemShape) -> OCP:
 
     f, g, blocks = 0, [], []
     lbg, ubg = [], []
-    n_con = 3 + shape.n_obstacles * shape.n_circles
+    n_con = 3 + shape.n_obstacles * shape.n_circles + (len(BODY_CORNERS) if shape.body_corners else 0)
     for k in range(m):
         args = [zk(k), uk(k), zk(k + 1), glob, rws[:, k], refs[:, k], refs[:, k + 1], obs_at(k), shape.dts[k]]
         gap, con, r, l1 = stage(*args)

@@ -110,7 +110,7 @@ class SpiralBatch:
         sf = np.where(self.sf > 0, self.sf, 1.0)
         return a / sf[:, None] ** np.arange(4)
 
-    def subset(self, idx: np.ndarray | slice) -> "SpiralBatch":
+    def subset(self, idx: np.ndarray | slice) -> SpiralBatch:
         return SpiralBatch(self.x0[idx], self.y0[idx], self.theta0[idx], self.p[idx],
                            self.sf[idx], self.status[idx], self.iterations[idx])
 
