@@ -25,6 +25,12 @@ class AdapterConfig:
     spacing: float = 1.0  # sample spacing of the lane views [m]
     perception: float = 100.0  # other vehicles farther than this are not passed on [m]
     max_obstacles: int = 6  # nearest first
+    # traffic rule (Sec. 3.1.4, "stop ... to wait"): before entering a junction, yield to every
+    # vehicle whose lane crosses the ego's connector and which reaches the junction within
+    # yield_time; the ego then sees a stop line, a stationary virtual obstacle, at the entry
+    yield_at_junctions: bool = True
+    yield_time: float = 6.0  # [s]
+    stop_line_gap: float = 1.0  # the stop line's distance before the junction entry [m]
 
 
 def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
@@ -84,10 +90,18 @@ class PlannerAdapter:
         env = self.env
         ego = env.vehicle
         human = np.zeros(2) if human_action is None else np.asarray(human_action, dtype=float)
+        road = self.road_view()
+        obstacles = self.obstacles()
+        wall = self.stop_line() if self.config.yield_at_junctions else None
+        if wall is not None:
+            station, track = wall
+            stop = station if road.stop_station is None else min(station, road.stop_station)
+            road = RoadView(lanes=road.lanes, ego_lane=road.ego_lane, stop_station=stop)
+            obstacles = (track, *obstacles)
         return PlanningInput(
             ego=EgoState(v=float(ego.speed), delta=float(ego.delta)),
-            road=self.road_view(),
-            obstacles=self.obstacles(),
+            road=road,
+            obstacles=obstacles,
             human=HumanInput(accel=float(human[0]), steer=float(human[1])),
             time=float(env.time),
             world_pose=self.ego_pose,
@@ -132,6 +146,69 @@ class PlannerAdapter:
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
         return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop)
+
+    # ---- traffic rules -----------------------------------------------------------------
+    def stop_line(self) -> tuple[float, ObstacleTrack] | None:
+        """(station, virtual obstacle) of the stop line before the next junction when the ego
+        must yield there, else None. Once in the junction the ego never yields (it clears it)."""
+        env, cfg = self.env, self.config
+        net: LaneNetwork = env.road.network
+        pos = env.route_position
+        if net.lane(pos.index).meta.junction is not None:
+            return None
+        spans = net.chain_ahead(pos.index, pos.longitudinal, cfg.lookahead, env.route_for_chain)
+        ahead = 0.0
+        for span in spans:
+            lane = net.lane(span.index)
+            if lane.meta.junction is not None:
+                break
+            ahead += span.s_to - span.s_from
+        else:
+            return None
+        connector = lane
+        for v in env.road.vehicles:
+            if v is env.vehicle or getattr(v, "lane_index", None) is None:
+                continue
+            if self._conflicts(v, connector, cfg.yield_time):
+                station = ahead - cfg.stop_line_gap
+                # the wall: across the lane at the stop line, in the ego frame
+                index, s_at = self._locate_along(spans, station)
+                wx, wy = net.lane(index).map_points(np.array(s_at))
+                wh = float(net.lane(index).map_heading(np.array(s_at)))
+                ex, ey, eh = map_to_ego(wx, wy, wh, self.ego_pose)
+                width = float(net.lane(index).widths(np.array(s_at)))
+                states = np.tile([float(ex), float(ey), float(eh), 0.0], (len(self.horizon.times), 1))
+                return station, ObstacleTrack(ident=-1, length=0.5, width=width, states=states)
+        return None
+
+    @staticmethod
+    def _locate_along(spans: list[LaneSpan], distance: float) -> tuple:
+        for span in spans:
+            length = span.s_to - span.s_from
+            if distance <= length:
+                return span.index, span.s_from + max(distance, 0.0)
+            distance -= length
+        return spans[-1].index, spans[-1].s_to
+
+    def _conflicts(self, vehicle, connector, horizon: float) -> bool:
+        """Whether ``vehicle`` drives through a lane crossing ``connector`` within ``horizon`` s."""
+        net: LaneNetwork = self.env.road.network
+        index = vehicle.lane_index
+        lon, _ = net.lane(index).local_coordinates(vehicle.position)
+        reach = max(float(getattr(vehicle, "speed", 0.0)), 0.5) * horizon
+        spans = net.chain_ahead(index, lon, reach, getattr(vehicle, "route", None))
+        own = connector.index
+        mine = connector.map_points(np.linspace(0.0, connector.length, 24))
+        gap = 0.5 * connector.width + 0.5 * self.env.vehicle.WIDTH
+        for span in spans:
+            lane = net.lane(span.index)
+            if span.index == own or lane.meta.junction != connector.meta.junction:
+                continue
+            pts = lane.map_points(np.linspace(span.s_from, span.s_to, 24))
+            d = np.hypot(pts[:, None, 0] - mine[None, :, 0], pts[:, None, 1] - mine[None, :, 1])
+            if d.min() < gap:
+                return True
+        return False
 
     # ---- other vehicles ----------------------------------------------------------------
     def obstacles(self) -> tuple[ObstacleTrack, ...]:

@@ -4,6 +4,6 @@ description: turn left across an oncoming vehicle going straight at 3 m/s
 human: lane-keep
 ego_speed: 5.0
 oncoming_speed: 3.0
-duration: 25.0
+duration: 35.0
 lane_width: 5.0
 speed_limit: 12.0

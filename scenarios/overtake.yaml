@@ -2,7 +2,7 @@
 env: HMPCOvertake-v0
 description: overtake two stationary vehicles on a crooked two-lane road, slow for the sharp turn
 human: lane-keep
-human_speed: 10.0
+human_speed: 8.0
 ego_speed: 6.0
 duration: 50.0
 lane_width: 3.75

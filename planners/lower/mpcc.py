@@ -78,6 +78,9 @@ class MPCCConfig:
     ellipse_rate: float = 0.05  # the rate 0.05 of eq. (15) [s/m]
     n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
     body_corners: bool = True  # beyond eq. (14): every body corner inside B_l / B_r (problem.corner_terms)
+    # beyond the paper: a margin inside B_l / B_r that absorbs the fitted boundaries' error (about
+    # 1 cm, planners.upper.fit) and the accepted slack (slack_tol)
+    boundary_margin: float = 0.1
     abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
     path_window: int = 2  # reference pieces each node sees (problem.select_windows)
     slack_l1: float = 1e4  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
@@ -133,6 +136,7 @@ class MPCCConfig:
             n_circles=self.n_circles,
             abs_smoothing=self.abs_smoothing,
             body_corners=self.body_corners,
+            boundary_margin=self.boundary_margin,
             terminal_cost=self.terminal_cost,
         )
 

@@ -47,6 +47,7 @@ class ProblemShape:
     abs_smoothing: float = 1e-3  # |x| <= sqrt(x^2 + eps^2) inside eq. (13) (conservative)
     terminal_cost: bool = True
     body_corners: bool = True  # also keep each body corner inside B_l / B_r (see corner_terms)
+    boundary_margin: float = 0.0  # the body keeps this far inside B_l / B_r in (14) and the corners [m]
     regularisation: float = 1e-4  # tiny L2 weight on every input: keeps the QP Hessian regular
 
     def __post_init__(self) -> None:
@@ -475,11 +476,12 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     z_next = rk4_step(z, u[:2], dt, veh)  # (17d)
     c = contouring(z_next, ref_n, shape)
     con = [z_next[2] * yaw_rate(z_next[2], z_next[4], veh)]  # (17e)
-    con += [c["e_c"] - c["B_r"] - c["W"] + sig, c["B_l"] - c["W"] - c["e_c"] + sig]  # (14)
+    mb = shape.boundary_margin
+    con += [c["e_c"] - c["B_r"] - c["W"] - mb + sig, c["B_l"] - c["W"] - c["e_c"] - mb + sig]  # (14)
     for i in range(shape.n_obstacles):  # (16)
         con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
     if shape.body_corners:  # after (16): constraint_bounds indexes the obstacle block from the front
-        con += [t + sig for t in corner_terms(z_next, ref_n, c, shape)]
+        con += [t - mb + sig for t in corner_terms(z_next, ref_n, c, shape)]
     ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(

@@ -49,7 +49,8 @@ class UpperConfig:
     alpha: tuple[float, float, float, float, float] = (12.0, 5.0, 0.5, 0.4, 0.4)  # Table 2
     r_dynamic: float = math.sqrt(6.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
     speed_gain: float = 6.0  # v0 + 6 of Sec. 3.1.4 [m/s]
-    stop_distance: float = math.inf  # stop_station closer than this sets v_ref = 0 (paper: any)
+    stop_distance: float = math.inf  # a stop_station closer than this is a stop (paper: any)
+    stop_decel: float = 1.5  # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
     fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
     fit_first_piece: float = 2.5  # [m] first piece after the ego; later ones grow geometrically
@@ -72,6 +73,8 @@ class UpperConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
                 raise ValueError(f"UpperConfig.{name} must be a positive finite number, got {v!r}")
+        if not (isinstance(self.stop_decel, (int, float)) and self.stop_decel > 0):
+            raise ValueError(f"UpperConfig.stop_decel must be > 0 (inf: v_ref = 0 at any stop), got {self.stop_decel!r}")
         if self.ds_min > self.ds_max:
             raise ValueError(f"UpperConfig.ds_min ({self.ds_min}) must be <= ds_max ({self.ds_max})")
         for name in ("length_margin", "speed_gain", "back_length", "end_margin", "stop_distance"):
@@ -228,7 +231,8 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
     stop = road.stop_station is not None and road.stop_station <= cfg.stop_distance
     v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status == "no_path",
-                            cfg.speed_gain)
+                            cfg.speed_gain, stop_in=road.stop_station if status != "no_path" else None,
+                            stop_decel=cfg.stop_decel)
     path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
                          lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
                          fit_error=fit_error, status=status)
