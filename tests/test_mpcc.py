@@ -172,7 +172,8 @@ def test_human_step_towards_the_boundary_stays_inside(planner: MPCC, beta4: floa
     assert max(steers) < 0.5 * VEH.steer_max  # the planner intervened
     assert max(steers) > 0.01  # and still leaned towards the human
     if beta4 > 10:
-        assert max(reach) > LANE - 0.05  # the boundary constraint was active
+        margin = planner.config.boundary_margin
+        assert max(reach) > LANE - margin - 0.05  # the boundary constraint (with its margin) was active
 
 
 # ----------------------------------------------------------------------------- failure handling

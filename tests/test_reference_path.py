@@ -153,7 +153,12 @@ def test_reference_speed_rule():
     assert plan_reference(PlanningInput(ego=EgoState(v=6.0), road=view)).v_ref == 12.0
     assert plan_reference(PlanningInput(ego=EgoState(v=3.0), road=view)).v_ref == 9.0
     stop = multilane_view(n_lanes=2, stop_station=30.0)
-    assert plan_reference(PlanningInput(ego=EgoState(v=6.0), road=stop)).v_ref == 0.0
+    # the paper's rule (stop_decel = inf): any stop ahead zeroes v_ref; ours caps it by the
+    # speed from which the ego stops there at stop_decel
+    assert plan_reference(PlanningInput(ego=EgoState(v=6.0), road=stop), UpperConfig(stop_decel=np.inf)).v_ref == 0.0
+    cap = np.sqrt(2 * UpperConfig().stop_decel * 30.0)
+    assert np.isclose(plan_reference(PlanningInput(ego=EgoState(v=6.0), road=stop)).v_ref, min(12.0, cap))
+    assert reference_speed(8.0, np.array([12.0]), stop=True, stop_in=2.0, stop_decel=1.5) == np.sqrt(6.0)
 
 
 def test_v_limit_is_the_lowest_limit_on_the_path():
