@@ -3,7 +3,7 @@
 The paper reports 60 ms mean and 120 ms worst per cycle (MATLAB + FORCESpro, AMD 5600X). Our
 goal on a 2-core machine: median <= 8 ms, p99 <= 20 ms. The first cycle of a process, which
 builds (or loads from the disk cache) the compiled solver, is reported apart.
-Run: ``python benchmarks/timing.py [--seeds N] [--json PATH] [--plot PATH]``.
+Run: ``python benchmarks/timing.py [--seeds N] [--scenarios ...] [--json PATH] [--plot PATH]``.
 """
 from __future__ import annotations
 
@@ -32,9 +32,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--json", default="out/timing.json")
     ap.add_argument("--plot", default="out/timing.png")
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS),
+                    help="scenario names (e.g. map-left-turn map-e6mini for the OpenDRIVE maps)")
     args = ap.parse_args(argv)
     result, episodes, first = {}, {}, None
-    for name in SCENARIOS:
+    for name in args.scenarios:
         env = _make_env(name, {}, render=False)
         controller = make_controller("hmpc", env)
         eps = [run_episode(env, controller, args.seed + k) for k in range(args.seeds)]
