@@ -18,7 +18,20 @@ from planners.lower.model import rk4_step
 from planners.types import VehicleParams
 
 
-class EgoVehicle(Vehicle):
+class QuickCollisionCheck:
+    """highway-env's pairwise collision check with its bounding-circle pre-test in pure Python
+    (numpy's norm for two numbers was most of the cost of every pair, every step)."""
+
+    def _is_colliding(self, other, dt):
+        dx = other.position[0] - self.position[0]
+        dy = other.position[1] - self.position[1]
+        reach = 0.5 * (self.diagonal + other.diagonal) + self.speed * dt
+        if dx * dx + dy * dy > reach * reach:
+            return False, False, np.zeros(2)
+        return super()._is_colliding(other, dt)
+
+
+class EgoVehicle(QuickCollisionCheck, Vehicle):
     """Kinematic bicycle of Sec. 2.1.2 with the bounds of Sec. 4.1.3 and a steering actuator."""
 
     def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0,
@@ -84,7 +97,7 @@ class EgoVehicle(Vehicle):
             self.lane = self.road.network.get_lane(self.lane_index)
 
 
-class ConstantSpeedVehicle(IDMVehicle):
+class ConstantSpeedVehicle(QuickCollisionCheck, IDMVehicle):
     """Follows its lane and route at its initial speed (the paper's surrounding vehicles).
 
     It keeps its speed whatever is ahead (Sec. 4.3: "goes straight ... at a constant speed"),
@@ -113,7 +126,7 @@ class ConstantSpeedVehicle(IDMVehicle):
         super().step(dt)
 
 
-class TrafficVehicle(IDMVehicle):
+class TrafficVehicle(QuickCollisionCheck, IDMVehicle):
     """highway-env's IDM + MOBIL vehicle with the paper's body size."""
 
     LENGTH, WIDTH = VehicleParams.length, VehicleParams.width
