@@ -1,5 +1,8 @@
 """Timing of one lower-level MPCC solve per backend over a closed-loop Scenario II run.
 
+The loop is the real ``HMPCLeftTurn-v0`` env by default (``--loop synthetic``: the planner-land
+left turn of benchmarks/scenario_left_turn.py, without yielding).
+
     python benchmarks/lower_level.py [--cycles 150] [--json out/benchmarks/lower_level.json]
 
 Each backend of :class:`planners.lower.mpcc.MPCC` drives its own closed loop of the left turn
@@ -26,13 +29,21 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from scenario_left_turn import CycleInput, LeftTurnLoop
+from scenario_left_turn import CycleInput, EnvLeftTurnLoop, LeftTurnLoop
 
 from planners.lower.model import rk4_step, yaw_rate
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
-from planners.lower.problem import circle_layout, collision_terms, obstacle_params, piecewise_poly, stage_factors
+from planners.lower.problem import (
+    BODY_CORNERS,
+    circle_layout,
+    collision_terms,
+    obstacle_params,
+    piecewise_poly,
+    stage_factors,
+)
 from planners.lower.solvers import SolverOptions
 from planners.types import Plan
+from planners.upper.planner import UpperConfig
 
 
 class PlainOpti:
@@ -85,8 +96,18 @@ class PlainOpti:
             e_c = -(zn[0] - Xc) * ca.sin(Phic) + (zn[1] - Yc) * ca.cos(Phic)
             d = zn[3] - Phic
             w = veh.width / 2 * ca.cos(d) + veh.length / 2 * ca.sin(ca.sqrt(d**2 + config.abs_smoothing**2))
-            opti.subject_to(e_c - Br - w + S[k] >= 0)
-            opti.subject_to(Bl - w - e_c + S[k] >= 0)
+            mb = config.boundary_margin
+            opti.subject_to(e_c - Br - w - mb + S[k] >= 0)
+            opti.subject_to(Bl - w - e_c - mb + S[k] >= 0)
+            if config.body_corners:  # each corner inside B_l / B_r, as planners.lower.problem.corner_terms
+                for fwd, left in BODY_CORNERS:
+                    lo, la = fwd * veh.length / 2, left * veh.width / 2
+                    px = zn[0] + lo * ca.cos(zn[3]) - la * ca.sin(zn[3])
+                    py = zn[1] + lo * ca.sin(zn[3]) + la * ca.cos(zn[3])
+                    el = -(px - X) * ca.cos(Phi) - (py - Y) * ca.sin(Phi)
+                    Xj, Yj, Phij, Blj, Brj = ref(zn[5] - el, (0, 1, 2, 3, 4))
+                    ej = -(px - Xj) * ca.sin(Phij) + (py - Yj) * ca.cos(Phij)
+                    opti.subject_to((Blj - ej if left > 0 else ej - Brj) - mb + S[k] >= 0)
             for i in range(n_obstacles):
                 for t in collision_terms(zn, obs[:, i * m + k], offsets, radius):
                     opti.subject_to(t + S[k] >= 0)
@@ -126,12 +147,18 @@ class PlainOpti:
         return Plan(times=cfg.horizon.times, z=np.asarray(z).T, u=np.asarray(u).T, status=status), ms
 
 
-def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dict:
+def make_loop(kind: str, config: MPCCConfig):
+    if kind == "env":
+        return EnvLeftTurnLoop(horizon=config.horizon, vehicle=config.vehicle)
+    return LeftTurnLoop(horizon=config.horizon, vehicle=config.vehicle)
+
+
+def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None, kind: str = "env") -> dict:
     """One closed loop driven by ``planner``; ``shadow`` then solves the recorded inputs.
 
     The shadow runs after the loop, not interleaved with it, so that its large ipopt solves
     do not evict the fast backend's working set from the caches between two cycles."""
-    loop = LeftTurnLoop(horizon=planner.config.horizon, vehicle=planner.config.vehicle)
+    loop = make_loop(kind, planner.config)
     ci = loop.reset()
     ms, iters, status, clear, margin, inputs, commands = [], [], {}, [], [], [], []
     for _ in range(cycles):
@@ -168,9 +195,9 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None) -> dic
     return out
 
 
-def human_alone(cycles: int, config: MPCCConfig) -> dict:
+def human_alone(cycles: int, config: MPCCConfig, kind: str = "env") -> dict:
     """The same loop driven by the human's input alone."""
-    loop = LeftTurnLoop(horizon=config.horizon, vehicle=config.vehicle)
+    loop = make_loop(kind, config)
     ci, gaps = loop.reset(), []
     for _ in range(cycles):
         ci, done = loop.step(ci.human.accel, ci.human.steer)
@@ -187,12 +214,21 @@ def stats(ms: list[float]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cycles", type=int, default=150, help="closed-loop cycles of 0.1 s (default 150)")
+    ap.add_argument("--cycles", type=int, default=300, help="closed-loop cycles of 0.1 s at most (default 300)")
     ap.add_argument("--backends", default="sqp,rti,ipopt")
     ap.add_argument("--no-plain", action="store_true", help="skip the plain Opti baseline")
     ap.add_argument("--json", default="out/benchmarks/lower_level.json")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="SolverOptions field for every backend, e.g. qp_mode=speed")
+    ap.add_argument("--loop", choices=("env", "synthetic"), default="env",
+                    help="the real HMPCLeftTurn-v0 env (default) or the planner-land left turn")
+    ap.add_argument("--mpcc", action="append", default=[], metavar="FIELD=VALUE",
+                    help="MPCCConfig field, e.g. boundary_margin=0 or body_corners=false")
     args = ap.parse_args(argv)
+    mpcc_fields = {}
+    for item in args.mpcc:
+        key, _, raw = item.partition("=")
+        default = getattr(MPCCConfig(), key)
+        mpcc_fields[key] = raw.lower() in ("1", "true", "yes") if isinstance(default, bool) else type(default)(raw)
     overrides = {}
     for item in args.set:
         key, _, raw = item.partition("=")
@@ -202,22 +238,24 @@ def main(argv: list[str] | None = None) -> int:
     results: dict = {
         "machine": {"cpus": os.cpu_count(), "casadi": ca.__version__},
         "solver_overrides": overrides,
+        "mpcc_fields": mpcc_fields,
         "backends": {},
         "build_s": {},
     }
     plain_loop = None
     for backend in args.backends.split(","):
-        cfg = MPCCConfig(solver=SolverOptions(backend=backend, **overrides))
+        cfg = MPCCConfig(solver=SolverOptions(backend=backend, **overrides), **mpcc_fields)
         planner = MPCC(cfg)
         t0 = time.perf_counter()
-        built = planner.solver(3, 1)  # Scenario II: one obstacle, cubic pieces
-        results["build_s"][backend] = {"seconds": time.perf_counter() - t0, "compiled": built.compiled}
+        built = planner.prepare(3)  # every obstacle bucket, cubic pieces
+        results["build_s"][backend] = {"seconds": time.perf_counter() - t0, "compiled": all(b.compiled for b in built)}
         shadow = None
         if backend == "sqp" and not args.no_plain:
             t0 = time.perf_counter()
-            shadow = PlainOpti(cfg, pieces=8, order=3)
+            pieces = UpperConfig().fit_pieces if args.loop == "env" else 8
+            shadow = PlainOpti(cfg, pieces=pieces, order=3, n_obstacles=2)
             results["build_s"]["plain_opti"] = {"seconds": time.perf_counter() - t0, "compiled": False}
-        res = run_loop(planner, args.cycles, shadow)
+        res = run_loop(planner, args.cycles, shadow, args.loop)
         if shadow is not None:
             plain_loop = res.pop("plain_ms")
             results["plain_vs_sqp_command_diff_median"] = res.pop("plain_vs_sqp_command_diff_median")
@@ -226,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     if plain_loop is not None:
         results["backends"]["plain_opti_ipopt"] = {**stats(plain_loop), "solve_ms": plain_loop}
 
-    results["human_alone"] = human_alone(args.cycles, MPCCConfig())
+    results["human_alone"] = human_alone(args.cycles, MPCCConfig(), args.loop)
     plain_median = results["backends"].get("plain_opti_ipopt", {}).get("median", math.nan)
     print(f"Scenario II closed loop, {args.cycles} cycles of 0.1 s; one MPCC solve per cycle [ms]")
     print(f"{'backend':<18}{'median':>8}{'p99':>8}{'max':>8}{'speed-up':>10}{'iters':>7}  loop")

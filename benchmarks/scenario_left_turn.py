@@ -167,3 +167,44 @@ class LeftTurnLoop:
         """Lateral distance of the ego's centroid from the lane edge on the route [m]."""
         d = np.hypot(self.route[:, 0] - self.ego[0], self.route[:, 1] - self.ego[1])
         return float(self.lane / 2 - np.min(d))
+
+
+class EnvLeftTurnLoop:
+    """The same closed loop on the real Scenario II env (``HMPCLeftTurn-v0``): highway-env's
+    road and oncoming car, the env adapter's inputs (yield rule included), the upper level's
+    reference path each cycle, and the env's scripted lane-keeping human."""
+
+    def __init__(self, horizon: Horizon | None = None, vehicle: VehicleParams | None = None, seed: int = 0):
+        import gymnasium as gym
+
+        import hmpc_env  # noqa: F401
+        from hmpc_env.adapter import PlannerAdapter
+        from planners.upper.planner import UpperConfig
+
+        self.env = gym.make("HMPCLeftTurn-v0")
+        self.adapter = PlannerAdapter(self.env, horizon=horizon or Horizon())
+        self.upper = UpperConfig()
+        self.seed = seed
+        self.info: dict = {}
+
+    def reset(self) -> CycleInput:
+        _, self.info = self.env.reset(seed=self.seed)
+        return self.observe()
+
+    def observe(self) -> CycleInput:
+        from planners.upper.planner import plan_reference
+
+        inp = self.adapter.planning_input(self.info["human_action"])
+        path = plan_reference(inp, self.upper)
+        return CycleInput(inp.ego, path, inp.obstacles, inp.human, inp.time)
+
+    def step(self, accel: float, steer: float) -> tuple[CycleInput, bool]:
+        _, _, term, trunc, self.info = self.env.step(np.array([accel, steer], dtype=np.float32))
+        return self.observe(), bool(term or trunc)
+
+    def clearance(self) -> float:
+        return float(self.info.get("clearance_m", np.inf))
+
+    def boundary_margin(self) -> float:
+        """Smallest distance of a body corner inside the driving area [m] (the env's metric)."""
+        return float(self.info.get("boundary_margin_m", np.inf))

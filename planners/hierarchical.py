@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
+from planners.lower.solvers import SolverOptions
 from planners.types import CycleTimings, Plan, PlanningInput, ReferencePath
 from planners.upper.planner import UpperConfig, plan_reference
 
@@ -26,7 +27,10 @@ class PlannerConfig:
     ``blend`` the linear blend u = lambda u_h + (1 - lambda) u_auto of refs. [22-26]."""
 
     upper: UpperConfig = field(default_factory=UpperConfig)
-    lower: MPCCConfig = field(default_factory=MPCCConfig)
+    # one SQP step per cycle (real-time iteration, rescued by the full SQP when the step is
+    # rejected): over Scenario II in the env 2.7 ms median against the full SQP's 4.3 ms, with the
+    # same outcome (benchmarks/lower_level.py); `lower: {solver: {backend: sqp}}` to converge fully
+    lower: MPCCConfig = field(default_factory=lambda: MPCCConfig(solver=SolverOptions(backend="rti")))
     mode: str = "hmpc"
     blend_lambda: float = 0.5
     replan_period: int = 1  # upper-level runs every N cycles
@@ -58,8 +62,9 @@ class PlannerConfig:
                 known = sorted(top | set(MPCCWeights.__dataclass_fields__) | {"upper", "lower"})
                 raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(known)}")
         try:
-            up = _replace(UpperConfig(), upper, f"{where}.upper")
-            low = _replace(MPCCConfig(), lower, f"{where}.lower")
+            default = cls()
+            up = _replace(default.upper, upper, f"{where}.upper")
+            low = _replace(default.lower, lower, f"{where}.lower")
             if weights:
                 low = dataclasses.replace(low, weights=dataclasses.replace(low.weights, **weights))
             return cls(upper=up, lower=low, **values)
@@ -68,11 +73,22 @@ class PlannerConfig:
 
 
 def _replace(obj, values: dict, where: str):
+    """``dataclasses.replace`` that names unknown keys and recurses into nested configs
+    (``lower: {solver: {backend: rti}}``, ``lower: {weights: {beta42: 2}}``)."""
+    if not isinstance(values, dict):
+        raise ValueError(f"{where}: expected a mapping of keys to values, got {values!r}")
     names = {f.name for f in dataclasses.fields(obj)}
-    for key in values:
+    changes = {}
+    for key, value in values.items():
         if key not in names:
             raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(sorted(names))}")
-    return dataclasses.replace(obj, **values)
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current) and isinstance(value, dict):
+            value = _replace(current, value, f"{where}.{key}")
+        elif isinstance(current, tuple) and isinstance(value, list):
+            value = tuple(value)
+        changes[key] = value
+    return dataclasses.replace(obj, **changes)
 
 
 @dataclass(frozen=True)
