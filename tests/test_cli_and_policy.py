@@ -1,0 +1,78 @@
+"""The planner as a policy, the SharedControl wrapper and `hmpc eval` (issue 5)."""
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hmpc_env  # noqa: F401
+from hmpc_env.cli import main, parse_sets
+from hmpc_env.config import ConfigError
+from hmpc_env.wrappers import SharedControl
+from planners import HierarchicalPlanner, HMPCPolicy, PlannerConfig
+
+
+def test_policy_predict_follows_sb3_conventions_and_intervenes():
+    env = gym.make("HMPCSharedControl-v0", config={"step_time": 0.0, "duration": 2.0})
+    policy = HMPCPolicy.from_env(env)
+    obs, info = env.reset(seed=0)
+    action, state = policy.predict(obs, human_action=info["human_action"], episode_start=np.array([True]))
+    assert state is None and env.action_space.contains(action)
+    assert info["human_action"][1] > 0.6  # the driver steps to 36 deg at once
+    assert action[1] < 0.1  # the planner does not follow him towards the boundary
+    assert policy.last.timings.total_ms > 0 and policy.last.status == "ok"
+    assert isinstance(policy.planner, HierarchicalPlanner)
+
+
+def test_shared_control_wrapper_lets_an_agent_drive_as_the_human():
+    env = SharedControl(gym.make("HMPCSharedControl-v0", config={"duration": 3.0}))
+    obs, info = env.reset(seed=0)
+    dangerous = np.array([0.0, np.radians(36)], dtype=np.float32)
+    for _ in range(30):
+        obs, r, term, trunc, info = env.step(dangerous)
+        assert not info["offroad"]
+        if term or trunc:
+            break
+    assert info["planner_status"] == "ok"
+    assert np.isclose(info["intervention_steer"], info["applied_action"][1] - dangerous[1])
+
+
+def test_planner_config_from_scenario_keys():
+    cfg = PlannerConfig.from_dict({"mode": "blend", "beta42": 3.0, "lower": {"solver": {"backend": "sqp"}},
+                                   "upper": {"fit_pieces": 24}})
+    assert cfg.mode == "blend" and cfg.lower.weights.beta42 == 3.0 and cfg.lower.solver.backend == "sqp"
+    with pytest.raises(ValueError, match="unknown key 'beta99'"):
+        PlannerConfig.from_dict({"beta99": 1.0})
+    with pytest.raises(ValueError, match=r"planner\.lower\.solver: unknown key 'bakend'"):
+        PlannerConfig.from_dict({"lower": {"solver": {"bakend": "rti"}}})
+    with pytest.raises(ConfigError, match="key 'planner'"):
+        gym.make("HMPCLeftTurn-v0", config={"planner": {"mode": "telepathy"}})
+
+
+def test_parse_sets_nests_dotted_keys():
+    assert parse_sets(["ego_speed=4", "planner.lower.solver.backend=sqp", "planner.beta42=2"]) == {
+        "ego_speed": 4, "planner": {"lower": {"solver": {"backend": "sqp"}}, "beta42": 2}}
+
+
+def test_hmpc_eval_writes_json_and_figures(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    rc = main(["eval", "shared-control", "--episodes", "2", "--seed", "3", "--set", "duration=1.5",
+               "--set", "step_time=0.5", "--json", str(out), "--plot", str(tmp_path)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["scenario"] == "shared-control" and doc["controller"] == "hmpc" and doc["human"] == "step-steer"
+    assert [e["seed"] for e in doc["episodes"]] == [3, 4]
+    for key in ("collided", "offroad", "arrived", "min_boundary_margin_m", "min_clearance_m", "mean_speed_mps",
+                "max_lat_acc_mps2", "intervention_steer_mean_deg", "intervention_steer_max_deg", "cycle_ms_p50",
+                "cycle_ms_p99", "cycle_ms_max", "fallbacks"):
+        assert key in doc["episodes"][0], key
+    assert doc["episodes"][0]["min_clearance_m"] is None  # no other vehicle: JSON null, not Infinity
+    assert {p.name for p in tmp_path.glob("*.png")} >= {"shared-control-hmpc-trajectory.png",
+                                                        "shared-control-hmpc-steering.png"}
+    assert "margin_m" in capsys.readouterr().out
+
+
+def test_hmpc_eval_bad_key_is_a_message_not_a_traceback(capsys):
+    assert main(["eval", "left-turn", "--controller", "human", "--set", "oncomming_speed=3"]) == 2
+    assert "unknown key 'oncomming_speed'" in capsys.readouterr().err
+    assert main(["eval", "no-such-scenario"]) == 2
