@@ -31,6 +31,7 @@ class AdapterConfig:
     yield_at_junctions: bool = True
     yield_time: float = 6.0  # [s]
     stop_line_gap: float = 1.0  # the stop line's distance before the junction entry [m]
+    commit_decel: float = 5.0  # closer to the line than v^2 / (2 commit_decel) the ego goes on [m/s^2]
 
 
 def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
@@ -166,11 +167,14 @@ class PlannerAdapter:
         else:
             return None
         connector = lane
+        station = ahead - cfg.stop_line_gap
+        speed = float(env.vehicle.speed)
+        if station < speed * speed / (2.0 * cfg.commit_decel) + 0.5:
+            return None  # too late to stop comfortably at the line: clear the junction instead
         for v in env.road.vehicles:
             if v is env.vehicle or getattr(v, "lane_index", None) is None:
                 continue
             if self._conflicts(v, connector, cfg.yield_time):
-                station = ahead - cfg.stop_line_gap
                 # the wall: across the lane at the stop line, in the ego frame
                 index, s_at = self._locate_along(spans, station)
                 wx, wy = net.lane(index).map_points(np.array(s_at))

@@ -10,4 +10,4 @@ start_s: 60.0
 turns: [left]
 ego_speed: 6.0
 traffic: 4
-duration: 50.0
+duration: 70.0
