@@ -80,6 +80,8 @@ class PlannerAdapter:
         self.env = env.unwrapped
         self.horizon = horizon or Horizon()
         self.config = config or AdapterConfig()
+        self._yielding = False  # a stop line was up in the last cycle
+        self._last_time = 0.0
 
     @property
     def ego_pose(self) -> tuple[float, float, float]:
@@ -150,8 +152,20 @@ class PlannerAdapter:
 
     # ---- traffic rules -----------------------------------------------------------------
     def stop_line(self) -> tuple[float, ObstacleTrack] | None:
-        """(station, virtual obstacle) of the stop line before the next junction when the ego
-        must yield there, else None. Once in the junction the ego never yields (it clears it)."""
+        """See :meth:`_stop_line`; remembers whether a stop line is up (it stays up while the
+        conflict lasts, even when the ego is then too close to stop comfortably)."""
+        env = self.env
+        if env.time < self._last_time or env.time == 0.0:
+            self._yielding = False  # a new episode
+        self._last_time = env.time
+        wall = self._stop_line(self._yielding)
+        self._yielding = wall is not None
+        return wall
+
+    def _stop_line(self, was_yielding: bool) -> tuple[float, ObstacleTrack] | None:
+        """(station where the ego's centroid must stop, virtual obstacle on the stop line) before
+        the next junction when the ego must yield there, else None. Once in the junction, or too
+        close to stop at ``commit_decel``, the ego never yields: it clears the junction."""
         env, cfg = self.env, self.config
         net: LaneNetwork = env.road.network
         pos = env.route_position
@@ -169,8 +183,12 @@ class PlannerAdapter:
         connector = lane
         station = ahead - cfg.stop_line_gap
         speed = float(env.vehicle.speed)
-        if station < speed * speed / (2.0 * cfg.commit_decel) + 0.5:
-            return None  # too late to stop comfortably at the line: clear the junction instead
+        # the centroid stops about half a body (and the wall's ellipse) before the line
+        reach = 0.5 * env.vehicle.LENGTH + 1.0
+        # a new stop line appears only while the ego can still stop before it at commit_decel
+        # (else the ego clears the junction); one that is up stays while the conflict lasts
+        if not was_yielding and station - reach < speed * speed / (2.0 * cfg.commit_decel):
+            return None
         for v in env.road.vehicles:
             if v is env.vehicle or getattr(v, "lane_index", None) is None:
                 continue
@@ -182,7 +200,7 @@ class PlannerAdapter:
                 ex, ey, eh = map_to_ego(wx, wy, wh, self.ego_pose)
                 width = float(net.lane(index).widths(np.array(s_at)))
                 states = np.tile([float(ex), float(ey), float(eh), 0.0], (len(self.horizon.times), 1))
-                return station, ObstacleTrack(ident=-1, length=0.5, width=width, states=states)
+                return station - reach, ObstacleTrack(ident=-1, length=0.5, width=width, states=states)
         return None
 
     @staticmethod
@@ -202,12 +220,15 @@ class PlannerAdapter:
         reach = max(float(getattr(vehicle, "speed", 0.0)), 0.5) * horizon
         spans = net.chain_ahead(index, lon, reach, getattr(vehicle, "route", None))
         own = connector.index
+        entry = set(net.predecessors(own))
         mine = connector.map_points(np.linspace(0.0, connector.length, 24))
         gap = 0.5 * connector.width + 0.5 * self.env.vehicle.WIDTH
         for span in spans:
             lane = net.lane(span.index)
             if span.index == own or lane.meta.junction != connector.meta.junction:
                 continue
+            if entry & set(net.predecessors(span.index)):
+                continue  # it leaves from the ego's own entry lane: behind or beside the ego, not crossing
             pts = lane.map_points(np.linspace(span.s_from, span.s_to, 24))
             d = np.hypot(pts[:, None, 0] - mine[None, :, 0], pts[:, None, 1] - mine[None, :, 1])
             if d.min() < gap:

@@ -66,14 +66,16 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
 
 
 def plan_is_safe(
-    z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float
+    z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
+    corners: bool = True,
 ) -> bool:
-    """Boundaries (14), rollover (17e) and ellipses (16) hold within tol on nodes 1..m."""
+    """Boundaries (14) (with the body corners unless ``corners`` is False), rollover (17e) and
+    ellipses (16) hold within tol on nodes 1..m."""
     if not np.all(np.isfinite(z)):
         return False
     lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
     return bool(
-        np.min(boundary_margin(z[1:], path, vehicle)) >= -tol
+        np.min(boundary_margin(z[1:], path, vehicle, corners)) >= -tol
         and np.min(collision_margin(z, obstacle_data, active, vehicle), initial=np.inf) >= -tol
         and np.max(lat) <= vehicle.lat_max + tol
     )

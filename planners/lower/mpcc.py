@@ -82,7 +82,8 @@ class MPCCConfig:
     # 1 cm, planners.upper.fit) and the accepted slack (slack_tol)
     boundary_margin: float = 0.1
     abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
-    path_window: int = 2  # reference pieces each node sees (problem.select_windows)
+    path_window: int = 3  # reference pieces each node sees (problem.select_windows); 3 keeps the body corners'
+    # own reference points (L_v / 2 either side) inside it
     slack_l1: float = 1e4  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
     # multipliers: at 1e3 the Scenario II loop bought 3 cm of ellipse rather than brake against the human
     slack_l2: float = 1e2  # L2 penalty on the same slack
@@ -332,7 +333,7 @@ class MPCC:
         if not one:
             return res.success and slack <= cfg.slack_tol, slack, z
         z, _ = self._replay(z0, u[:, :2])
-        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol)
+        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners)
         return safe and slack <= cfg.slack_tol, slack, z
 
     def _attempt(
@@ -351,7 +352,7 @@ class MPCC:
             if not np.all(np.isfinite(res.w)):
                 break
             z, _ = ocp.split(res.w)
-            if windows_cover(path, z, cover):
+            if windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None):
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         return res, iters
@@ -378,7 +379,7 @@ class MPCC:
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol):
+                if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners):
                     status, z, u = "fallback_shifted", zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass

@@ -228,7 +228,9 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
     W = window
     s = np.asarray(s_nodes, dtype=float)
     p = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, P - 1)
-    if W > 1:  # keep the guess away from the window's lower end
+    if W > 2:  # the guess in a middle piece: the body's corners reach L_v / 2 both ways
+        p = np.maximum(p - (W - 1) // 2, 0)
+    elif W > 1:  # keep the guess away from the window's lower end
         lower_half = (p > 0) & (s - breaks[p] < 0.5 * (breaks[p + 1] - breaks[p]))
         p = p - lower_half
     start = np.clip(np.minimum(p, P - W), 0, None)  # (n,)
@@ -575,9 +577,16 @@ def reference_point(path: ReferencePath, z: np.ndarray) -> dict:
     return {"s_c": s_c, "e_c": e_c, "Phi": Phic, "B_l": Bl, "B_r": Br}
 
 
-def windows_cover(path: ReferencePath, z: np.ndarray, cover: np.ndarray) -> bool:
-    """True when every node's s_k and s_k - e_l lie where its window equals the path."""
+def windows_cover(path: ReferencePath, z: np.ndarray, cover: np.ndarray, vehicle: VehicleParams | None = None) -> bool:
+    """True when every node's s_k and s_k - e_l (and, given ``vehicle``, each body corner's own
+    reference point of :func:`corner_terms`) lie where its window equals the path."""
     s_c = reference_point(path, z)["s_c"]
     s = z[:, 5]
     lo, hi = cover[:, 0] - 1e-6, cover[:, 1] + 1e-6
-    return bool(np.all((s >= lo) & (s <= hi) & (s_c >= lo) & (s_c <= hi)))
+    points = [s, s_c]
+    if vehicle is not None:
+        X, Y, Phi = path.evaluate(s)[:3]
+        for fwd, left in BODY_CORNERS:
+            px, py = _corner(z[:, 0], z[:, 1], z[:, 3], fwd * vehicle.length / 2, left * vehicle.width / 2, np)
+            points.append(s + (px - X) * np.cos(Phi) + (py - Y) * np.sin(Phi))  # s - e_l of the corner
+    return bool(all(np.all((q >= lo) & (q <= hi)) for q in points))
