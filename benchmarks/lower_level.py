@@ -183,6 +183,8 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None, kind: 
         "final_speed_mps": ci.ego.v,
     }
     if shadow is not None:
+        shadow.solve(inputs[0], planner.config.weights)  # ipopt builds on its first solve: not timed
+        shadow.prev = None
         plain_ms, diff = [], []
         for ci, cmd in zip(inputs, commands, strict=True):
             ref, t = shadow.solve(ci, planner.config.weights)
