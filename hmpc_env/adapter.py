@@ -142,11 +142,16 @@ class PlannerAdapter:
             right = np.full(len(x), position.get((f_, t_, i_ + 1), -1), dtype=int)
             left[[net.neighbour(li, "left") is None for li in c["lane"]]] = -1
             right[[net.neighbour(li, "right") is None for li in c["lane"]]] = -1
+            targets = getattr(env, "route_targets", None) or {}
+            to_route = None
+            if any(li[:2] in targets for li in c["lane"]):
+                to_route = np.array([abs(targets.get(li[:2], li[2]) - li[2]) for li in c["lane"]])
             meta = net.lane(index).meta
             views.append(LaneView(
                 key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
                 x=x, y=y, heading=h, kappa=c["kappa"], width=c["w"], speed_limit=c["v"],
-                change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right))
+                change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right,
+                lanes_to_route=to_route))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
         return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop)
 

@@ -130,6 +130,8 @@ class LaneView:
     change_right: np.ndarray  # (n,) bool
     left: np.ndarray  # (n,) int: index in RoadView.lanes of the left neighbour, -1 if none
     right: np.ndarray  # (n,) int: index of the right neighbour, -1 if none
+    lanes_to_route: np.ndarray | None = None  # (n,) int: lane changes still needed to be in the lane
+    # the route wants (0: in it; None: the route takes any lane)
 
     @property
     def arc_length(self) -> np.ndarray:

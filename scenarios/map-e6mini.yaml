@@ -15,4 +15,4 @@ lane_change_rule: type
 default_speed_limit: 16.67
 ego_speed: 12.0
 traffic: 6
-duration: 40.0
+duration: 130.0

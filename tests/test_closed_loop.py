@@ -92,3 +92,14 @@ def test_auto_mode_ignores_the_human_and_blend_mixes():
     assert np.abs(ego[:, 5]).max() < radians(3)  # the human's step has no effect at all
     _, blend = _run("shared-control", controller="blend", seed=0, step_time=4.0, duration=8.0)
     assert np.abs(np.array(blend.ego)[:, 5]).max() > radians(5)  # a linear blend lets the step through
+
+
+def test_map_lane_changes_follow_the_route_on_e6mini():
+    from hmpc_env.road.opendrive.samples import map_folders
+
+    if not map_folders():
+        pytest.skip("shared sample maps not found (set HMPC_MAPS_DIR)")
+    env, ep = _run("map-e6mini", seed=61)
+    _assert_safe(ep)
+    base = env.unwrapped
+    assert base.road.network.lane(base.route_position.index).meta.lane_id == -2  # the goal lane

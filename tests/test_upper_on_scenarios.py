@@ -48,3 +48,16 @@ def test_scenario_two_follows_the_left_turn_connection():
     x, y, phi = path.evaluate(s)[:3]
     assert phi[-1] > np.pi / 2 - 0.1  # it turned left by 90 degrees
     assert y.max() > 15  # and went off to the left of the ego's axis
+
+
+def test_the_path_heads_for_the_lane_the_route_wants():
+    env = gym.make("HMPCMultiLane-v0", config={"traffic": 0, "ego_lane": 2})
+    env.reset(seed=0)
+    adapter = PlannerAdapter(env)
+    free = plan_reference(adapter.planning_input(), UpperConfig())
+    assert set(free.lane_ids) == {-3}  # no reason to leave the right lane
+    env.unwrapped.route_targets = {("start", "end"): 0}  # the route wants the leftmost lane
+    inp = adapter.planning_input()
+    assert inp.road.lanes[inp.road.ego_lane].lanes_to_route[0] == 2
+    wanted = plan_reference(inp, UpperConfig())
+    assert wanted.lane_ids[0] == -3 and wanted.lane_ids[-1] == -1

@@ -116,6 +116,7 @@ class HMPCEnv(AbstractEnv):
         self.route_position = None
         self.human = None
         self.overlay = None  # callable(surface) drawn over each rendered frame
+        self.route_targets: dict = {}  # (from, to) -> lane index the route wants on that edge
         self._human_action = np.zeros(2)
         if render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
             # highway-env draws nothing under the dummy driver; the offscreen driver renders

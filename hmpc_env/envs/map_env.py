@@ -80,6 +80,11 @@ class MapEnv(HMPCEnv):
             raise ConfigError(f"{self.SCENARIO}: map {path.name}: {err}") from None
         net = self.map.to_network(default_speed=c.default_speed_limit)
         self.map_route = route
+        # the lane the route leaves each edge in: where lane changes within an edge should lead
+        self.route_targets = {}
+        for step in route.steps:
+            f, t, i = net.opendrive_lanes[step.lane]
+            self.route_targets[(f, t)] = i
         return BuiltRoad(net, {"main": route.lane_indices(net)})
 
     def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:

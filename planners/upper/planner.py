@@ -50,6 +50,7 @@ class UpperConfig:
     r_dynamic: float = math.sqrt(6.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
     speed_gain: float = 6.0  # v0 + 6 of Sec. 3.1.4 [m/s]
     stop_distance: float = math.inf  # a stop_station closer than this is a stop (paper: any)
+    alpha_route: float = 5.0  # beyond eq. (6): cost per lane between the path's last row and the route's lane
     stop_decel: float = 1.5  # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
     fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
@@ -146,14 +147,18 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
                          lat.station[ea[:ns]], lat.station[eb[:ns]], lat.lane_id[ea[:ns]],
                          lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic,
                          samples=tuple(a[:ns] for a in pts))
+    # only the last row counts: the path must be in the route's lane by then, and A* is free to
+    # pick the smoothest lane changes on the way (an off-route cost per row forces the earliest)
+    last_row = lat.row[eb[:ns]] == lat.rows
+    total = costs.total + cfg.alpha_route * last_row * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
     t3 = time.perf_counter()
 
-    res = astar(lat.row, lat.edges[:ns], costs.total, 0, lat.rows)
+    res = astar(lat.row, lat.edges[:ns], total, 0, lat.rows)
     status = "ok"
     if res.status != "ok":
         reach = _deepest_reachable(lat, costs.total)
         if reach > 0:
-            res = astar(lat.row, lat.edges[:ns], costs.total, 0, reach)
+            res = astar(lat.row, lat.edges[:ns], total, 0, reach)
             status = "partial"
         else:
             status = "no_path"
@@ -175,6 +180,18 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     if timings is not None:
         timings.update(plan.timings_ms)
     return plan.path
+
+
+def lanes_to_route(road, lanes: np.ndarray, stations: np.ndarray) -> np.ndarray:
+    """Lane changes each endpoint still needs to reach the route's lane (LaneView.lanes_to_route)."""
+    out = np.zeros(len(lanes))
+    for k, view in enumerate(road.lanes):
+        sel = lanes == k
+        if view.lanes_to_route is None or not sel.any():
+            continue
+        i = np.clip(np.searchsorted(view.station, stations[sel]), 0, len(view.station) - 1)
+        out[sel] = np.asarray(view.lanes_to_route, dtype=float)[i]
+    return out
 
 
 def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
