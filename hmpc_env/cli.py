@@ -157,9 +157,16 @@ def cmd_eval(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from hmpc_env.config import read_yaml
+    from hmpc_env.config import describe, load_scenario, read_yaml
+    from hmpc_env.envs import env_class
     from scenarios import scenario_names, scenario_path
 
+    if args.keys:
+        cls = env_class(read_yaml(scenario_path(args.keys)).get("env", "")).Config
+        config = load_scenario(args.keys, cls)
+        for key, _default, doc in describe(cls):
+            print(f"{key:<22} {getattr(config, key)!r:<28} {doc}")
+        return 0
     for name in scenario_names():
         data = read_yaml(scenario_path(name))
         print(f"{name:<16} {data.get('env', ''):<22} {data.get('description', '')}")
@@ -181,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", help="write the figures into this folder")
     ev.add_argument("--video", help="write a GIF or MP4 of the first episode")
     ev.set_defaults(func=cmd_eval)
-    ls = sub.add_parser("list", help="list the scenarios")
+    ls = sub.add_parser("list", help="list the scenarios (or one scenario's keys)")
+    ls.add_argument("--keys", metavar="SCENARIO", help="print this scenario's keys, values and meanings")
     ls.set_defaults(func=cmd_list)
     return ap
 

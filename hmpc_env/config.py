@@ -35,7 +35,7 @@ class ScenarioConfig:
     """Keys every scenario has."""
 
     env: str = option("", "registered env id this scenario runs in")
-    description: str = option("", "one line shown by `hmpc eval --list`")
+    description: str = option("", "one line shown by `hmpc list`")
     human: str = option("lane-keep", "scripted human driver proposing u^h (hmpc_env.humans)")
     human_speed: float = option(0.0, "target speed of the scripted human [m/s]; 0 = the ego's start speed", min=0.0, max=30.0)
     traffic: int = option(0, "number of extra IDM vehicles", min=0, max=50)

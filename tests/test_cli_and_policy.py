@@ -76,3 +76,9 @@ def test_hmpc_eval_bad_key_is_a_message_not_a_traceback(capsys):
     assert main(["eval", "left-turn", "--controller", "human", "--set", "oncomming_speed=3"]) == 2
     assert "unknown key 'oncomming_speed'" in capsys.readouterr().err
     assert main(["eval", "no-such-scenario"]) == 2
+
+
+def test_hmpc_list_keys(capsys):
+    assert main(["list", "--keys", "shared-control"]) == 0
+    out = capsys.readouterr().out
+    assert "step_angle_deg" in out and "36.0" in out and "driver steps to" in out

@@ -65,7 +65,3 @@ def reference_line(segments: list[tuple], start=(0.0, 0.0, 0.0), step: float = 0
     y = start[1] + np.concatenate(([0.0], np.cumsum(ds * np.sin(hm))))
     return ReferenceLine(s, x, y, heading, kappa)
 
-
-def arc_between(start_pose, kappa: float, angle: float, step: float = 0.5) -> ReferenceLine:
-    """A circular arc from ``start_pose`` turning by ``angle`` [rad] (sign from kappa)."""
-    return reference_line([("arc", abs(angle / kappa), kappa)], start=start_pose, step=step)

@@ -179,22 +179,6 @@ class SampledLane(AbstractLane):
         a = (heading - self.heading_at(s) + pi) % (2 * pi) - pi
         return d + heading_weight * abs(a)
 
-    def local_coordinates_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`local_coordinates` for (N, 2) sim-frame points."""
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        d2 = ((p[:, None, :] - self._xy[None, :, :]) ** 2).sum(-1)
-        k = np.argmin(d2, axis=1)
-        i = np.minimum(k, len(self._s) - 2)
-        back = (k > 0) & (k < len(self._s) - 1)
-        kb = np.maximum(k - 1, 0)
-        along = ((p - self._xy[k]) * self._seg_dir[kb]).sum(-1)
-        i = np.where(back & (along < 0), kb, i)
-        rel = p - self._xy[i]
-        dirs = self._seg_dir[i]
-        lon = self._s[i] + (rel * dirs).sum(-1)
-        lat = -rel[:, 0] * dirs[:, 1] + rel[:, 1] * dirs[:, 0]
-        return lon, lat
-
     @classmethod
     def from_config(cls, config: dict):
         raise NotImplementedError("SampledLane is built by hmpc_env.road builders")
@@ -232,9 +216,6 @@ class SampledLane(AbstractLane):
 
     def end_pose_map(self) -> tuple[float, float, float]:
         return self._x_list[-1], -self._y_list[-1], -self._hs_list[-1]
-
-    def start_pose_map(self) -> tuple[float, float, float]:
-        return self._x_list[0], -self._y_list[0], -self._hs_list[0]
 
     def __repr__(self) -> str:
         m = self.meta

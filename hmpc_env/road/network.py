@@ -166,9 +166,6 @@ class LaneNetwork(RoadNetwork):
             cur = self.next_on_route(cur, route) if left > 0 else None
         return spans
 
-    def route_edges(self, route: list) -> list[tuple[str, str]]:
-        return [tuple(r[:2]) for r in route]
-
     # ---- driving area ------------------------------------------------------------------
     def driving_area(self, route: list) -> DrivingArea:
         """Paper Sec. 2.1.4: the route's lanes and every lane reachable by permitted changes."""

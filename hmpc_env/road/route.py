@@ -65,10 +65,3 @@ class RouteTracker:
         err = float(wrap_angle(lane.heading_at(lon) - heading))  # sim headings are mirrored
         return RoutePosition(index, lon, -lat, err, self.offsets[k] + lon, lane.length - lon + self.after[k])
 
-    def lane_ahead(self, index: LaneIndex) -> LaneIndex | None:
-        """The route's lane after ``index`` (keeping the lane position within multi-lane edges)."""
-        k = next((j for j, r in enumerate(self.route) if r[:2] == index[:2]), None)
-        if k is None or k + 1 >= len(self.route):
-            return None
-        nxt = [n for n in self.network.successors(index) if n[:2] == self.route[k + 1][:2]]
-        return nxt[0] if nxt else self._lanes(k + 1)[0][0]
