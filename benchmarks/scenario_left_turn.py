@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hmpc_env.metrics import body_distance
+from planners.geometry import body_corners
 from planners.lower.model import rk4_step
 from planners.lower.paths import reference_from_polyline
 from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, ReferencePath, VehicleParams
@@ -43,36 +45,6 @@ def left_turn_route(lane: float = 5.0, radius: float = 12.5) -> np.ndarray:
     d = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
     s = np.arange(0.0, d[-1], 0.25)
     return np.stack([np.interp(s, d, xy[:, 0]), np.interp(s, d, xy[:, 1])], axis=1)
-
-
-def corners(x: float, y: float, psi: float, length: float, width: float) -> np.ndarray:
-    c, s = np.cos(psi), np.sin(psi)
-    local = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * [length / 2, width / 2]
-    return np.column_stack([x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]])
-
-
-def rectangle_gap(a: np.ndarray, b: np.ndarray) -> float:
-    """Distance between two convex quadrilaterals (corners in order); 0 if they overlap."""
-    for poly in (a, b):  # separating axis test on the edge normals
-        for i in range(4):
-            edge = poly[(i + 1) % 4] - poly[i]
-            n = np.array([-edge[1], edge[0]])
-            pa, pb = a @ n, b @ n
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                break
-        else:
-            continue
-        break
-    else:
-        return 0.0
-
-    def point_segment(p, q, r):
-        t = np.clip(np.dot(p - q, r - q) / np.dot(r - q, r - q), 0.0, 1.0)
-        return np.hypot(*(p - q - t * (r - q)))
-
-    return float(
-        min(point_segment(p, poly[i], poly[(i + 1) % 4]) for src, poly in ((a, b), (b, a)) for p in src for i in range(4))
-    )
 
 
 class LeftTurnLoop:
@@ -161,7 +133,7 @@ class LeftTurnLoop:
     def clearance(self) -> float:
         """Body-to-body distance between the ego and the oncoming car [m], 0 when they touch."""
         L, W = self.vehicle.length, self.vehicle.width
-        return rectangle_gap(corners(*self.ego[[0, 1, 3]], L, W), corners(*self.other[[0, 1, 2]], L, W))
+        return body_distance(body_corners(self.ego[:2], self.ego[3], L, W), body_corners(self.other[:2], self.other[2], L, W))
 
     def boundary_margin(self) -> float:
         """Lateral distance of the ego's centroid from the lane edge on the route [m]."""

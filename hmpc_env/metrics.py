@@ -5,7 +5,7 @@ from collections import Counter
 
 import numpy as np
 
-from hmpc_env.road.network import body_corners
+from planners.geometry import body_corners
 
 STEER_INTERVENTION_DEG = 1.0  # a step counts as an intervention above this |d delta|
 

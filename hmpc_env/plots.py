@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.collections import PolyCollection
 
-from hmpc_env.road.network import body_corners
+from planners.geometry import body_corners
 
 
 def _lane_polygons(net, lanes) -> list[np.ndarray]:

@@ -42,7 +42,6 @@ class PlannerController:
         env.unwrapped.overlay = self.draw
 
     def act(self, obs, info) -> tuple[np.ndarray, dict]:
-        pose = self.policy.observe.__self__.ego_pose if hasattr(self.policy.observe, "__self__") else None
         action, _ = self.policy.predict(obs, human_action=info["human_action"])
         res = self.policy.last
         extra = {"cycle_ms": res.timings.total_ms, "cycle_upper_ms": res.timings.upper_ms,
@@ -53,6 +52,7 @@ class PlannerController:
         if res.path is not None:
             extra["v_ref"] = res.path.v_ref
             extra["upper_status"] = res.path.status
+        pose = self.policy.last_input.world_pose  # the ego frame's origin on the map
         if pose is not None:
             self._drawing = plan_drawing(self.policy, pose)
             extra["_plan_map"] = self._drawing

@@ -1,4 +1,5 @@
-"""Lane geometry in numpy: poses along lanes, projection of points, driving-area edges.
+"""Lane geometry in numpy: poses along lanes, projection of points, driving-area edges, and
+the corners of a vehicle's body.
 
 The planner's lanes come as :class:`planners.types.LaneView` samples. :class:`RoadGeometry`
 turns a :class:`RoadView` into one set of concatenated arrays once per planning cycle, so every
@@ -203,3 +204,11 @@ class RoadGeometry:
             good = covered & (changes[i1] == changes[i0]) & (code[i0] >= 0)
             out.append(np.where(good, code[i0], -1))
         return out[0], out[1]
+
+
+def body_corners(position, heading: float, length: float, width: float) -> np.ndarray:
+    """The four corners of a rectangle centred at ``position`` (any right- or left-handed frame), shape (4, 2)."""
+    c, s = np.cos(heading), np.sin(heading)
+    hl, hw = 0.5 * length, 0.5 * width
+    local = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
+    return np.asarray(position, dtype=float) + local @ np.array([[c, s], [-s, c]])

@@ -147,36 +147,37 @@ class HierarchicalPlanner:
         self._pose = None
         self._cycle = 0
 
-    def _reference(self, inp: PlanningInput, stages: dict) -> tuple[ReferencePath, float, bool]:
-        """The reference path in the current ego frame and the ego's arc length on it."""
+    def _previous_here(self, inp: PlanningInput) -> tuple[ReferencePath, float]:
+        """The last reference path in the current ego frame, re-based so the ego is at s = 0,
+        and the ego's distance from it."""
+        x0, y0, p0 = self._pose or (0.0, 0.0, 0.0)
+        x1, y1, p1 = inp.world_pose or (0.0, 0.0, 0.0)
+        c, s = math.cos(p0), math.sin(p0)
+        path = move_path(self._path, c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), p1 - p0)
+        s0, offset = project_origin(path)
+        return shift_path(path, s0), offset
+
+    def _reference(self, inp: PlanningInput, stages: dict) -> tuple[ReferencePath, bool]:
+        """The reference path in the current ego frame (ego at s = 0), and whether it is new."""
         cfg = self.config
         reuse = (self._path is not None and self._pose is not None and inp.world_pose is not None
                  and self._cycle % cfg.replan_period != 0 and self._path.status == "ok")
         if reuse:
-            x0, y0, p0 = self._pose
-            x1, y1, p1 = inp.world_pose
-            c, s = math.cos(p0), math.sin(p0)
-            dx, dy = c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0)
-            path = move_path(self._path, dx, dy, p1 - p0)
-            s0, offset = project_origin(path)
+            path, offset = self._previous_here(inp)
             horizon = sum(cfg.lower.horizon.dts) * max(inp.ego.v, 1.0)
-            if offset <= cfg.reuse_max_offset and path.length - s0 >= horizon:  # still valid: keep it
-                return shift_path(path, s0), 0.0, False
+            if offset <= cfg.reuse_max_offset and path.length >= horizon:  # still valid: keep it
+                return path, False
         upper: dict[str, float] = {}
         try:
             path = plan_reference(inp, cfg.upper, self._path, timings=upper)
         except Exception as exc:
             if self._path is None:
                 raise
-            x0, y0, p0 = self._pose or (0.0, 0.0, 0.0)
-            x1, y1, p1 = inp.world_pose or (0.0, 0.0, 0.0)
-            c, s = math.cos(p0), math.sin(p0)
-            path = move_path(self._path, c * (x1 - x0) + s * (y1 - y0), -s * (x1 - x0) + c * (y1 - y0), p1 - p0)
-            path = dataclasses.replace(path, status=f"upper_error: {type(exc).__name__}: {exc}")
-            return shift_path(path, project_origin(path)[0]), 0.0, False
+            path, _ = self._previous_here(inp)
+            return dataclasses.replace(path, status=f"upper_error: {type(exc).__name__}: {exc}"), False
         stages.update({f"upper_{k}": v for k, v in upper.items()})
         self._path, self._pose = path, inp.world_pose
-        return path, 0.0, True
+        return path, True
 
     def plan(self, inp: PlanningInput) -> CycleResult:
         cfg = self.config
@@ -187,7 +188,7 @@ class HierarchicalPlanner:
             return CycleResult(None, None, human, "human", CycleTimings(0.0, 0.0, ms), replanned=False)
         stages: dict[str, float] = {}
         try:
-            path, s0, replanned = self._reference(inp, stages)
+            path, replanned = self._reference(inp, stages)
         except Exception as exc:  # noqa: BLE001 - no previous path to fall back on: brake in place
             ms = 1e3 * (time.perf_counter() - t0)
             p = cfg.lower.vehicle
@@ -195,9 +196,8 @@ class HierarchicalPlanner:
             return CycleResult(None, None, brake, f"upper_error: {type(exc).__name__}: {exc}",
                                CycleTimings(ms, 0.0, ms), replanned=False)
         t1 = time.perf_counter()
-        ego = inp.ego
         weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
-        plan = self.mpcc.solve(ego, path, inp.obstacles, inp.human, weights=weights)
+        plan = self.mpcc.solve(inp.ego, path, inp.obstacles, inp.human, weights=weights)
         t2 = time.perf_counter()
         accel, steer = plan.command(cfg.command_dt)
         if cfg.mode == "blend":

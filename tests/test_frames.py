@@ -21,9 +21,10 @@ def test_left_turn_is_counter_clockwise_in_map_and_ego_frames():
     start_sim = (ego.position[0], ego.position[1], ego.heading)
     start_map = sim_to_map(*start_sim)
     assert np.isclose(start_map[2], np.pi / 2, atol=1e-6)  # northbound on the map
-    done = False
+    done, steer = False, []
     while not done:
         obs, r, term, trunc, info = env.step(info["human_action"])
+        steer.append(ego.state[4])
         done = term or trunc
     assert info["arrived"] and not info["collided"]
     end_sim = (ego.position[0], ego.position[1], ego.heading)
@@ -33,5 +34,5 @@ def test_left_turn_is_counter_clockwise_in_map_and_ego_frames():
     # in the ego frame at the start the car ends up ahead and to the left, heading left
     x, y, h = sim_to_ego(*end_sim, start_sim)
     assert x > 20 and y > 10 and np.isclose(wrap_angle(h), np.pi / 2, atol=0.15)
-    # the planner's steering convention: positive to the left
-    assert max(env.unwrapped.vehicle.state[4], 0.0) >= 0.0
+    # the planner's steering convention: a left turn is made with positive steering angles
+    assert max(steer) > 0.1 and min(steer) > -0.02

@@ -4,7 +4,7 @@ import pytest
 
 from hmpc_env.road import builders
 from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
-from hmpc_env.road.network import body_corners
+from planners.geometry import body_corners
 
 
 @pytest.fixture(scope="module")

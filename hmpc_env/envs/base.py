@@ -25,7 +25,6 @@ actually applied (``applied_action``), the human's proposal for the next step
 from __future__ import annotations
 
 import os
-from math import tan
 
 import numpy as np
 from gymnasium import spaces
@@ -39,9 +38,9 @@ from hmpc_env.frames import sim_to_ego
 from hmpc_env.humans import HUMANS, make_human
 from hmpc_env.metrics import clearance
 from hmpc_env.road.builders import BuiltRoad
-from hmpc_env.road.network import body_corners
 from hmpc_env.road.route import RouteTracker
 from hmpc_env.vehicles import ConstantSpeedVehicle, EgoVehicle, TrafficVehicle
+from planners.geometry import body_corners
 from planners.types import VehicleParams
 
 EGO_FEATURES = ("v", "delta", "a_cmd", "lateral_offset", "heading_error", "lane_width", "speed_limit", "route_remaining")
@@ -238,9 +237,9 @@ class HMPCEnv(AbstractEnv):
 
     def nearby_vehicles(self, radius: float) -> list:
         ego = self.vehicle
-        others = [v for v in self.road.vehicles + self.road.objects if v is not ego]
-        d = [np.hypot(*(v.position - ego.position)) for v in others]
-        return [v for _, v in sorted(zip(d, others), key=lambda t: t[0]) if _ <= radius]
+        near = [(float(np.hypot(*(v.position - ego.position))), k, v)
+                for k, v in enumerate(self.road.vehicles + self.road.objects) if v is not ego]
+        return [v for d, _, v in sorted(near, key=lambda t: t[:2]) if d <= radius]
 
     # ---- metrics, reward, termination ------------------------------------------------
     def _measure(self) -> dict:
@@ -255,7 +254,7 @@ class HMPCEnv(AbstractEnv):
             "boundary_margin_m": margin,
             "clearance_m": clearance(ego, self.road.vehicles + self.road.objects),
             "speed_mps": float(ego.speed),
-            "lat_acc_mps2": float(ego.speed ** 2 * tan(ego.delta) / ego.params.wheelbase),
+            "lat_acc_mps2": float(ego.speed * ego.yaw_rate),  # |v * yaw rate| of (17e)
             "jerk_mps3": (accel - self._prev_accel) * self.scenario.policy_frequency,
             "progress_m": float(self.route_position.progress),
             "applied_accel": accel,

@@ -1,7 +1,7 @@
 """Roads with OpenDRIVE-like lane metadata on highway-env's RoadNetwork."""
 from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
-from hmpc_env.road.network import DrivingArea, LaneNetwork, LaneSpan, body_corners
+from hmpc_env.road.network import DrivingArea, LaneNetwork, LaneSpan
 from hmpc_env.road.opendrive import OpenDriveError, load_xodr
 
 __all__ = ["DrivingArea", "LaneMeta", "LaneNetwork", "LaneSpan", "OpenDriveError", "SampledLane", "Steps",
-           "body_corners", "load_xodr"]
+           "load_xodr"]

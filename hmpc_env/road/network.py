@@ -15,6 +15,7 @@ import numpy as np
 from highway_env.road.road import LaneIndex, RoadNetwork
 
 from hmpc_env.road.lanes import SampledLane
+from planners.geometry import body_corners
 
 CELL = 5.0  # spatial-index cell size [m]
 LINK_TOL = 0.5  # end-to-start distance under which consecutive lanes are linked [m]
@@ -240,10 +241,3 @@ class DrivingArea:
         """Smallest margin of the four body corners (sim frame pose): < 0 means off the area."""
         return float(np.min(self.margins(body_corners(position, heading, length, width))))
 
-
-def body_corners(position, heading: float, length: float, width: float) -> np.ndarray:
-    """The four corners of a rectangle centred at ``position`` (any frame), shape (4, 2)."""
-    c, s = np.cos(heading), np.sin(heading)
-    hl, hw = 0.5 * length, 0.5 * width
-    local = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
-    return np.asarray(position, dtype=float) + local @ np.array([[c, s], [-s, c]])
