@@ -20,11 +20,14 @@ import yaml
 from hmpc_env.config import ConfigError
 
 TABLE_KEYS = ("seed", "collided", "offroad", "arrived", "min_boundary_margin_m", "min_clearance_m",
-              "mean_speed_mps", "max_lat_acc_mps2", "intervention_steer_max_deg", "cycle_ms_p50",
-              "cycle_ms_p99", "fallbacks")
+              "mean_speed_mps", "max_lat_acc_mps2", "intervention_steer_mean_deg", "intervention_steer_max_deg",
+              "intervention_accel_mean", "intervention_accel_max", "cycle_ms_p50", "cycle_ms_p99", "fallbacks",
+              "fallback_share")
 SHORT = {"min_boundary_margin_m": "margin_m", "min_clearance_m": "clear_m", "mean_speed_mps": "v_mean",
-         "max_lat_acc_mps2": "lat_acc", "intervention_steer_max_deg": "d_steer_max", "cycle_ms_p50": "ms_p50",
-         "cycle_ms_p99": "ms_p99"}
+         "max_lat_acc_mps2": "lat_acc", "intervention_steer_mean_deg": "d_steer_mean",
+         "intervention_steer_max_deg": "d_steer_max", "intervention_accel_mean": "d_acc_mean",
+         "intervention_accel_max": "d_acc_max", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
+         "fallback_share": "fb_share"}
 
 
 def parse_sets(items: list[str]) -> dict:

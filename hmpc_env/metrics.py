@@ -6,6 +6,7 @@ from collections import Counter
 import numpy as np
 
 from planners.geometry import body_corners
+from planners.types import PlanLevel
 
 STEER_INTERVENTION_DEG = 1.0  # a step counts as an intervention above this |d delta|
 
@@ -63,6 +64,7 @@ def summarize(steps: list[dict], dt: float) -> dict:
     speed = col("speed_mps")
     accel = col("applied_accel")
     jerk = np.diff(accel) / dt if len(accel) > 1 else np.zeros(1)
+    # applied command minus the human's, clipped to the actuator bounds (hmpc_env.envs.base)
     d_steer = np.degrees(col("intervention_steer"))
     d_accel = col("intervention_accel")
     arrived = bool(steps[-1].get("arrived", False))
@@ -93,10 +95,18 @@ def summarize(steps: list[dict], dt: float) -> dict:
                 out[f"{key}_p50"] = float(np.percentile(values, 50))
                 out[f"{key}_p99"] = float(np.percentile(values, 99))
                 out[f"{key}_max"] = float(values.max())
-    statuses = Counter(s["plan_status"] for s in steps if "plan_status" in s)
-    if statuses:
-        out["solver_status"] = dict(statuses)
-        out["fallbacks"] = int(sum(n for k, n in statuses.items() if k != "ok"))
-    else:
-        out["fallbacks"] = 0
+    # the fallback chain (planners.types.PlanLevel): which level served each planner cycle
+    # (a cycle not served by the mode's first level is a fallback), and the lateral acceleration
+    # the ego reached under solved plans, which keep (17e), beside the one under fallbacks
+    level = [None if s.get("plan_level") is None else PlanLevel(s["plan_level"]) for s in steps]
+    fallback = np.array([bool(s.get("plan_fallback", False)) for s in steps])
+    counts = Counter(lv for lv in level if lv is not None)
+    out["levels"] = {str(lv): counts[lv] for lv in PlanLevel if counts[lv]}
+    out["fallbacks"] = int(fallback.sum())
+    out["fallback_share"] = out["fallbacks"] / sum(counts.values()) if counts else float("nan")
+    lat = np.abs(col("lat_acc_mps2"))
+    solved = np.array([lv is not None and lv.solved for lv in level])
+    for name, mask in (("solved", solved), ("fallback", fallback)):
+        vals = lat[mask & np.isfinite(lat)]
+        out[f"max_lat_acc_{name}_mps2"] = float(vals.max()) if vals.size else float("nan")
     return out

@@ -7,6 +7,7 @@ import numpy as np
 
 from hmpc_env.frames import sim_to_map
 from hmpc_env.metrics import summarize
+from planners.types import PlanLevel
 
 
 class HumanController:
@@ -78,14 +79,25 @@ def summary_over(episodes: list[Episode]) -> dict:
         out[f"{key}_rate"] = float(np.mean([r[key] for r in rows]))
     for key in ("min_boundary_margin_m", "min_clearance_m"):
         out[key] = float(np.min([r[key] for r in rows]))
-    for key in ("mean_speed_mps", "intervention_steer_mean_deg", "jerk_rms"):
-        out[key] = float(np.nanmean([r[key] for r in rows]))
-    for key in ("max_lat_acc_mps2", "intervention_steer_max_deg", "cycle_ms_p99", "cycle_ms_max"):
-        vals = [r[key] for r in rows if key in r]
+    for key in ("mean_speed_mps", "intervention_steer_mean_deg", "intervention_accel_mean", "jerk_rms"):
+        vals = [r[key] for r in rows if key in r and np.isfinite(r[key])]
+        if vals:
+            out[key] = float(np.mean(vals))
+    for key in ("max_lat_acc_mps2", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
+                "intervention_steer_max_deg", "intervention_accel_max", "cycle_ms_p99", "cycle_ms_max"):
+        vals = [r[key] for r in rows if key in r and np.isfinite(r[key])]
         if vals:
             out[key] = float(np.max(vals))
     vals = [r["cycle_ms_p50"] for r in rows if "cycle_ms_p50" in r]
     if vals:
         out["cycle_ms_p50"] = float(np.median(vals))
+    counts: dict[str, int] = {}
+    for r in rows:
+        for level, n in r.get("levels", {}).items():
+            counts[level] = counts.get(level, 0) + n
+    levels = {str(lv): counts.pop(str(lv)) for lv in PlanLevel if str(lv) in counts}
+    out["levels"] = {**levels, **counts}
     out["fallbacks"] = int(sum(r.get("fallbacks", 0) for r in rows))
+    cycles = sum(out["levels"].values())
+    out["fallback_share"] = out["fallbacks"] / cycles if cycles else float("nan")
     return out

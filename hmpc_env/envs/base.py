@@ -20,7 +20,8 @@ or arrival (within ``arrive_margin`` of the route's end); truncated at ``duratio
 **info**: the per-step metrics of DESIGN.md (``collided``, ``offroad``, ``arrived``,
 ``boundary_margin_m``, ``clearance_m``, ``speed_mps``, ``lat_acc_mps2``, ...), the command
 actually applied (``applied_action``), the human's proposal for the next step
-(``human_action``) and the difference between applied and proposed (``intervention_*``).
+(``human_action``) and the difference between the applied command and the human's proposal
+clipped to the action space's bounds (``intervention_*``).
 """
 from __future__ import annotations
 
@@ -196,7 +197,9 @@ class HMPCEnv(AbstractEnv):
 
     def step(self, action):
         action = np.asarray(action, dtype=float).reshape(-1)
-        human_now = self._human_action
+        # the intervention is measured against what the actuators could do of the human's
+        # command: a drifting driver's angle grows past 36 deg, which no controller follows
+        human_now = np.clip(self._human_action, self.action_space.low, self.action_space.high)
         obs, reward, terminated, truncated, info = super().step(action)
         info["intervention_accel"] = float(self.vehicle.command[0] - human_now[0])
         info["intervention_steer"] = float(self.vehicle.command[1] - human_now[1])
