@@ -1,4 +1,5 @@
-"""The ``hmpc`` command: ``hmpc eval SCENARIO ...`` runs closed-loop episodes and reports them.
+"""The ``hmpc`` command: ``hmpc eval SCENARIO ...`` runs closed-loop episodes and reports them;
+``hmpc stress`` draws dangerous settings at random (:mod:`hmpc_env.stress`).
 
 Examples::
 
@@ -6,6 +7,7 @@ Examples::
     hmpc eval left-turn --episodes 5 --seed 100 --json out/left.json --plot out/
     hmpc eval shared-control --controller human --set step_angle_deg=-30
     hmpc eval overtake --set planner.beta42=3 --video out/overtake.gif
+    hmpc stress left-turn overtake --episodes 6 --seed 1 --workers 2 --json out/stress.json
 """
 from __future__ import annotations
 
@@ -103,14 +105,21 @@ def _format(value) -> str:
     return str(value)
 
 
-def print_table(rows: list[dict], file=sys.stdout) -> None:
-    keys = [k for k in TABLE_KEYS if any(k in r for r in rows)]
-    heads = [SHORT.get(k, k) for k in keys]
+def print_table(rows: list[dict], file=None, keys=TABLE_KEYS, short=SHORT, left=()) -> None:
+    """The columns of ``keys`` that some row has, headed by their ``short`` names; the ``left``
+    columns are left-aligned."""
+    file = file or sys.stdout
+    keys = [k for k in keys if any(k in r for r in rows)]
+    heads = [short.get(k, k) for k in keys]
     cells = [[_format(r.get(k, "")) for k in keys] for r in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
-    print("  ".join(h.rjust(w) for h, w in zip(heads, widths)), file=file)
+
+    def line(values):
+        return "  ".join(v.ljust(w) if k in left else v.rjust(w) for k, v, w in zip(keys, values, widths))
+
+    print(line(heads), file=file)
     for c in cells:
-        print("  ".join(v.rjust(w) for v, w in zip(c, widths)), file=file)
+        print(line(c), file=file)
 
 
 def cmd_eval(args) -> int:
@@ -159,6 +168,12 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def _cmd_stress(args) -> int:
+    from hmpc_env.stress import cmd_stress
+
+    return cmd_stress(args)
+
+
 def cmd_list(args) -> int:
     from hmpc_env.config import describe, load_scenario, read_yaml
     from hmpc_env.envs import env_class
@@ -191,6 +206,19 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", help="write the figures into this folder")
     ev.add_argument("--video", help="write a GIF or MP4 of the first episode")
     ev.set_defaults(func=cmd_eval)
+    st = sub.add_parser("stress", help="closed-loop episodes with randomly drawn dangerous humans and settings",
+                        description="Draws per episode a human driver, the ego's speed, traffic and the scenario's "
+                                    "own keys from a Generator seeded by --seed, runs them closed loop and reports "
+                                    "failures with the `hmpc eval` command that reproduces each.")
+    st.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario names (default: every `hmpc list` one)")
+    st.add_argument("--episodes", type=_positive, default=6, help="episodes per scenario")
+    st.add_argument("--seed", type=int, default=0, help="seeds the drawn settings; episode k runs env seed S+k")
+    st.add_argument("--workers", type=_positive, default=1, help="processes running episodes in parallel")
+    st.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a key for every episode and scenario, over the drawn ones (e.g. duration=10)")
+    st.add_argument("--json", help="write the table, the failures and every episode's settings and metrics")
+    st.set_defaults(func=_cmd_stress)
     ls = sub.add_parser("list", help="list the scenarios (or one scenario's keys)")
     ls.add_argument("--keys", metavar="SCENARIO", help="print this scenario's keys, values and meanings")
     ls.set_defaults(func=cmd_list)

@@ -1,0 +1,360 @@
+"""``hmpc stress``: many closed-loop episodes with randomly drawn dangerous settings (issue 9).
+
+Per episode a seeded numpy Generator draws the human driver (biased to the dangerous ones), the
+ego's speed, the traffic (0-6 IDM vehicles) and the scenario's own keys where it has them (the
+oncoming car's speed and start, the steering step's angle and time, the stationary cars'
+places); the episode runs closed loop through :func:`hmpc_env.runner.run_episode`, as
+``hmpc eval`` does. Settings depend only on (seed, scenario, episode index), so the same
+``--seed`` draws the same settings, and each failed episode is printed with the ``hmpc eval``
+command that reproduces it.
+
+A collision is classified *unavoidable* when the ego was at rest, or moving at no more than the
+speed limit inside its lane, and the other vehicle hit it from behind or from the side; it still
+counts as a failure, marked, with the evidence (ego speed, the other vehicle's position in the
+ego frame, x forward and y left, and its speed).
+"""
+from __future__ import annotations
+
+import dataclasses
+import shlex
+import sys
+import zlib
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+HUMAN_KINDS = ("aggressive", "drift", "step-steer", "lane-keep")
+HUMAN_WEIGHTS = (0.3, 0.3, 0.25, 0.15)  # biased to the dangerous drivers
+MAX_TRAFFIC = 6
+AT_REST_MPS = 0.3  # below this the ego counts as stopped
+SPEED_TOLERANCE_MPS = 0.5  # "lawful": at most the lane's limit plus this
+LANE_TOLERANCE_M = 0.2  # "in its lane": the body within the lane plus this on each side
+
+
+# ---- drawing the settings ------------------------------------------------------------------
+def scenario_fields(scenario: str) -> dict:
+    """The scenario's keys: name -> (value in its file, min, max)."""
+    from hmpc_env.config import load_scenario, read_yaml
+    from hmpc_env.envs import env_class
+    from scenarios import scenario_path
+
+    cls = env_class(read_yaml(scenario_path(scenario)).get("env", "")).Config
+    config = load_scenario(scenario, cls)
+    return {f.name: (getattr(config, f.name), f.metadata.get("min"), f.metadata.get("max"))
+            for f in dataclasses.fields(cls)}
+
+
+def episode_rng(seed: int, scenario: str, index: int) -> np.random.Generator:
+    """The Generator of one episode's settings: a function of (seed, scenario, index) only."""
+    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(scenario.encode()), index]))
+
+
+def draw_settings(scenario: str, fields: dict, rng: np.random.Generator) -> tuple[str, dict]:
+    """(human kind, scenario key -> value) for one episode; values are rounded so that the
+    reproduction command's ``--set key=value`` gives exactly the same episode."""
+
+    def clip(key, value):
+        _, lo, hi = fields[key]
+        return min(max(value, lo if lo is not None else value), hi if hi is not None else value)
+
+    human = str(rng.choice(HUMAN_KINDS, p=HUMAN_WEIGHTS))
+    limit = fields.get("speed_limit", fields.get("default_speed_limit", (None,)))[0]
+    top = float(limit) if limit else 1.2 * float(fields["ego_speed"][0])
+    out: dict = {"ego_speed": round(clip("ego_speed", float(rng.uniform(0.3, 1.0)) * top), 1),
+                 "traffic": int(rng.integers(0, MAX_TRAFFIC + 1))}
+    if "oncoming_speed" in fields:  # left turn: how fast, and how far from the junction at reset
+        out["oncoming_speed"] = round(clip("oncoming_speed", float(rng.uniform(0.0, 9.0))), 1)
+    if "oncoming_gap" in fields:
+        out["oncoming_gap"] = round(clip("oncoming_gap", float(rng.uniform(5.0, 30.0))), 1)
+    if human == "step-steer":
+        duration = float(fields["duration"][0])
+        if "step_time" in fields:
+            out["step_time"] = round(clip("step_time", float(rng.uniform(1.0, max(duration - 4.0, 1.5)))), 1)
+        if "step_angle_deg" in fields:
+            angle = float(rng.uniform(10.0, 36.0)) * float(rng.choice([-1.0, 1.0]))
+            out["step_angle_deg"] = round(clip("step_angle_deg", angle), 1)
+    if "obstacle_s" in fields:  # stationary cars: the first 30-70 m ahead, the next 30-80 m further
+        start = float(fields.get("ego_start", (0.0,))[0])
+        first = start + float(rng.uniform(30.0, 70.0))
+        second = first + float(rng.uniform(30.0, 80.0))
+        out["obstacle_s"] = [round(clip("obstacle_s", first), 1), round(clip("obstacle_s", second), 1)]
+        if "obstacle_lanes" in fields:
+            out["obstacle_lanes"] = [int(v) for v in rng.integers(0, 2, size=2)]
+    return human, out
+
+
+def _value_text(value) -> str:
+    """A value as ``--set`` reads it back (YAML): lists without spaces."""
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_value_text(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def _set_items(overrides: dict, prefix: str = "") -> list[str]:
+    items = []
+    for key, value in overrides.items():
+        if isinstance(value, dict):
+            items += _set_items(value, f"{prefix}{key}.")
+        else:
+            items.append(f"{prefix}{key}={_value_text(value)}")
+    return items
+
+
+def reproduce_command(scenario: str, controller: str, human: str, seed: int, overrides: dict) -> str:
+    """The ``hmpc eval`` command that runs this one episode again."""
+    words = ["hmpc", "eval", scenario, "--controller", controller, "--human", human, "--seed", str(seed)]
+    for item in _set_items(overrides):
+        words += ["--set", item]
+    return shlex.join(words)
+
+
+# ---- one episode (in a worker process) ---------------------------------------------------
+_CACHE: dict = {}  # (scenario, controller, planner section) -> (env, controller, the file's config)
+
+
+def _env_and_controller(scenario: str, controller: str, fixed: dict):
+    """The worker's env and controller for a scenario, built once and reused across episodes."""
+    from hmpc_env.cli import _make_env
+    from hmpc_env.controllers import make_controller
+
+    key = (scenario, controller, repr(fixed.get("planner")))
+    if key not in _CACHE:
+        env = _make_env(scenario, fixed, render=False)
+        _CACHE[key] = (env, make_controller(controller, env), env.unwrapped.scenario)
+    return _CACHE[key]
+
+
+def classify_collision(env, steps: list[dict]) -> dict:
+    """Who hit whom: the ego's speed, the other vehicle's place in the ego frame (x forward,
+    y left) and speed at impact, and whether no controller could have avoided it."""
+    from hmpc_env.frames import sim_to_ego
+    from hmpc_env.metrics import body_distance
+    from planners.geometry import body_corners
+
+    base = env.unwrapped
+    ego = base.vehicle
+    ce = body_corners(ego.position, ego.heading, ego.LENGTH, ego.WIDTH)
+    others = [v for v in base.road.vehicles + base.road.objects if v is not ego]
+    if not others:
+        return {"unavoidable": False, "kind": "no other vehicle"}
+    dist = [body_distance(ce, body_corners(v.position, v.heading, v.LENGTH, v.WIDTH))
+            - (0.0 if getattr(v, "crashed", False) else 1e-3) for v in others]
+    other = others[int(np.argmin(dist))]
+    x, y, h = sim_to_ego(other.position[0], other.position[1], other.heading,
+                         (ego.position[0], ego.position[1], ego.heading))
+    speed = max(float(steps[-2]["speed_mps"]) if len(steps) > 1 else 0.0, float(steps[-1]["speed_mps"]))
+    pos = base.route_position
+    lane = base.road.network.lane(pos.index)
+    width = float(lane.width_at(pos.longitudinal))
+    in_lane = abs(pos.lateral_left) + ego.WIDTH / 2 <= width / 2 + LANE_TOLERANCE_M
+    lawful = speed <= lane.speed_limit + SPEED_TOLERANCE_MPS
+    other_speed = float(getattr(other, "speed", 0.0))
+    behind = x < -0.5 * ego.LENGTH  # the other's centre is behind the ego's rear half
+    beside = not behind and abs(y) > 0.5 * (ego.WIDTH + other.WIDTH) - 0.3 and x < 0.5 * ego.LENGTH
+    at_rest = speed < AT_REST_MPS
+    if at_rest and behind:
+        kind = "rear-ended while stopped"
+    elif at_rest and beside and in_lane:
+        kind = "hit from the side while stopped"
+    elif lawful and in_lane and behind and other_speed > speed:
+        kind = "rear-ended in its lane"
+    elif lawful and in_lane and beside:
+        kind = "hit from the side in its lane"
+    else:
+        kind = "ego hit the other vehicle" if x > 0 else "collision"
+    return {"unavoidable": kind.startswith(("rear-ended", "hit from")), "kind": kind,
+            "ego_speed_mps": round(speed, 2), "ego_lateral_m": round(float(pos.lateral_left), 2),
+            "in_lane": bool(in_lane), "other_x_m": round(float(x), 2), "other_y_m": round(float(y), 2),
+            "other_heading_deg": round(float(np.degrees(h)), 1), "other_speed_mps": round(other_speed, 2)}
+
+
+def run_job(job: dict) -> dict:
+    """One stress episode: configure the (reused) env with the drawn settings and run it."""
+    from hmpc_env.runner import run_episode
+
+    env, controller, file_config = _env_and_controller(job["scenario"], job["controller"], job["fixed"])
+    base = env.unwrapped
+    base.scenario = file_config  # the drawn keys apply on the file's values, not the last episode's
+    base.configure({**job["overrides"], "human": job["human"]})
+    ep = run_episode(env, controller, job["seed"])
+    out = {k: job[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
+    out["metrics"] = ep.metrics
+    out["cycle_ms"] = [float(s["cycle_ms"]) for s in ep.steps if "cycle_ms" in s]
+    if ep.metrics["collided"]:
+        out["collision"] = classify_collision(env, ep.steps)
+    return out
+
+
+# ---- the whole run ---------------------------------------------------------------------------
+def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, fixed: dict) -> list[dict]:
+    from hmpc_env.cli import _merge
+
+    jobs = []
+    for scenario in scenarios:
+        fields = scenario_fields(scenario)
+        for k in range(episodes):
+            human, settings = draw_settings(scenario, fields, episode_rng(seed, scenario, k))
+            overrides = _merge(settings, fixed)  # the user's --set wins over a drawn value
+            jobs.append({"scenario": scenario, "index": k, "seed": seed + k, "human": human, "controller": controller,
+                         "settings": settings, "overrides": overrides, "fixed": fixed,
+                         "command": reproduce_command(scenario, controller, human, seed + k, overrides)})
+    return jobs
+
+
+def run_jobs(jobs: list[dict], workers: int = 1, progress: bool = True) -> list[dict]:
+    """Every job's result, in the jobs' order; ``workers`` > 1 runs them in a process pool."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc="stress", unit="ep", disable=not progress)
+    results: list = [None] * len(jobs)
+    if workers <= 1:
+        for i, job in enumerate(jobs):
+            results[i] = run_job(job)
+            bar.update()
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update()
+    bar.close()
+    return results
+
+
+def _max(values) -> float:
+    vals = [v for v in values if v is not None and np.isfinite(v)]
+    return float(max(vals)) if vals else float("nan")
+
+
+def table_rows(results: list[dict]) -> list[dict]:
+    """One row per scenario and human kind (in the order first met)."""
+    from planners.types import PlanLevel
+
+    groups: dict = defaultdict(list)
+    for r in results:
+        groups[(r["scenario"], r["human"])].append(r)
+    rows = []
+    for (scenario, human), rs in groups.items():
+        ms = [r["metrics"] for r in rs]
+        counts: dict = defaultdict(int)
+        for m in ms:
+            for level, n in m.get("levels", {}).items():
+                counts[level] += n
+        levels = {str(lv): counts[str(lv)] for lv in PlanLevel if counts.get(str(lv))}
+        fallbacks = sum(m.get("fallbacks", 0) for m in ms)
+        cycles = np.array([c for r in rs for c in r["cycle_ms"]], dtype=float)
+        rows.append({
+            "scenario": scenario, "human": human, "episodes": len(rs),
+            "collisions": sum(bool(m["collided"]) for m in ms),
+            "unavoidable": sum(bool(r.get("collision", {}).get("unavoidable")) for r in rs),
+            "offroad": sum(bool(m["offroad"]) for m in ms),
+            "arrival_rate": float(np.mean([bool(m["arrived"]) for m in ms])),
+            "levels": levels, "fallbacks": int(fallbacks),
+            "fallback_share": fallbacks / sum(levels.values()) if levels else float("nan"),
+            "max_lat_acc_solved_mps2": _max(m.get("max_lat_acc_solved_mps2") for m in ms),
+            "max_lat_acc_fallback_mps2": _max(m.get("max_lat_acc_fallback_mps2") for m in ms),
+            "cycle_ms_p50": float(np.percentile(cycles, 50)) if cycles.size else float("nan"),
+            "cycle_ms_p99": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
+            "cycle_ms_max": float(cycles.max()) if cycles.size else float("nan"),
+        })
+    return rows
+
+
+def failures(results: list[dict]) -> list[dict]:
+    """The failed (collision or off-road) episodes, each with its reproduction command."""
+    out = []
+    for r in results:
+        m = r["metrics"]
+        if not (m["collided"] or m["offroad"]):
+            continue
+        what = "collided" if m["collided"] else "offroad"
+        col = r.get("collision", {})
+        out.append({"scenario": r["scenario"], "human": r["human"], "seed": r["seed"], "failure": what,
+                    "unavoidable": bool(col.get("unavoidable", False)), "collision": col or None,
+                    "min_boundary_margin_m": m["min_boundary_margin_m"], "command": r["command"]})
+    return out
+
+
+def failure_line(f: dict) -> str:
+    head = f"{f['scenario']} {f['human']} seed={f['seed']}: {f['failure']}"
+    col = f.get("collision")
+    if col:
+        tag = f"unavoidable: {col['kind']}" if f["unavoidable"] else col["kind"]
+        if "ego_speed_mps" in col:
+            tag += (f"; ego {col['ego_speed_mps']:.1f} m/s, {'in' if col['in_lane'] else 'not in'} its lane "
+                    f"({col['ego_lateral_m']:+.2f} m); other at x={col['other_x_m']:+.1f} m y={col['other_y_m']:+.1f} m, "
+                    f"{col['other_speed_mps']:.1f} m/s")
+        head += f" ({tag})"
+    else:
+        head += f" (margin {f['min_boundary_margin_m']:.2f} m)"
+    return f"{head}\n    {f['command']}"
+
+
+LEVEL_COLUMNS = tuple(f"level_{name}" for name in ("shared", "auto", "safe_stop", "shifted", "brake", "human"))
+STRESS_KEYS = ("scenario", "human", "episodes", "collisions", "unavoidable", "offroad", "arrival_rate",
+               *LEVEL_COLUMNS, "fallback_share", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
+               "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max")
+STRESS_SHORT = {"episodes": "eps", "collisions": "coll", "unavoidable": "unavoid", "arrival_rate": "arrive",
+                "fallback_share": "fb_share", "max_lat_acc_solved_mps2": "lat_solved",
+                "max_lat_acc_fallback_mps2": "lat_fb", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
+                "cycle_ms_max": "ms_max", "level_human": "as_human",
+                **{k: k[len("level_"):] for k in LEVEL_COLUMNS if k != "level_human"}}
+
+
+def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
+    from hmpc_env.cli import print_table
+
+    file = file or sys.stdout
+    flat = [{**{k: v for k, v in r.items() if k != "levels"}, **{f"level_{k}": n for k, n in r["levels"].items()}}
+            for r in rows]
+    print_table(flat, keys=STRESS_KEYS, short=STRESS_SHORT, file=file, left=("scenario", "human"))
+    if fails:
+        print(f"\n{len(fails)} failed episode(s), "
+              f"{sum(f['unavoidable'] for f in fails)} of them unavoidable; reproduce with:", file=file)
+        for f in fails:
+            print(failure_line(f), file=file)
+    else:
+        print("\nno failed episode", file=file)
+
+
+def cmd_stress(args) -> int:
+    import json
+
+    from hmpc_env.cli import _finite, parse_sets
+    from hmpc_env.config import ConfigError
+    from hmpc_env.humans import HUMANS
+    from scenarios import scenario_names
+
+    scenarios = args.scenarios or list(scenario_names())
+    known = set(scenario_names())
+    for name in scenarios:
+        if name not in known and not Path(name).is_file():
+            raise ConfigError(f"hmpc stress: scenario {name!r} is not a scenario name or a YAML file; "
+                              f"known: {', '.join(sorted(known))}")
+    missing = [h for h in HUMAN_KINDS if h not in HUMANS]
+    if missing:
+        raise ConfigError(f"hmpc stress: human driver(s) {missing} are not registered")
+    fixed = parse_sets(args.set)
+    if "human" in fixed:
+        raise ConfigError("hmpc stress: --set human=... is drawn per episode; leave it out")
+    jobs = make_jobs(scenarios, args.episodes, args.seed, args.controller, fixed)
+    for scenario in scenarios:  # a bad --set fails here, with its message, before any worker starts
+        _env_and_controller(scenario, args.controller, fixed)
+    results = run_jobs(jobs, workers=args.workers, progress=sys.stderr.isatty() or len(jobs) > 1)
+    rows, fails = table_rows(results), failures(results)
+    print_report(rows, fails)
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        doc = {"seed": args.seed, "episodes_per_scenario": args.episodes, "controller": args.controller,
+               "scenarios": scenarios, "set": args.set, "rows": rows, "failures": fails,
+               "episodes": [{k: r[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
+                            | {"metrics": r["metrics"], "collision": r.get("collision")} for r in results]}
+        path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
+        print(f"wrote {path}")
+    return 0
