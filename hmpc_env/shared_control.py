@@ -45,7 +45,8 @@ class PlannerController:
         action, _ = self.policy.predict(obs, human_action=info["human_action"])
         res = self.policy.last
         extra = {"cycle_ms": res.timings.total_ms, "cycle_upper_ms": res.timings.upper_ms,
-                 "cycle_lower_ms": res.timings.lower_ms, "plan_status": res.status}
+                 "cycle_lower_ms": res.timings.lower_ms, "plan_level": res.status,
+                 "plan_fallback": res.fallback}
         if res.plan is not None:
             extra.update({"plan_slack": res.plan.max_slack, "plan_iterations": res.plan.iterations,
                           "solver_status": res.plan.solver_status})

@@ -10,7 +10,8 @@ class SharedControl(gym.Wrapper):
 
     The wrapped env's action (the human's input u^h, same space) goes through the policy's
     ``predict(obs, human_action=...)``; ``info`` gains ``human_input`` (what the agent gave),
-    ``planner_status`` and ``cycle_ms``. Any agent, an SB3 one included, can train or be
+    ``plan_level`` (the :class:`planners.types.PlanLevel` that served the cycle), ``plan_fallback`` and
+    ``cycle_ms``. Any agent, an SB3 one included, can train or be
     evaluated "under the planner" this way.
     """
 
@@ -36,7 +37,7 @@ class SharedControl(gym.Wrapper):
         self._obs = obs
         res = self.policy.last
         applied = info["applied_action"]
-        info = dict(info, human_input=human, planner_status=res.status, cycle_ms=res.timings.total_ms,
+        info = dict(info, human_input=human, plan_level=res.status, plan_fallback=res.fallback, cycle_ms=res.timings.total_ms,
                     # the intervention is against the agent driving as the human, not the scripted one
                     intervention_accel=float(applied[0] - human[0]), intervention_steer=float(applied[1] - human[1]))
         return obs, reward, terminated, truncated, info

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.lower.envelope import Limits
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
-from planners.types import CycleTimings, Plan, PlanningInput, ReferencePath
+from planners.types import CycleTimings, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
 from planners.upper.planner import UpperConfig, plan_reference
 
 MODES = ("hmpc", "auto", "human", "blend")
@@ -36,6 +37,7 @@ class PlannerConfig:
     replan_period: int = 1  # upper-level runs every N cycles
     command_dt: float | None = None  # how long the command is held (the env's policy period); None: dts[0]
     reuse_max_offset: float = 1.0  # a kept reference path must pass within this of the ego [m]
+    budget_ms: float = 35.0  # wall-clock budget of a whole cycle; the lower level gets what the upper left
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -46,6 +48,14 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.replan_period must be an integer >= 1, got {self.replan_period!r}")
         if self.command_dt is not None and not (0.0 < self.command_dt <= 1.0):
             raise ValueError(f"PlannerConfig.command_dt must be in (0, 1] s, got {self.command_dt!r}")
+        if self.upper.vehicle != self.lower.vehicle:
+            raise ValueError("PlannerConfig: upper.vehicle and lower.vehicle must be the same vehicle, got "
+                             f"{self.upper.vehicle!r} and {self.lower.vehicle!r}")
+        if self.upper.horizon < sum(self.lower.horizon.dts) - 1e-9:
+            raise ValueError(f"PlannerConfig: upper.horizon ({self.upper.horizon} s) must cover the lower level's "
+                             f"horizon ({sum(self.lower.horizon.dts):.2f} s), else the path ends inside the plan")
+        if not isinstance(self.budget_ms, (int, float)) or not 5.0 <= self.budget_ms <= 1000.0:
+            raise ValueError(f"PlannerConfig.budget_ms must be in [5, 1000] ms, got {self.budget_ms!r}")
 
     @classmethod
     def from_dict(cls, values: dict, where: str = "planner") -> PlannerConfig:
@@ -98,9 +108,10 @@ class CycleResult:
     path: ReferencePath | None
     plan: Plan | None
     command: tuple[float, float]  # (acceleration, steering angle)
-    status: str
+    status: PlanLevel  # the fallback level that served the cycle
     timings: CycleTimings
     replanned: bool = True
+    fallback: bool = False  # not served by the mode's first level (shared in hmpc, auto in auto / blend)
 
 
 def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> ReferencePath:
@@ -138,7 +149,17 @@ class HierarchicalPlanner:
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
         self.mpcc.prepare(self.config.upper.fit_order)  # build / load the solvers now, not in the first cycle
-        self._auto_weights = dataclasses.replace(self.config.lower.weights, beta41=0.0, beta42=0.0)
+        self._auto_weights = self.config.lower.weights.automation()
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """One cycle on a synthetic straight road (:mod:`planners.warmup`), then a reset: the first
+        call of a process is slow (lazy imports, allocations, loading the compiled solvers)."""
+        from planners.warmup import straight_input
+
+        for obstacle in (False, True):
+            self.reset()
+            self.plan(straight_input(self.config.lower.horizon.times, obstacle=obstacle))
         self.reset()
 
     def reset(self) -> None:
@@ -185,19 +206,21 @@ class HierarchicalPlanner:
         human = (inp.human.accel, inp.human.steer)
         if cfg.mode == "human":
             ms = 1e3 * (time.perf_counter() - t0)
-            return CycleResult(None, None, human, "human", CycleTimings(0.0, 0.0, ms), replanned=False)
+            return CycleResult(None, None, human, PlanLevel.HUMAN, CycleTimings(0.0, 0.0, ms), replanned=False)
         stages: dict[str, float] = {}
         try:
             path, replanned = self._reference(inp, stages)
-        except Exception as exc:  # noqa: BLE001 - no previous path to fall back on: brake in place
+        except Exception:  # noqa: BLE001 - no previous path to fall back on: brake in place
             ms = 1e3 * (time.perf_counter() - t0)
             p = cfg.lower.vehicle
             brake = (max(-cfg.lower.brake_decel, p.accel_min) if inp.ego.v > 0 else 0.0, float(inp.ego.delta))
-            return CycleResult(None, None, brake, f"upper_error: {type(exc).__name__}: {exc}",
-                               CycleTimings(ms, 0.0, ms), replanned=False)
+            return CycleResult(None, None, brake, PlanLevel.BRAKE, CycleTimings(ms, 0.0, ms), replanned=False,
+                               fallback=True)
         t1 = time.perf_counter()
         weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
-        plan = self.mpcc.solve(inp.ego, path, inp.obstacles, inp.human, weights=weights)
+        left = cfg.budget_ms - 1e3 * (t1 - t0)
+        plan = self.mpcc.solve(inp.ego, path, inp.obstacles, inp.human, weights=weights, limits=road_limits(inp.road),
+                               budget_ms=max(left, 2.0))
         t2 = time.perf_counter()
         accel, steer = plan.command(cfg.command_dt)
         if cfg.mode == "blend":
@@ -207,5 +230,18 @@ class HierarchicalPlanner:
         self._cycle += 1
         timings = CycleTimings(upper_ms=1e3 * (t1 - t0), lower_ms=1e3 * (t2 - t1), total_ms=1e3 * (t2 - t0),
                                stages=stages)
-        status = "fallback_upper" if plan.ok and path.status.startswith("upper_error") else plan.status
-        return CycleResult(path, plan, (float(accel), float(steer)), status, timings, replanned)
+        first = PlanLevel.SHARED if cfg.mode == "hmpc" else PlanLevel.AUTO
+        return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned,
+                           fallback=plan.status is not first)
+
+
+def road_limits(road: RoadView) -> Limits:
+    """What the road view asks of the lower level beyond the path: a stop before a conflict
+    area the ego yields at (Sec. 3.1.4), or the committed area it must clear."""
+    c = road.conflict
+    if c is None:
+        return Limits()
+    if c.committed:
+        return Limits(conflict=c)
+    stop = c.enter if road.stop_station is None else min(road.stop_station, c.enter)
+    return Limits(stop=stop, conflict=c)

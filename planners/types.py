@@ -7,6 +7,7 @@ Nothing here knows about highway-env or gymnasium.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from math import radians
 
 import numpy as np
@@ -27,6 +28,19 @@ class VehicleParams:
     speed_max: float = 16.67  # (4c) [m/s]
     lat_max: float = 0.6  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
     xy_max: float = 150.0  # workspace bound on |x|, |y|, (4c) [m]
+
+    def __post_init__(self) -> None:
+        for name in ("l_f", "l_r", "length", "width", "steer_max", "steer_rate_max", "accel_max", "speed_max",
+                     "lat_max", "xy_max"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not v > 0 or v != v or v == float("inf"):
+                raise ValueError(f"VehicleParams.{name} must be a finite number > 0, got {v!r}")
+        if not isinstance(self.accel_min, (int, float)) or not -20.0 <= self.accel_min < 0:
+            raise ValueError(f"VehicleParams.accel_min must be in [-20, 0) m/s^2 (the ego must be able to brake), "
+                             f"got {self.accel_min!r}")
+        if self.l_f + self.l_r > self.length:
+            raise ValueError(f"VehicleParams: the wheelbase l_f + l_r ({self.l_f + self.l_r} m) exceeds the length "
+                             f"({self.length} m)")
 
     @property
     def wheelbase(self) -> float:
@@ -152,6 +166,7 @@ class RoadView:
     lanes: tuple[LaneView, ...]
     ego_lane: int  # index of the route's lane, whose station is the reference
     stop_station: float | None = None  # the ego must stop before this station (Sec. 3.1.4)
+    conflict: Conflict | None = None  # the next conflict area on the route, when one is in view
 
 
 @dataclass(frozen=True)
@@ -217,20 +232,57 @@ class ReferencePath:
         return out
 
 
+class PlanLevel(str, Enum):
+    """The level of the lower level's fallback chain that served a cycle, in the order tried.
+
+    Each level is tried only when the one before fails (see :mod:`planners.lower.mpcc`). The
+    values are plain strings, so they print and serialise as such (``PlanLevel.SHARED == "shared"``).
+    """
+
+    SHARED = "shared"  # the shared-control solve of eq. (17), the human in J_h
+    AUTO = "auto"  # the automation solve: eq. (17) with beta41 = beta42 = 0 (Sec. 3.2.1)
+    SAFE_STOP = "safe_stop"  # a solve that comes to a stop within the driving area, (17e) and (16) kept
+    SHIFTED = "shifted"  # the previous plan shifted by one cycle, checked in numpy
+    BRAKE = "brake"  # braking along the reference path, curvature limited by (17e) where that is safe
+    HUMAN = "human"  # mode "human": the human's input, no planner
+
+    @property
+    def solved(self) -> bool:
+        """An MPCC solve produced the plan (it satisfies the constraints of eq. (17))."""
+        return self in (PlanLevel.SHARED, PlanLevel.AUTO, PlanLevel.SAFE_STOP)
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """A conflict area on the ego's route ahead (a junction's connector), in stations of the
+    road view (the ego at station 0).
+
+    ``committed``: the ego goes through; it must not come to rest between ``enter`` and
+    ``exit`` and the lower level keeps it moving until its centroid passes ``exit``. Not
+    committed: the ego yields and stops before ``enter`` (``RoadView.stop_station``).
+    """
+
+    enter: float  # where the ego's centroid is when its front reaches the area [m]
+    exit: float  # where the ego's centroid is when its rear has left the area [m]
+    committed: bool
+
+
 @dataclass(frozen=True)
 class Plan:
     """The lower level's output: the planned trajectory and how it was obtained.
 
     ``u[k] = (delta_dot_k, v_dot_k)`` as in Sec. 2.1.2; ``z[k]`` as in :class:`EgoState`.
-    ``status`` is "ok" when the solver converged with slack below its threshold; otherwise it
-    names what happened ("fallback_shifted", "fallback_brake", ...), and ``command`` is still
-    finite.
+    ``status`` is the level of the fallback chain that produced it (:class:`PlanLevel`);
+    ``command`` is always finite.
     """
 
     times: np.ndarray  # (m + 1,)
     z: np.ndarray  # (m + 1, 6)
     u: np.ndarray  # (m, 2)
-    status: str = "ok"
+    status: PlanLevel = PlanLevel.SHARED
     solver_status: str = ""
     iterations: int = 0
     max_slack: float = 0.0
@@ -239,7 +291,8 @@ class Plan:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """An MPCC solve produced this plan (not a shifted or braking fallback)."""
+        return PlanLevel(self.status).solved
 
     def command(self, dt: float | None = None) -> tuple[float, float]:
         """The vehicle command (acceleration, steering angle) for the first step.

@@ -10,6 +10,7 @@ from hmpc_env.cli import main, parse_sets
 from hmpc_env.config import ConfigError
 from hmpc_env.wrappers import SharedControl
 from planners import HierarchicalPlanner, HMPCPolicy, PlannerConfig
+from planners.types import PlanLevel
 
 
 def test_policy_predict_follows_sb3_conventions_and_intervenes():
@@ -20,7 +21,7 @@ def test_policy_predict_follows_sb3_conventions_and_intervenes():
     assert state is None and env.action_space.contains(action)
     assert info["human_action"][1] > 0.6  # the driver steps to 36 deg at once
     assert action[1] < 0.1  # the planner does not follow him towards the boundary
-    assert policy.last.timings.total_ms > 0 and policy.last.status == "ok"
+    assert policy.last.timings.total_ms > 0 and policy.last.status is PlanLevel.SHARED
     assert isinstance(policy.planner, HierarchicalPlanner)
 
 
@@ -33,7 +34,7 @@ def test_shared_control_wrapper_lets_an_agent_drive_as_the_human():
         assert not info["offroad"]
         if term or trunc:
             break
-    assert info["planner_status"] == "ok"
+    assert info["plan_level"] is PlanLevel.SHARED and not info["plan_fallback"]
     assert np.isclose(info["intervention_steer"], info["applied_action"][1] - dangerous[1])
 
 

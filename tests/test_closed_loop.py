@@ -48,7 +48,7 @@ def test_overtake_passes_both_stationary_cars_and_slows_in_the_sharp_turn():
     assert v_turn.min() < before.mean() - 1.0
     # the rollover bound (17e) holds wherever the MPCC's plan is applied (a braking fallback may
     # steer harder to get round the car: it is an emergency manoeuvre, not a plan)
-    planned = [abs(s["lat_acc_mps2"]) for s in ep.steps if s["plan_status"] == "ok"]
+    planned = [abs(s["lat_acc_mps2"]) for s in ep.steps if s["plan_level"].solved]
     assert max(planned) <= 0.6 + 0.02
     assert ep.metrics["fallbacks"] <= 0.05 * len(ep.steps)
 

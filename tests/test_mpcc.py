@@ -14,7 +14,7 @@ from planners.lower.model import rk4_step
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.paths import arc_path, reference_from_polyline, straight_path
 from planners.lower.solvers import SolveResult
-from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, ReferencePath, VehicleParams
+from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, PlanLevel, ReferencePath, VehicleParams
 from tests.mpcc_checks import assert_plan_feasible, body_corners, violations
 
 VEH = VehicleParams()
@@ -24,7 +24,9 @@ LANE = 2.5  # half of a 5 m lane (Scenario III)
 
 @pytest.fixture(scope="module")
 def mpcc() -> MPCC:
-    return MPCC(MPCCConfig())
+    m = MPCC(MPCCConfig(budget_ms=1000.0))  # no budget: these tests check what each level solves
+    m.prepare()
+    return m
 
 
 @pytest.fixture()
@@ -45,7 +47,7 @@ def static_car(x: float, y: float = 0.0) -> ObstacleTrack:
 def test_straight_road_cold_start(planner: MPCC) -> None:
     path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(accel=1.0))
-    assert plan.status == "ok", plan.solver_status
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
     assert_plan_feasible(plan, path, (), VEH, DTS)
     assert np.max(np.abs(plan.z[:, 1])) < 0.05  # stays on the centre line
     assert plan.z[-1, 2] > 7.5  # approaches v_ref = 8 m/s
@@ -56,7 +58,7 @@ def test_straight_road_cold_start(planner: MPCC) -> None:
 def test_curve_cold_start(planner: MPCC) -> None:
     path = arc_path(radius=40.0, straight=5.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=8.0)
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput())
-    assert plan.status == "ok", plan.solver_status
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
     assert_plan_feasible(plan, path, (), VEH, DTS)
     assert plan.z[-1, 3] > 0.3  # turned left with the road
     lateral = path.evaluate(plan.z[:, 5])[1] - plan.z[:, 1]
@@ -68,7 +70,7 @@ def test_obstacle_in_lane_is_avoided(planner: MPCC) -> None:
     path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
     obstacles = (static_car(25.0),)
     plan = planner.solve(EgoState(v=8.0), path, obstacles, HumanInput())
-    assert plan.status == "ok", plan.solver_status
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
     assert_plan_feasible(plan, path, obstacles, VEH, DTS)
     assert plan.z[-1, 2] < 1.0  # stopped (or nearly)
     assert np.max(body_corners(plan.z, VEH)[..., 0]) < 25.0 - VEH.length / 2  # behind its tail
@@ -183,7 +185,7 @@ def test_impossible_case_brakes(planner: MPCC) -> None:
     """A car appears 3 m ahead at 8 m/s: no plan avoids its ellipse; fall back to braking."""
     path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
     plan = planner.solve(EgoState(v=8.0), path, (static_car(4.0),), HumanInput(accel=2.0))
-    assert plan.status == "fallback_brake"
+    assert plan.status is PlanLevel.BRAKE
     assert np.all(np.isfinite(plan.z)) and np.all(np.isfinite(plan.u))
     accel, steer = plan.command()
     assert accel <= -planner.config.brake_decel + 1e-9 and math.isfinite(steer)
@@ -194,7 +196,7 @@ def test_impossible_case_brakes(planner: MPCC) -> None:
 def test_narrow_road_brakes_and_never_raises(planner: MPCC) -> None:
     path = straight_path(100.0, 0.5, -0.5, v_ref=8.0)  # narrower than the car
     plan = planner.solve(EgoState(v=5.0), path, (), HumanInput())
-    assert plan.status.startswith("fallback")
+    assert not plan.status.solved
     assert all(math.isfinite(c) for c in plan.command())
 
 
@@ -202,11 +204,11 @@ def test_garbage_input_never_raises(planner: MPCC) -> None:
     path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
     broken = type(path)(breaks=path.breaks, coeffs=np.full_like(path.coeffs, np.nan), v_ref=8.0)
     plan = planner.solve(EgoState(v=5.0), broken, (), HumanInput())
-    assert plan.status == "fallback_brake"
+    assert plan.status is PlanLevel.BRAKE
     assert all(math.isfinite(c) for c in plan.command())
     bad_track = ObstacleTrack(ident=1, length=4.7, width=1.8, states=np.zeros((3, 4)))  # wrong length
     plan = planner.solve(EgoState(v=5.0), path, (bad_track,), HumanInput())
-    assert plan.status == "fallback_brake" and "states" in plan.solver_status
+    assert plan.status is PlanLevel.BRAKE and "states" in plan.solver_status
 
 
 def test_shifted_previous_plan_is_the_first_fallback(planner: MPCC, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -221,13 +223,13 @@ def test_shifted_previous_plan_is_the_first_fallback(planner: MPCC, monkeypatch:
     monkeypatch.setattr(solver, "solve", lambda *a, **k: fail)
     ego = EgoState(v=float(good.z[1, 2]), delta=float(good.z[1, 4]))
     nxt = planner.solve(ego, path, (), HumanInput())
-    assert nxt.status == "fallback_shifted" and nxt.solver_status == "simulated failure"
+    assert nxt.status is PlanLevel.SHIFTED and nxt.solver_status.startswith("simulated failure")
     # the shifted plan continues the good one from the new ego state
     np.testing.assert_allclose(nxt.u[:9], good.u[1:10], atol=1e-9)
     assert_plan_feasible(nxt, path, (), VEH, DTS)
     # an obstacle that the shifted plan would hit: the chain goes on to braking
     nxt2 = planner.solve(ego, path, (static_car(float(nxt.z[12, 0])),), HumanInput())
-    assert nxt2.status == "fallback_brake"
+    assert nxt2.status is PlanLevel.BRAKE
 
 
 # ----------------------------------------------------------------------------- warm start

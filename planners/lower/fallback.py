@@ -67,27 +67,22 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
 
 def plan_is_safe(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
-    corners: bool = True,
+    corners: bool = True, n_circles: int = 4, lat_tol: float | None = None,
 ) -> bool:
     """Boundaries (14) (with the body corners unless ``corners`` is False), rollover (17e) and
-    ellipses (16) hold within tol on nodes 1..m."""
+    ellipses (16) hold within tol on nodes 1..m (``lat_tol``: another tolerance on (17e))."""
     if not np.all(np.isfinite(z)):
         return False
     lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
     return bool(
         np.min(boundary_margin(z[1:], path, vehicle, corners)) >= -tol
-        and np.min(collision_margin(z, obstacle_data, active, vehicle), initial=np.inf) >= -tol
-        and np.max(lat) <= vehicle.lat_max + tol
+        and np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles), initial=np.inf) >= -tol
+        and np.max(lat) <= vehicle.lat_max + (tol if lat_tol is None else lat_tol)
     )
 
 
-def braking_plan(
-    z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float, lookahead: float = 1.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
-    with look-ahead max(3 m, lookahead * v)), steering rate within its bound.  Never raises."""
-    z0 = np.nan_to_num(np.asarray(z0, dtype=float))
-    z0[2] = max(z0[2], 0.0)
+def _brake_rollout(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float,
+                   lookahead: float, lat_limit: float | None) -> tuple[np.ndarray, np.ndarray]:
     m = len(dts)
     z = np.empty((m + 1, 6))
     u = np.zeros((m, 2))
@@ -100,7 +95,10 @@ def braking_plan(
             tx, ty = path.evaluate(s_c + ld)[:2]
             alpha = np.arctan2(ty - zk[1], tx - zk[0]) - zk[3]
             target = np.arctan2(2 * vehicle.wheelbase * np.sin(alpha), ld)
-            target = float(np.clip(target, -vehicle.steer_max, vehicle.steer_max))
+            limit = vehicle.steer_max
+            if lat_limit is not None and zk[2] > 0.1:  # (17e): v^2 tan(delta) / L <= lat_max
+                limit = min(limit, float(np.arctan(lat_limit * vehicle.wheelbase / zk[2] ** 2)))
+            target = float(np.clip(target, -limit, limit))
             ddelta = np.clip((target - zk[4]) / dt, -vehicle.steer_rate_max, vehicle.steer_rate_max)
             if not np.isfinite(ddelta):
                 ddelta = 0.0
@@ -111,6 +109,34 @@ def braking_plan(
         z[k + 1] = rk4_step(zk, u[k], dt, vehicle)
         z[k + 1, 2] = max(z[k + 1, 2], 0.0)
     return z, u
+
+
+def braking_plan(
+    z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float, lookahead: float = 1.0,
+    obstacle_data: np.ndarray | None = None, active: np.ndarray | None = None, n_circles: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
+    with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
+    limited to lat_max / v^2 of (17e); the limit is dropped when the plan that keeps it would
+    collide or leave the road and the one without it would not.  Never raises."""
+    z0 = np.nan_to_num(np.asarray(z0, dtype=float))
+    z0[2] = max(z0[2], 0.0)
+    limited = _brake_rollout(z0, path, dts, vehicle, decel, lookahead, vehicle.lat_max)
+
+    def badness(z: np.ndarray) -> float:
+        try:
+            bad = max(0.0, -float(np.min(boundary_margin(z[1:], path, vehicle, True))))
+            if obstacle_data is not None and active is not None and np.any(active):
+                bad += max(0.0, -float(np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles)))) * 10.0
+            return bad
+        except Exception:  # noqa: BLE001
+            return np.inf
+
+    b_lim = badness(limited[0])
+    if b_lim <= 0.0:
+        return limited
+    free = _brake_rollout(z0, path, dts, vehicle, decel, lookahead, None)
+    return free if badness(free[0]) < b_lim else limited
 
 
 class Replay:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, state_bounds
 from planners.lower.fallback import Replay, braking_plan, plan_is_safe, shift_trajectory
 from planners.lower.model import NX
 from planners.lower.problem import (
@@ -32,7 +33,7 @@ from planners.lower.problem import (
     windows_cover,
 )
 from planners.lower.solvers import NLPSolver, SolveResult, SolverOptions
-from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, Plan, ReferencePath, VehicleParams
+from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, Plan, PlanLevel, ReferencePath, VehicleParams
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,14 @@ class MPCCWeights:
 
     def tracking_vector(self) -> list[float]:
         return [self.beta1, self.beta21, self.beta22, self.beta23, self.beta3, self.beta41, self.beta42]
+
+    @property
+    def human_free(self) -> bool:
+        """No human term: the automation of Sec. 3.2.1."""
+        return self.beta41 == 0.0 and self.beta42 == 0.0 or self.beta6 == 0.0
+
+    def automation(self) -> MPCCWeights:
+        return replace(self, beta41=0.0, beta42=0.0)
 
 
 @dataclass(frozen=True)
@@ -93,6 +102,11 @@ class MPCCConfig:
     cycle_dt: float | None = None  # time between solves for the warm-start shift; None: dts[0]
     max_window_resolves: int = 2  # re-solves when a node left its reference window
     retry_from_brake: bool = True  # on failure, solve again from the braking plan (a non-convex problem's second start)
+    # the fallback chain (PlanLevel): shared -> auto -> safe stop -> shifted plan -> braking plan
+    fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
+    fallback_safe_stop: bool = True  # then a solve that stops within the driving area
+    budget_ms: float = 30.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:
@@ -117,6 +131,28 @@ class MPCCConfig:
             raise ValueError(f"MPCCConfig.horizon.dts must be positive, got {self.horizon.dts!r}")
         if not self.abs_smoothing > 0:
             raise ValueError(f"MPCCConfig.abs_smoothing must be > 0, got {self.abs_smoothing!r}")
+        # safety keys: values that would remove a constraint are rejected, naming the key
+        if not isinstance(self.boundary_margin, (int, float)) or not 0.0 <= self.boundary_margin < 1.0:
+            raise ValueError(f"MPCCConfig.boundary_margin must be in [0, 1) m (a negative margin lets the body "
+                             f"leave the road), got {self.boundary_margin!r}")
+        if self.slack_l1 < 1e2:
+            raise ValueError(f"MPCCConfig.slack_l1 must be >= 100 (a small L1 penalty buys constraint violations "
+                             f"instead of braking), got {self.slack_l1!r}")
+        if self.slack_tol > 0.2 or self.safety_tol > 0.2:
+            raise ValueError(f"MPCCConfig.slack_tol and safety_tol must be <= 0.2 (larger accepts plans that cross "
+                             f"a boundary or an ellipse), got {self.slack_tol!r}, {self.safety_tol!r}")
+        if self.brake_decel < 2.0 or self.brake_decel > -self.vehicle.accel_min:
+            raise ValueError(f"MPCCConfig.brake_decel must be in [2, {-self.vehicle.accel_min}] m/s^2, got {self.brake_decel!r}")
+        if self.n_obstacles < 1:
+            raise ValueError(f"MPCCConfig.n_obstacles must be >= 1 (0 ignores every other vehicle), got {self.n_obstacles!r}")
+        if self.n_circles < 2:
+            raise ValueError(f"MPCCConfig.n_circles must be >= 2 (one circle does not cover the body), got {self.n_circles!r}")
+        if not isinstance(self.budget_ms, (int, float)) or not 2.0 <= self.budget_ms <= 1000.0:
+            raise ValueError(f"MPCCConfig.budget_ms must be in [2, 1000] ms, got {self.budget_ms!r}")
+        stop_time = self.vehicle.speed_max / self.brake_decel
+        if sum(self.horizon.dts) < stop_time:
+            raise ValueError(f"MPCCConfig.horizon.dts must span at least a stop from full speed at brake_decel "
+                             f"({stop_time:.1f} s), got {sum(self.horizon.dts):.2f} s")
 
     def slots(self, n_present: int) -> int:
         """Obstacle slots of the solver used for n_present obstacles."""
@@ -151,6 +187,19 @@ class _WarmStart:
     lam_g: np.ndarray
 
 
+@dataclass
+class _Attempt:
+    """One solve from one initial guess, with its window / envelope re-solves."""
+
+    res: SolveResult
+    iterations: int
+    z: np.ndarray | None  # the plan's states (replayed for a real-time iteration)
+    ok: bool
+    slack: float
+    why: str  # why it was rejected ("" when ok)
+    guess: tuple | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
+
+
 class MPCC:
     """The shared-control MPCC of eq. (17) with warm start and fallbacks."""
 
@@ -161,6 +210,7 @@ class MPCC:
         self._last: Plan | None = None
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple, tuple[np.ndarray, ...]] = {}
+        self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
 
     # ---------------------------------------------------------------- public
     def reset(self) -> None:
@@ -178,9 +228,21 @@ class MPCC:
 
     def prepare(self, order: int = 3) -> list[NLPSolver]:
         """Build (and on a fresh machine compile) every obstacle bucket's solver for paths of
-        polynomial ``order`` now, so that no later ``solve`` pays for it."""
+        polynomial ``order`` now, and run each once on a straight road: no later ``solve`` pays
+        for building, loading the library or a first call's allocations (tens of ms)."""
+        from planners.lower.paths import straight_path
+
         sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)})
-        return [self.solver(order, n) for n in sizes]
+        solvers = [self.solver(order, n) for n in sizes]
+        path = straight_path(120.0, 2.0, -2.0, v_ref=8.0, order=order)
+        far = np.tile([60.0, -30.0, 0.0, 0.0], (self.config.horizon.m + 1, 1))
+        for n in sizes:
+            self.reset()
+            tracks = [ObstacleTrack(ident=i, length=4.5, width=1.8, states=far + [0.0, -10.0 * i, 0.0, 0.0])
+                      for i in range(n)]
+            self.solve(EgoState(v=5.0), path, tracks, HumanInput(), budget_ms=1000.0)
+        self.reset()
+        return solvers
 
     def solve(
         self,
@@ -189,12 +251,21 @@ class MPCC:
         obstacles: Sequence[ObstacleTrack] = (),
         human: HumanInput | None = None,
         weights: MPCCWeights | Mapping[str, float] | None = None,
+        limits: Limits | None = None,
+        budget_ms: float | None = None,
     ) -> Plan:
-        """One cycle of eq. (17) in the ego frame; a failed solve yields a fallback plan."""
+        """One cycle of eq. (17) in the ego frame, through the fallback chain of
+        :class:`planners.types.PlanLevel`: the shared-control solve (or the automation solve when
+        ``weights`` have no human term), the automation solve warm-started from the failed one, a
+        safe-stop solve, the previous plan shifted, a braking plan. Each level is tried only when
+        the one before fails, and no SQP solve starts that would end past ``budget_ms`` (default
+        ``config.budget_ms``). Never raises."""
         t0 = time.perf_counter()
         human = human or HumanInput()
+        limits = limits or Limits()
+        budget = self.config.budget_ms if budget_ms is None else budget_ms
         try:
-            plan = self._solve(ego, path, obstacles, human, self._weights(weights), t0)
+            plan = self._chain(ego, path, obstacles, human, self._weights(weights), limits, t0, budget)
         except Exception as exc:  # noqa: BLE001 - the planner must always return a command
             self._warm = None
             plan = self._fallback(ego, path, None, None, t0, f"error: {type(exc).__name__}: {exc}", 0, math.nan, math.nan)
@@ -202,15 +273,22 @@ class MPCC:
         return plan
 
     # ---------------------------------------------------------------- internals
-    def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        """lbw, ubw, lbg, ubg; memoised per shape and activity pattern (only z_0 changes)."""
+    def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray, nodes: dict | None = None) -> tuple[np.ndarray, ...]:
+        """lbw, ubw, lbg, ubg; memoised per shape and activity pattern (only z_0 and the
+        per-node bounds of :func:`planners.lower.envelope.state_bounds` change)."""
         key = (ocp.shape, tuple(bool(a) for a in active))
+        inf = self.config.solver.qp_inf
         if key not in self._bound_memo:
-            inf = self.config.solver.qp_inf
             self._bound_memo[key] = ocp.variable_bounds(np.zeros(NX), inf) + ocp.constraint_bounds(active, inf)
         lbw, ubw, lbg, ubg = self._bound_memo[key]
         lbw, ubw = lbw.copy(), ubw.copy()
         lbw[:NX] = ubw[:NX] = z0
+        if nodes is not None:
+            per = NX + NU
+            k = np.arange(1, ocp.shape.m + 1) * per
+            ubw[k + 2] = np.minimum(ubw[k + 2], np.minimum(nodes["v_hi"][1:], inf))
+            ubw[k + 5] = np.minimum(ubw[k + 5], np.minimum(nodes["s_hi"][1:], inf))
+            lbw[k + 5] = np.maximum(lbw[k + 5], nodes["s_lo"][1:])
         return lbw, ubw, lbg, ubg
 
     def _weights(self, weights: MPCCWeights | Mapping[str, float] | None) -> MPCCWeights:
@@ -253,69 +331,92 @@ class MPCC:
         z[0] = z0
         return z, np.zeros((m, NU)), None, None
 
-    def _solve(
+    def _chain(
         self,
         ego: EgoState,
         path: ReferencePath,
         obstacles: Sequence[ObstacleTrack],
         human: HumanInput,
         weights: MPCCWeights,
+        limits: Limits,
         t0: float,
+        budget_ms: float,
     ) -> Plan:
         cfg = self.config
         order = int(np.asarray(path.coeffs).shape[2]) - 1
         chosen = self._select_obstacles(obstacles)
-        solver = self.solver(max(order, 1), len(chosen))
+        t_build = time.perf_counter()
+        solver = self.solver(max(order, 1), len(chosen))  # built on first use: not part of the budget
+        deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
         ocp, shape = solver.ocp, solver.ocp.shape
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
         obs_data, active = obstacle_params(
             shape, chosen, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
         )
-        w_t, w_h = stage_factors(shape.dts, weights.beta5, weights.beta6, cfg.decay_index)
-        lbw, ubw, lbg, ubg = self._bounds(ocp, z0, active)
-        data = (weights.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
-        guess = self._guess(shape, z0, path)
-        rti = cfg.solver.backend == "rti" and guess[2] is not None  # one SQP step when warm
-        iters, best = 0, None
-        for attempt in ("first", "rescue", "brake"):
-            if attempt == "rescue":  # a rejected real-time iteration: converge from it
-                if not rti or best is None:
-                    continue
-                z, u = ocp.split(best[0].w)
-                guess = (z, u, best[0].lam_x, best[0].lam_g)
-            elif attempt == "brake":  # a second start that stops before what the first drove through
-                if not cfg.retry_from_brake:
-                    break
-                zb, ub = braking_plan(z0, path, np.asarray(shape.dts), cfg.vehicle, cfg.brake_decel)
-                guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
-            one = rti and attempt == "first"
-            res, n = self._attempt(solver, path, human, data, guess, (lbw, ubw, lbg, ubg), one)
-            iters += n
-            ok, slack, z = self._verdict(ocp, res, z0, path, obs_data, active, one)
-            if z is not None and (best is None or slack < best[1]):
-                best = (res, slack, z)
-            if ok:
-                best = (res, slack, z)
-                break
-        if best is None:
-            self._warm = None
-            return self._fallback(ego, path, obs_data, active, t0, res.status, iters, math.nan, res.cost)
-        res, max_slack, z = best
-        _, u = ocp.split(res.w)
-        self._warm = _WarmStart(shape, z, u, res.lam_x, res.lam_g)
-        if not ok:
-            return self._fallback(ego, path, obs_data, active, t0, res.status, iters, max_slack, res.cost)
-        return Plan(
-            times=cfg.horizon.times,
-            z=z,
-            u=u[:, :2].copy(),
-            status="ok",
-            solver_status=res.status,
-            iterations=iters,
-            max_slack=max_slack,
-            solve_ms=(time.perf_counter() - t0) * 1e3,
-            cost=res.cost,
-        )
+        dts = np.asarray(shape.dts)
+        levels = [PlanLevel.AUTO if weights.human_free else PlanLevel.SHARED]
+        if cfg.fallback_auto and levels[0] is PlanLevel.SHARED:
+            levels.append(PlanLevel.AUTO)
+        if cfg.fallback_safe_stop:
+            levels.append(PlanLevel.SAFE_STOP)
+        warm = self._guess(shape, z0, path)
+        brake_guess = None
+        iters, failed, last = 0, None, None
+        for level in levels:
+            w = weights if level is PlanLevel.SHARED else weights.automation()
+            lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
+            w_t, w_h = stage_factors(dts, w.beta5, w.beta6, cfg.decay_index)
+            data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
+            starts: list[tuple | None] = []
+            if level is levels[0]:
+                starts.append(warm)
+            elif failed is not None:  # warm-started from the failed level's iterate and duals
+                starts.append(failed)
+            if level is PlanLevel.SAFE_STOP or cfg.retry_from_brake:
+                starts.append(None)  # the braking plan: a second start that stops before what the first drove through
+            for guess in starts:
+                first = level is levels[0] and guess is warm
+                one = first and cfg.solver.backend == "rti" and warm[2] is not None
+                n_exp = 1 if one else (3 if guess is not None and guess[2] is not None else cfg.solver.max_iter)
+                if not first and time.perf_counter() + 1e-3 * self._expected_ms(n_exp) > deadline:
+                    continue  # over budget: hand over to the next level
+                if guess is None:
+                    if brake_guess is None:
+                        zb, ub = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data,
+                                              active=active, n_circles=cfg.n_circles)
+                        brake_guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
+                    guess = brake_guess
+                out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline)
+                if one and not out.ok and out.guess is not None and \
+                        time.perf_counter() + 1e-3 * self._expected_ms(3) <= deadline:
+                    # a rejected real-time iteration: converge from it at the same level
+                    iters += out.iterations
+                    out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
+                                        False, deadline)
+                iters += out.iterations
+                last = out
+                if out.ok:
+                    _, u = ocp.split(out.res.w)
+                    self._warm = _WarmStart(shape, out.z, u, out.res.lam_x, out.res.lam_g)
+                    return Plan(times=cfg.horizon.times, z=out.z, u=u[:, :2].copy(), status=level,
+                                solver_status=out.res.status, iterations=iters, max_slack=out.slack,
+                                solve_ms=(time.perf_counter() - t0) * 1e3, cost=out.res.cost)
+                if out.guess is not None:
+                    failed = out.guess
+        self._warm = None
+        if last is None:
+            return self._fallback(ego, path, obs_data, active, t0, "over budget", iters, math.nan, math.nan)
+        why = f"{last.res.status}; rejected: {last.why}"
+        return self._fallback(ego, path, obs_data, active, t0, why, iters, last.slack, last.res.cost)
+
+    def _expected_ms(self, iterations: int) -> float:
+        """A guess of an attempt's wall time from the SQP iterations it may take and the time per
+        iteration measured so far (a running estimate leaning to the slow side)."""
+        return self._ms_iter * iterations
+
+    def _record_ms(self, ms: float, iterations: int) -> None:
+        per = ms / max(iterations, 1)
+        self._ms_iter = max(0.8 * self._ms_iter + 0.2 * per, 0.5 * per)
 
     def _verdict(
         self, ocp: OCP, res: SolveResult, z0: np.ndarray, path: ReferencePath, obs_data: np.ndarray, active: np.ndarray, one: bool
@@ -333,29 +434,51 @@ class MPCC:
         if not one:
             return res.success and slack <= cfg.slack_tol, slack, z
         z, _ = self._replay(z0, u[:, :2])
-        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners)
+        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners,
+                                            cfg.n_circles)
         return safe and slack <= cfg.slack_tol, slack, z
 
     def _attempt(
-        self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: tuple, guess: tuple, bounds: tuple, one: bool
-    ) -> tuple[SolveResult, int]:
-        """Solve from one initial guess; re-select the reference windows while a node left its own."""
+        self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: tuple, guess: tuple, z0: np.ndarray,
+        obs_data: np.ndarray, active: np.ndarray, limits: Limits, level: PlanLevel, one: bool, deadline: float,
+    ) -> _Attempt:
+        """Solve from one initial guess; solve again (within the budget) while a node left its
+        reference window or the plan left the speed envelope taken at the guess's distances."""
+        cfg = self.config
         ocp, shape = solver.ocp, solver.ocp.shape
         z, u, lam_x, lam_g = guess
         w0 = ocp.join(z, u)
-        iters = 0
-        for _ in range(self.config.max_window_resolves + 1):
+        times = cfg.horizon.times
+        safe_stop = level is PlanLevel.SAFE_STOP
+        iters, why = 0, "budget"
+        for _ in range(cfg.max_window_resolves + 1):
+            nodes = state_bounds(path, cfg.vehicle, cfg.envelope, limits, times, float(z0[2]), z[:, 5], safe_stop)
+            if safe_stop:
+                nodes["v_hi"][-1] = 0.0  # at rest by the horizon's end (5 s: enough from any speed)
+            bounds = self._bounds(ocp, z0, active, nodes)
             windows, cover = select_windows(path, z[:, 5], shape.window, shape.order)
             p = pack_params(shape, path, (human.accel, human.steer), *data, windows)
+            t_start = time.perf_counter()
             res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one)
+            self._record_ms(1e3 * (time.perf_counter() - t_start), res.iterations)
             iters += res.iterations
-            if not np.all(np.isfinite(res.w)):
-                break
-            z, _ = ocp.split(res.w)
-            if windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None):
+            ok, slack, zs = self._verdict(ocp, res, z0, path, obs_data, active, one)
+            if zs is None:
+                return _Attempt(res, iters, None, False, slack, "not finite", None)
+            z, uu = ocp.split(res.w)
+            nxt = (z, uu, res.lam_x, res.lam_g)
+            covered = windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None)
+            inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
+            if not ok:
+                why = "slack" if slack > cfg.slack_tol else ("unsafe replay" if one else "not converged")
+                return _Attempt(res, iters, zs, False, slack, why, nxt)
+            if (covered and inside) or one:
+                return _Attempt(res, iters, zs, covered, slack, "" if covered else "window", nxt)
+            why = "window" if not covered else "envelope"
+            if time.perf_counter() + 1e-3 * self._expected_ms(2) > deadline:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
-        return res, iters
+        return _Attempt(res, iters, zs, False, slack, why, nxt)
 
     def _fallback(
         self,
@@ -373,18 +496,20 @@ class MPCC:
         cfg = self.config
         times, dts = cfg.horizon.times, np.asarray(cfg.horizon.dts)
         z0 = np.nan_to_num(clip_initial_state(ego.as_array(), cfg.vehicle))
-        status, z, u = "fallback_brake", None, None
+        status, z, u = PlanLevel.BRAKE, None, None
         last = self._last
         if last is not None and last.z.shape == (len(times), NX) and np.all(np.isfinite(last.u)):
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners):
-                    status, z, u = "fallback_shifted", zs, us
+                if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
+                                                         cfg.body_corners, cfg.n_circles):
+                    status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
         if z is None:
-            z, u = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel)
+            z, u = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active,
+                                n_circles=cfg.n_circles)
         return Plan(
             times=times,
             z=z,

@@ -1,0 +1,151 @@
+"""Anticipation: per-node bounds on the speed v and the travelled distance s of the MPCC.
+
+The paper bounds the lateral acceleration at every node, (17e), but only inside the 5 s
+horizon and only as the ego turns: a human who holds the throttle can carry a speed into a
+turn that (17e) then cannot absorb. These bounds extend (17c) (the box on v and s) with what
+the road ahead implies, so the human's throttle is overridden before the turn, not in it:
+
+* a **speed envelope** v <= V(s): V is sqrt(lat_max / |kappa(s)|) of the reference path's
+  curvature (kappa = dPhi/ds, averaged over a window) and sqrt(2 a d) to a stop station d ahead, each reached from
+  behind at the comfortable deceleration a (a backward pass, V(s) = min(V_c(s),
+  sqrt(V(s + ds)^2 + 2 a ds)));
+* a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4);
+* a **clearance** s_k >= S_k (a committed conflict area): the ego keeps moving until its
+  centroid has left the area, whatever the human does.
+
+The bounds are box bounds of the nodes' states (free in the QP), taken at the warm start's
+distances and checked again on the solution (:func:`envelope_violation`). Each bound is
+relaxed where the ego cannot meet it from z_0 at full braking, so the problem stays feasible.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.types import Conflict, ReferencePath, VehicleParams
+
+
+@dataclass(frozen=True)
+class EnvelopeConfig:
+    """How the bounds are built; every field documented with what it extends."""
+
+    enabled: bool = True  # speed envelope on v (extends (17c) with (17e) ahead)
+    decel: float = 2.0  # comfortable deceleration towards a slower part of the envelope [m/s^2]
+    lat_fraction: float = 1.0  # share of lat_max of (17e) the envelope plans with
+    v_floor: float = 1.0  # the envelope never goes below this (a kink in a path must not stop the car) [m/s]
+    relax_decel: float = 6.0  # bounds the ego cannot meet from z_0 move back to braking at this rate [m/s^2]
+    lookahead_margin: float = 2.0  # the envelope at node k is its minimum over [s_k, s_k + margin] [m]
+    ds: float = 0.5  # grid of the backward pass [m]
+    # kappa is the heading change over this window: the exact curvature on a sustained turn, a
+    # lane change's S (which the MPCC flattens within its lane) counts far less than its peak [m]
+    curvature_window: float = 25.0
+    clear_speed: float = 1.5  # a committed ego keeps at least this speed in the conflict area [m/s]
+    clear_accel: float = 1.0  # ... reached at this acceleration [m/s^2]
+    tol: float = 0.3  # a solution above the envelope at its own s by more than this is solved again [m/s]
+
+    def __post_init__(self) -> None:
+        for name in ("decel", "lat_fraction", "relax_decel", "ds", "clear_speed", "clear_accel", "tol", "curvature_window"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"EnvelopeConfig.{name} must be a finite number > 0, got {v!r}")
+        if not 0 < self.lat_fraction <= 1:
+            raise ValueError(f"EnvelopeConfig.lat_fraction must be in (0, 1], got {self.lat_fraction!r}")
+        if self.relax_decel > 7.0:
+            raise ValueError(f"EnvelopeConfig.relax_decel must be <= 7 m/s^2 (the ego's braking), got {self.relax_decel!r}")
+        for name in ("v_floor", "lookahead_margin"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"EnvelopeConfig.{name} must be a finite number >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What the road asks of the plan beyond the path: a stop and a committed conflict area."""
+
+    stop: float | None = None  # the centroid stays before this distance [m]
+    conflict: Conflict | None = None  # a committed conflict area: keep moving through it
+
+    def must_clear(self, v0: float, decel: float) -> float | None:
+        """The distance the centroid must pass, once the ego's front is in the committed area or
+        it can no longer stop before it at ``decel`` (before that, the human may still stop)."""
+        c = self.conflict
+        if c is None or not c.committed or c.exit <= 0.0:
+            return None
+        return c.exit if c.enter <= v0 * v0 / (2.0 * decel) + 0.5 else None
+
+
+def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, stop: float | None,
+                   reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """(s, V(s)) on [0, reach] (see the module docstring)."""
+    s = np.arange(0.0, max(reach, cfg.ds) + cfg.ds, cfg.ds)
+    half = 0.5 * cfg.curvature_window
+    kappa = np.abs(path.evaluate(s + half)[2] - path.evaluate(np.maximum(s - half, path.breaks[0]))[2]) / (
+        s + half - np.maximum(s - half, path.breaks[0]))
+    v = np.sqrt(cfg.lat_fraction * vehicle.lat_max / np.maximum(kappa, 1e-6))
+    v = np.clip(v, cfg.v_floor, vehicle.speed_max)
+    if stop is not None:
+        v = np.minimum(v, np.sqrt(2.0 * cfg.decel * np.maximum(stop - s, 0.0)))
+    # backward pass: V(s_i) = min over j >= i of sqrt(v_j^2 + 2 a (s_j - s_i))
+    a2 = 2.0 * cfg.decel
+    v2 = np.minimum.accumulate((v**2 + a2 * s)[::-1])[::-1] - a2 * s
+    return s, np.sqrt(np.maximum(v2, 0.0))
+
+
+def _window_min(grid: np.ndarray, values: np.ndarray, lo: np.ndarray, width: float) -> np.ndarray:
+    """min of values over [lo, lo + width] on a uniform grid, per entry of lo."""
+    ds = grid[1] - grid[0]
+    i0 = np.clip(np.floor(lo / ds).astype(int), 0, len(grid) - 1)
+    n = int(np.ceil(width / ds)) + 1
+    idx = np.clip(i0[:, None] + np.arange(n)[None, :], 0, len(grid) - 1)
+    return values[idx].min(axis=1)
+
+
+def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, limits: Limits,
+                 times: np.ndarray, v0: float, s_guess: np.ndarray, safe_stop: bool = False
+                 ) -> dict[str, np.ndarray]:
+    """Per-node bounds (nodes 0..m) on v and s: ``v_hi``, ``s_lo``, ``s_hi``.
+
+    ``safe_stop``: the bounds of the safe-stop level (no clearance bound: stopping is the aim).
+    """
+    m1 = len(times)
+    v_hi = np.full(m1, vehicle.speed_max)
+    s_lo = np.zeros(m1)
+    s_hi = np.full(m1, np.inf)
+    t = np.asarray(times, dtype=float)
+    relax_v = np.maximum(v0 - cfg.relax_decel * t, 0.0)  # full braking from z_0
+    # the distance covered braking at relax_decel: nothing can stop sooner than this
+    t_stop = v0 / cfg.relax_decel
+    tt = np.minimum(t, t_stop)
+    relax_s = v0 * tt - 0.5 * cfg.relax_decel * tt**2
+    if cfg.enabled:
+        reach = float(np.max(s_guess)) + cfg.lookahead_margin + 1.0
+        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach)
+        v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
+    if limits.stop is not None:
+        s_hi = np.maximum(np.full(m1, limits.stop), relax_s + 0.05)
+    clear = limits.must_clear(v0, cfg.decel)
+    if clear is not None and not safe_stop:
+        # progress of a profile that reaches clear_speed at clear_accel (or brakes to it from above)
+        v_min = min(cfg.clear_speed, float(v_hi.min()) * 0.9)
+        if v0 < v_min:
+            ta = np.minimum(t, (v_min - v0) / cfg.clear_accel)
+            prog = v0 * ta + 0.5 * cfg.clear_accel * ta**2 + v_min * (t - ta)
+        else:
+            tb = np.minimum(t, (v0 - v_min) / cfg.relax_decel)
+            prog = v0 * tb - 0.5 * cfg.relax_decel * tb**2 + v_min * (t - tb)
+        s_lo = np.minimum(0.8 * prog, clear)
+    s_lo[0] = 0.0
+    v_hi[0] = np.inf
+    s_hi[0] = np.inf
+    return {"v_hi": v_hi, "s_lo": s_lo, "s_hi": s_hi}
+
+
+def envelope_violation(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, limits: Limits,
+                       z: np.ndarray, v0: float, times: np.ndarray) -> float:
+    """How far the plan's speeds exceed the envelope at the plan's own distances [m/s]
+    (0 when the envelope is off); the bounds were taken at the guess's distances."""
+    if not cfg.enabled:
+        return 0.0
+    b = state_bounds(path, vehicle, cfg, limits, times, v0, z[:, 5])
+    return float(np.max(z[1:, 2] - b["v_hi"][1:], initial=0.0))
