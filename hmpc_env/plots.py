@@ -12,6 +12,15 @@ import numpy as np
 from matplotlib.collections import PolyCollection
 
 from planners.geometry import body_corners
+from planners.types import PlanLevel
+
+LEVEL_COLOURS = {PlanLevel.SHARED: "tab:blue", PlanLevel.AUTO: "tab:cyan", PlanLevel.SAFE_STOP: "tab:orange",
+                 PlanLevel.SHIFTED: "tab:purple", PlanLevel.BRAKE: "tab:red", PlanLevel.HUMAN: "0.5"}
+LEVEL_ORDER = list(LEVEL_COLOURS)
+
+
+def _levels(episode) -> list[PlanLevel | None]:
+    return [None if s.get("plan_level") is None else PlanLevel(s["plan_level"]) for s in episode.steps]
 
 
 def _lane_polygons(net, lanes) -> list[np.ndarray]:
@@ -71,13 +80,28 @@ def plot_steering(env, episode, path: str | Path) -> Path:
     ego = np.array(episode.ego)
     t = np.array([s["time_s"] for s in episode.steps])
     human = np.degrees([s["human_steer"] for s in episode.steps])
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    levels = _levels(episode)
+    shown = any(lv is not None for lv in levels)
+    fig, axes = plt.subplots(2 if shown else 1, 1, figsize=(8, 4.5 if shown else 3.5), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [4, 1]} if shown else None)
+    ax = axes[0, 0]
     ax.plot(t, np.concatenate(([human[0]], human[:-1])), label="human input", color="tab:red", ls="--")
     ax.plot(ego[:, 0], np.degrees(ego[:, 5]), label="applied (ego delta)", color="tab:blue")
-    ax.set_xlabel("t [s]")
     ax.set_ylabel("steering angle [deg]")
     ax.legend()
     ax.grid(alpha=0.3)
+    if shown:  # which level of the fallback chain served each cycle
+        lv_ax = axes[1, 0]
+        for level in LEVEL_ORDER:
+            sel = np.array([lv is level for lv in levels])
+            if sel.any():
+                lv_ax.scatter(t[sel], np.full(sel.sum(), LEVEL_ORDER.index(level)), s=6, marker="s",
+                              color=LEVEL_COLOURS[level], label=level.value)
+        lv_ax.set_yticks(range(len(LEVEL_ORDER)), [lv.value for lv in LEVEL_ORDER], fontsize=7)
+        lv_ax.set_ylim(len(LEVEL_ORDER) - 0.5, -0.5)
+        lv_ax.set_ylabel("level", fontsize=8)
+        lv_ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
     return _save(fig, path)
 
 
@@ -87,9 +111,16 @@ def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path, dt: fl
     drawn = False
     for name, episodes in episodes_by_name.items():
         for ep in episodes[:1]:
-            ms = [s.get("cycle_ms", np.nan) for s in ep.steps]
+            ms = np.array([s.get("cycle_ms", np.nan) for s in ep.steps], dtype=float)
             if np.isfinite(ms).any():
-                ax.plot(np.arange(len(ms)) * dt, ms, label=name, lw=0.9)
+                t = np.arange(len(ms)) * dt
+                ax.plot(t, ms, label=name, lw=0.9)
+                levels = _levels(ep)
+                for level in LEVEL_ORDER[1:]:  # cycles not served by the shared solve, marked by level
+                    sel = np.array([lv is level for lv in levels])
+                    if sel.any() and not (level is PlanLevel.AUTO and all(lv is PlanLevel.AUTO for lv in levels)):
+                        ax.scatter(t[sel], ms[sel], s=10, color=LEVEL_COLOURS[level], zorder=3,
+                                   label=f"{name}: {level.value}")
                 drawn = True
     if not drawn:
         plt.close(fig)

@@ -367,13 +367,16 @@ class MPCC:
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
             w_t, w_h = stage_factors(dts, w.beta5, w.beta6, cfg.decay_index)
             data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
+            # initial guesses: the shifted last plan for the first level, the failed level's iterate and
+            # duals for the automation solve; then (a non-convex problem's second start) the braking plan,
+            # which stops before what the first drove through; only the braking plan for the safe stop
             starts: list[tuple | None] = []
             if level is levels[0]:
                 starts.append(warm)
-            elif failed is not None:  # warm-started from the failed level's iterate and duals
+            elif level is PlanLevel.AUTO and failed is not None:
                 starts.append(failed)
             if level is PlanLevel.SAFE_STOP or cfg.retry_from_brake:
-                starts.append(None)  # the braking plan: a second start that stops before what the first drove through
+                starts.append(None)
             for guess in starts:
                 first = level is levels[0] and guess is warm
                 one = first and cfg.solver.backend == "rti" and warm[2] is not None

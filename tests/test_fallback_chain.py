@@ -1,0 +1,163 @@
+"""The lower level's fallback chain (PlanLevel), its budget, and the anticipation bounds
+(speed envelope, stop, clearance) on the real CasADi solver."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from planners.lower.envelope import EnvelopeConfig, Limits, speed_envelope
+from planners.lower.fallback import braking_plan
+from planners.lower.model import yaw_rate
+from planners.lower.mpcc import MPCC, MPCCConfig
+from planners.lower.paths import arc_path, straight_path
+from planners.lower.problem import N_WEIGHTS
+from planners.lower.solvers import SolveResult
+from planners.types import Conflict, EgoState, Horizon, HumanInput, ObstacleTrack, PlanLevel, VehicleParams
+from tests.mpcc_checks import assert_plan_feasible
+
+VEH = VehicleParams()
+DTS = Horizon().dts
+LANE = 2.5
+
+
+@pytest.fixture(scope="module")
+def mpcc() -> MPCC:
+    m = MPCC(MPCCConfig(budget_ms=1000.0))
+    m.prepare()
+    return m
+
+
+@pytest.fixture()
+def planner(mpcc: MPCC) -> MPCC:
+    mpcc.reset()
+    return mpcc
+
+
+def _fail_when(planner: MPCC, monkeypatch, predicate) -> None:
+    """Every solver of ``planner`` reports a failure for the calls whose parameters match."""
+    for solver in planner._solvers.values():
+        inner = solver.solve
+
+        def solve(w0, p, *args, _inner=inner, _solver=solver, **kwargs):
+            if predicate(_solver, np.asarray(p)):
+                nan = np.full(_solver.ocp.nw, np.nan)
+                return SolveResult(nan, nan, np.full(len(args[2]), np.nan), False, "simulated failure", 1, math.nan)
+            return _inner(w0, p, *args, **kwargs)
+
+        monkeypatch.setattr(solver, "solve", solve)
+
+
+def _human_weighted(solver, p) -> bool:
+    """The parameters carry a human term (beta41 or beta42 > 0 at some node)."""
+    lay = solver.ocp.layout
+    res_w = p[lay.res_w].reshape(-1, N_WEIGHTS)
+    return bool(np.any(res_w[:, 5:] > 0))
+
+
+def _moving(solver, p) -> bool:
+    return bool(p[solver.ocp.layout.v_ref][0] > 0)
+
+
+def test_first_level_is_shared_with_a_human_and_auto_without(planner: MPCC) -> None:
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    assert planner.solve(EgoState(v=6.0), path, (), HumanInput(accel=1.0)).status is PlanLevel.SHARED
+    planner.reset()
+    auto = planner.config.weights.automation()
+    assert planner.solve(EgoState(v=6.0), path, (), HumanInput(accel=1.0), weights=auto).status is PlanLevel.AUTO
+
+
+def test_automation_serves_when_the_shared_solve_fails(planner: MPCC, monkeypatch) -> None:
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    _fail_when(planner, monkeypatch, _human_weighted)
+    plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(accel=3.0, steer=0.5))
+    assert plan.status is PlanLevel.AUTO and plan.ok
+    assert_plan_feasible(plan, path, (), VEH, DTS)
+
+
+def test_safe_stop_stops_inside_the_road_when_both_solves_fail(planner: MPCC, monkeypatch) -> None:
+    path = arc_path(radius=30.0, straight=10.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=8.0)
+    _fail_when(planner, monkeypatch, _moving)  # every solve that wants to keep going fails
+    car = ObstacleTrack(ident=1, length=4.7, width=1.8, states=np.tile([-30.0, 0.0, 0.0, 0.0], (len(DTS) + 1, 1)))
+    plan = planner.solve(EgoState(v=8.0), path, (car,), HumanInput(accel=3.0))
+    assert plan.status is PlanLevel.SAFE_STOP and plan.ok
+    assert plan.z[-1, 2] == pytest.approx(0.0, abs=1e-3)  # at rest by the horizon's end
+    assert_plan_feasible(plan, path, (car,), VEH, DTS)  # road, ellipses and (17e) kept
+
+
+def test_over_budget_hands_over_without_solving_again(planner: MPCC, monkeypatch) -> None:
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    good = planner.solve(EgoState(v=6.0), path, (), HumanInput())
+    calls = []
+    for solver in planner._solvers.values():
+        inner = solver.solve
+
+        def slow(*a, _inner=inner, **k):
+            calls.append(1)
+            time.sleep(0.02)
+            nan = np.full(len(a[0]), np.nan)
+            return SolveResult(nan, nan, np.full(len(a[4]), np.nan), False, "simulated failure", 1, math.nan)
+
+        monkeypatch.setattr(solver, "solve", slow)
+    plan = planner.solve(EgoState(v=float(good.z[1, 2]), delta=float(good.z[1, 4])), path, (), HumanInput(),
+                         budget_ms=10.0)
+    assert len(calls) == 1  # the first attempt always runs; nothing else fits in 10 ms
+    assert plan.status is PlanLevel.SHIFTED and plan.solve_ms < 40.0
+
+
+def test_braking_plan_keeps_the_rollover_bound_unless_that_collides() -> None:
+    path = arc_path(radius=15.0, straight=2.0, angle=np.pi / 2, b_left=6.0, b_right=-6.0, v_ref=8.0)
+    z0 = np.array([0.0, 0.0, 9.0, 0.0, 0.0, 0.0])
+    z, _ = braking_plan(z0, path, np.asarray(DTS), VEH, 5.0)
+    lat = np.abs(z[:, 2] * yaw_rate(z[:, 2], z[:, 4], VEH))
+    assert lat.max() <= VEH.lat_max + 1e-6
+    assert z[-1, 2] == 0.0
+
+
+def test_speed_envelope_is_the_rollover_speed_reached_at_the_comfortable_deceleration() -> None:
+    cfg = EnvelopeConfig()
+    path = arc_path(radius=12.0, straight=40.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=10.0, tail=30.0)
+    s, v = speed_envelope(path, VEH, cfg, None, 80.0)
+    in_turn = (s > 40.0 + cfg.curvature_window / 2) & (s < 40.0 + 12.0 * np.pi / 2 - cfg.curvature_window / 2)
+    assert np.allclose(v[in_turn], math.sqrt(VEH.lat_max * 12.0), rtol=0.05)
+    # behind the turn the envelope rises no faster than the comfortable deceleration allows
+    dv2 = np.diff(v**2) / np.diff(s)
+    assert np.all(dv2 >= -2.0 * cfg.decel - 1e-6)
+    # a stop 20 m ahead: the envelope is zero there
+    _, v_stop = speed_envelope(path, VEH, cfg, 20.0, 80.0)
+    assert v_stop[int(20.0 / cfg.ds)] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_human_throttle_is_overridden_before_a_turn(planner: MPCC) -> None:
+    """+3 m/s^2 from the human towards a R = 12 m turn 15 m ahead: the plan slows down now and
+    enters the turn no faster than (17e) allows, with no fallback."""
+    path = arc_path(radius=12.0, straight=15.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=12.0, tail=30.0)
+    plan = planner.solve(EgoState(v=10.0), path, (), HumanInput(accel=3.0))
+    assert plan.status is PlanLevel.SHARED
+    assert plan.command()[0] < 0.0  # braking already, against the human's throttle
+    in_turn = (plan.z[:, 5] > 15.0 + 3.0) & (plan.z[:, 5] < 15.0 + 12.0 * np.pi / 2)
+    assert in_turn.any() and plan.z[in_turn, 2].max() <= 3.5  # from 10 m/s, while the human asks for more
+    assert_plan_feasible(plan, path, (), VEH, DTS)
+
+
+def test_a_stop_bound_holds_against_a_human_who_accelerates(planner: MPCC) -> None:
+    path = straight_path(100.0, LANE, -LANE, v_ref=10.0)
+    plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(accel=3.0), limits=Limits(stop=12.0))
+    assert plan.ok and plan.z[:, 5].max() <= 12.0 + 1e-3 and plan.z[-1, 2] < 0.1
+
+
+def test_a_committed_conflict_keeps_the_ego_moving_against_a_human_who_brakes(planner: MPCC) -> None:
+    path = arc_path(radius=12.0, straight=2.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=6.0, tail=30.0)
+    area = Conflict(enter=-2.0, exit=14.0, committed=True)
+    plan = planner.solve(EgoState(v=2.0), path, (), HumanInput(accel=-7.0), limits=Limits(conflict=area))
+    assert plan.ok
+    assert plan.z[-1, 5] >= 0.8 * 5.0  # still moving on: at least the clearance profile
+    inside = plan.z[:, 5] < area.exit
+    assert plan.z[inside, 2][1:].min() > 0.5  # never at rest inside the area
+    # without the commitment the plan follows the human's brake
+    planner.reset()
+    free = planner.solve(EgoState(v=2.0), path, (), HumanInput(accel=-7.0))
+    assert free.command()[0] < -3.0 and free.z[10, 2] < 0.1
+    assert plan.command()[0] > free.command()[0] + 1.0
