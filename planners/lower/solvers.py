@@ -5,6 +5,8 @@
 * ``"rti"``: the same with one SQP iteration per warm-started call (real-time iteration);
   the shifted previous solution carries the convergence over the cycles.  Cold starts, and
   iterates the caller rejects, get the full SQP (``solve(..., one_iteration=False)``).
+  The one iteration takes the full Gauss-Newton step, without sqpmethod's line search
+  (``SolverOptions.rti_line_search``): see that field.
 * ``"ipopt"``: interior point with the exact Hessian, primal-dual warm start: slower, robust.
 
 Each backend's NLP functions are generated as C and compiled once (:mod:`codegen`); without
@@ -42,6 +44,14 @@ class SolverOptions:
     qp_tol: float | None = 1e-5  # hpipm res_g/b/d/m_max (None: the mode's tighter defaults): inexact QPs in the SQP;
     # over Scenario II the command moved < 4e-4 rad, the solve got ~10 % faster (11 -> 9 IPM iterations)
     qp_warm_start: int = 0  # hpipm warm_start: 0 cold, 1 primal guess, 2 primal-dual
+    # The real-time iteration's single step is the full QP step, as in RTI schemes (the caller replays
+    # its inputs and checks the plan, so no merit function is needed). With sqpmethod's line search
+    # the Armijo test on its L1 merit often failed for the steps from the shifted guess (their
+    # dynamics gaps are 4-8e-3) and after its 3 trials (1, 0.8, 0.64) 0.64 of the step was taken:
+    # after the step in Scenario III every other cycle stopped short, 0.35 deg from the converged
+    # command, and the applied steering reversed every step (38 times in 4 s over 1 deg).
+    # True restores the line search.
+    rti_line_search: bool = False
     ipopt_tol: float = 1e-4
     ipopt_max_iter: int = 100
     codegen: bool = True  # generated C, compiled once and cached on disk
@@ -98,7 +108,10 @@ class NLPSolver:
         self._solver = solver
         self._one = None
         if options.backend == "rti":
-            self._one = ca.nlpsol(name + "_one", plugin, source, {**opts, "max_iter": 1})
+            one = {**opts, "max_iter": 1}
+            if not options.rti_line_search:
+                one["max_iter_ls"] = 0  # the full step (see SolverOptions.rti_line_search)
+            self._one = ca.nlpsol(name + "_one", plugin, source, one)
         self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None)
 
     def _nlpsol_options(self) -> dict:
