@@ -21,7 +21,7 @@ PROPERTY_SETTINGS = settings(max_examples=15, deadline=None, derandomize=True, d
 def planner() -> HierarchicalPlanner:
     # built once (it prepares the compiled solvers); a generous wall-clock budget, so that which
     # level serves an example does not depend on the machine's load
-    return HierarchicalPlanner(PlannerConfig.from_dict({"lower": {"budget_ms": 1000.0}}))
+    return HierarchicalPlanner(PlannerConfig.from_dict({"budget_ms": 1000.0, "lower": {"budget_ms": 1000.0}}))
 
 
 @st.composite
