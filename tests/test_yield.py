@@ -1,4 +1,5 @@
-"""The junction yield rule of the adapter (a stop line as a virtual obstacle)."""
+"""The junction yield rule of the adapter: gap acceptance, a stop line as a virtual obstacle
+(Sec. 3.1.4); more in test_junctions.py."""
 import gymnasium as gym
 import numpy as np
 
@@ -14,7 +15,7 @@ def _env(**config):
 
 
 def test_stop_line_for_the_oncoming_car_before_the_junction_only():
-    env, adapter = _env(oncoming_gap=8.0)  # it reaches the ego's connector within 6 s
+    env, adapter = _env(oncoming_gap=8.0)  # at 3 m/s it is in the ego's turn while the ego crosses
     wall = adapter.stop_line()
     assert wall is not None
     station, track = wall
@@ -25,7 +26,7 @@ def test_stop_line_for_the_oncoming_car_before_the_junction_only():
 
 
 def test_no_stop_line_without_conflict_or_for_a_car_from_the_same_entry():
-    env, adapter = _env(oncoming_gap=55.0, oncoming_speed=0.5)  # far away and slow: beyond 6 s
+    env, adapter = _env(oncoming_gap=55.0, oncoming_speed=0.5)  # far away and slow: it arrives after the ego has crossed
     assert adapter.stop_line() is None
     base = env.unwrapped
     base.road.vehicles.remove(base.oncoming)
