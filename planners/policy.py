@@ -31,6 +31,7 @@ class HMPCPolicy:
         self.high = None if high is None else np.asarray(high, dtype=np.float32)
         self.last: CycleResult | None = None
         self.last_input: PlanningInput | None = None
+        self.resets: list[Callable[[], None]] = []  # called by reset(), e.g. the adapter's
 
     @classmethod
     def from_env(cls, env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
@@ -49,10 +50,14 @@ class HMPCPolicy:
         dt = 1.0 / base.scenario.policy_frequency
         config = dataclasses.replace(config, command_dt=dt, lower=dataclasses.replace(config.lower, cycle_dt=dt))
         adapter = PlannerAdapter(env, horizon=config.lower.horizon)
-        return cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
+        policy = cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
+        policy.resets.append(adapter.reset)
+        return policy
 
     def reset(self) -> None:
         self.planner.reset()
+        for reset in self.resets:
+            reset()
         self.last = None
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True,

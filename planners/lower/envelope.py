@@ -5,8 +5,9 @@ horizon and only as the ego turns: a human who holds the throttle can carry a sp
 turn that (17e) then cannot absorb. These bounds extend (17c) (the box on v and s) with what
 the road ahead implies, so the human's throttle is overridden before the turn, not in it:
 
-* a **speed envelope** v <= V(s): V is sqrt(lat_max / |kappa(s)|) of the reference path's
-  curvature (kappa = dPhi/ds, averaged over a window) and sqrt(2 a d) to a stop station d ahead, each reached from
+* a **speed envelope** v <= V(s): V is sqrt(lat_max / |kappa(s)|) of the curvature ahead
+  (kappa = dPhi/ds averaged over a window, of the route lane's heading when the caller passes it,
+  else of the reference path's) and sqrt(2 a d) to a stop station d ahead, each reached from
   behind at the comfortable deceleration a (a backward pass, V(s) = min(V_c(s),
   sqrt(V(s + ds)^2 + 2 a ds)));
 * a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4);
@@ -40,12 +41,14 @@ class EnvelopeConfig:
     # kappa is the heading change over this window: the exact curvature on a sustained turn, a
     # lane change's S (which the MPCC flattens within its lane) counts far less than its peak [m]
     curvature_window: float = 25.0
+    road_window: float = 8.0  # the same over the road's heading (Limits.road_heading) [m]
     clear_speed: float = 1.5  # a committed ego keeps at least this speed in the conflict area [m/s]
     clear_accel: float = 1.0  # ... reached at this acceleration [m/s^2]
     tol: float = 0.3  # a solution above the envelope at its own s by more than this is solved again [m/s]
 
     def __post_init__(self) -> None:
-        for name in ("decel", "lat_fraction", "relax_decel", "ds", "clear_speed", "clear_accel", "tol", "curvature_window"):
+        for name in ("decel", "lat_fraction", "relax_decel", "ds", "clear_speed", "clear_accel", "tol", "curvature_window",
+                 "road_window"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
                 raise ValueError(f"EnvelopeConfig.{name} must be a finite number > 0, got {v!r}")
@@ -65,6 +68,9 @@ class Limits:
 
     stop: float | None = None  # the centroid stays before this distance [m]
     conflict: Conflict | None = None  # a committed conflict area: keep moving through it
+    # (station, heading) of the route's lane ahead: the envelope's curvature comes from the road
+    # when given (a lane change in the reference path is not a turn), else from the path
+    road_heading: tuple[np.ndarray, np.ndarray] | None = None
 
     def must_clear(self, v0: float, decel: float) -> float | None:
         """The distance the centroid must pass, once the ego's front is in the committed area or
@@ -76,12 +82,26 @@ class Limits:
 
 
 def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, stop: float | None,
-                   reach: float) -> tuple[np.ndarray, np.ndarray]:
+                   reach: float, road_heading: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """(s, V(s)) on [0, reach] (see the module docstring)."""
     s = np.arange(0.0, max(reach, cfg.ds) + cfg.ds, cfg.ds)
-    half = 0.5 * cfg.curvature_window
-    kappa = np.abs(path.evaluate(s + half)[2] - path.evaluate(np.maximum(s - half, path.breaks[0]))[2]) / (
-        s + half - np.maximum(s - half, path.breaks[0]))
+    if road_heading is not None:
+        station, heading = (np.asarray(a, dtype=float) for a in road_heading)
+        lo_end = float(station[0])
+        window = cfg.road_window
+
+        def phi(q):
+            return np.interp(q, station, heading)
+    else:
+        lo_end = float(path.breaks[0])
+        window = cfg.curvature_window
+
+        def phi(q):
+            return path.evaluate(q)[2]
+    half = 0.5 * window
+    lo = np.maximum(s - half, lo_end)
+    kappa = np.abs(phi(s + half) - phi(lo)) / (s + half - lo)
     v = np.sqrt(cfg.lat_fraction * vehicle.lat_max / np.maximum(kappa, 1e-6))
     v = np.clip(v, cfg.v_floor, vehicle.speed_max)
     if stop is not None:
@@ -120,21 +140,22 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
     relax_s = v0 * tt - 0.5 * cfg.relax_decel * tt**2
     if cfg.enabled:
         reach = float(np.max(s_guess)) + cfg.lookahead_margin + 1.0
-        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach)
+        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading)
         v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
     if limits.stop is not None:
         s_hi = np.maximum(np.full(m1, limits.stop), relax_s + 0.05)
     clear = limits.must_clear(v0, cfg.decel)
     if clear is not None and not safe_stop:
-        # progress of a profile that reaches clear_speed at clear_accel (or brakes to it from above)
-        v_min = min(cfg.clear_speed, float(v_hi.min()) * 0.9)
+        # the progress of a profile that reaches clear_speed at clear_accel (or brakes to it from
+        # above): a speed floor from the first node on, re-based on the measured speed each cycle
+        v_min = min(cfg.clear_speed, float(v_hi[1:].min()) * 0.9)
         if v0 < v_min:
             ta = np.minimum(t, (v_min - v0) / cfg.clear_accel)
             prog = v0 * ta + 0.5 * cfg.clear_accel * ta**2 + v_min * (t - ta)
         else:
             tb = np.minimum(t, (v0 - v_min) / cfg.relax_decel)
             prog = v0 * tb - 0.5 * cfg.relax_decel * tb**2 + v_min * (t - tb)
-        s_lo = np.minimum(0.8 * prog, clear)
+        s_lo = np.clip(prog - 0.05 * t, 0.0, clear)
     s_lo[0] = 0.0
     v_hi[0] = np.inf
     s_hi[0] = np.inf
