@@ -338,7 +338,8 @@ class PlannerAdapter:
                 state, result = self._dangerous(area, gap, speed, line, reach)
         self._decision = (area.key, state) if state is not None else None
         self._yielding = state in ("yield", "hard")
-        conflict = Conflict(enter=float(enter), exit=float(exit_), committed=state == "commit")
+        conflict = Conflict(enter=float(enter), exit=float(exit_), committed=state == "commit",
+                            stop=None if result is None else float(result[0]))
         return JunctionState(wall=result, conflict=conflict, state=state or "go", gap=gap)
 
     def _dangerous(self, area, gap, speed: float, line: float, reach: float):

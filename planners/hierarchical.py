@@ -237,11 +237,9 @@ class HierarchicalPlanner:
 
 def road_limits(road: RoadView) -> Limits:
     """What the road view asks of the lower level beyond the path: a stop before a conflict
-    area the ego yields at (Sec. 3.1.4), or the committed area it must clear."""
+    area the ego yields at (Sec. 3.1.4), or the committed area it must clear, and the route
+    lane's heading for the speed envelope."""
     lane = road.lanes[road.ego_lane] if road.lanes else None
     heading = (lane.station, lane.heading) if lane is not None and len(lane.station) > 1 else None
     c = road.conflict
-    if c is None or c.committed:
-        return Limits(conflict=c, road_heading=heading)
-    stop = c.enter if road.stop_station is None else min(road.stop_station, c.enter)
-    return Limits(stop=stop, conflict=c, road_heading=heading)
+    return Limits(stop=None if c is None else c.stop, conflict=c, road_heading=heading)

@@ -261,13 +261,15 @@ class Conflict:
     road view (the ego at station 0).
 
     ``committed``: the ego goes through; it must not come to rest between ``enter`` and
-    ``exit`` and the lower level keeps it moving until its centroid passes ``exit``. Not
-    committed: the ego yields and stops before ``enter`` (``RoadView.stop_station``).
+    ``exit`` and the lower level keeps it moving until its centroid passes ``exit``. ``stop``
+    (never with ``committed``): the ego yields, its centroid stops before this station. Neither:
+    the gap is open but the ego has not yet decided; nothing binds.
     """
 
     enter: float  # where the ego's centroid is when its front reaches the area [m]
     exit: float  # where the ego's centroid is when its rear has left the area [m]
     committed: bool
+    stop: float | None = None  # where the centroid must stop while the ego yields [m]
 
 
 @dataclass(frozen=True)

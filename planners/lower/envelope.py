@@ -97,8 +97,8 @@ def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeCon
         lo_end = float(path.breaks[0])
         window = cfg.curvature_window
 
-        def phi(q):
-            return path.evaluate(q)[2]
+        def phi(q):  # the path's heading, held beyond its end (no extrapolated turn)
+            return path.evaluate(np.minimum(q, path.breaks[-1]))[2]
     half = 0.5 * window
     lo = np.maximum(s - half, lo_end)
     kappa = np.abs(phi(s + half) - phi(lo)) / (s + half - lo)
@@ -139,7 +139,8 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
     tt = np.minimum(t, t_stop)
     relax_s = v0 * tt - 0.5 * cfg.relax_decel * tt**2
     if cfg.enabled:
-        reach = float(np.max(s_guess)) + cfg.lookahead_margin + 1.0
+        # far enough that whatever lies beyond can be met braking at decel from full speed
+        reach = float(np.max(s_guess)) + cfg.lookahead_margin + vehicle.speed_max**2 / (2.0 * cfg.decel)
         grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading)
         v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
     if limits.stop is not None:

@@ -183,8 +183,8 @@ class _WarmStart:
     shape: ProblemShape
     z: np.ndarray  # (m + 1, 6)
     u: np.ndarray  # (m, 3): inputs and slack
-    lam_x: np.ndarray
-    lam_g: np.ndarray
+    lam_x: np.ndarray | None  # None: a fallback plan, primal only
+    lam_g: np.ndarray | None
 
 
 @dataclass
@@ -211,6 +211,8 @@ class MPCC:
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple, tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
+        # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
+        self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
 
     # ---------------------------------------------------------------- public
     def reset(self) -> None:
@@ -317,7 +319,7 @@ class MPCC:
             dt = cfg.cycle_dt or cfg.horizon.dts[0]
             _, u = shift_trajectory(times, warm.z, warm.u, dt, times)
             z, u[:, :2] = self._replay(z0, u[:, :2])  # no dynamics gaps
-            if warm.shape != shape:  # another obstacle bucket: primal warm start only
+            if warm.shape != shape or warm.lam_x is None:  # another obstacle bucket, or a fallback plan: primal only
                 return z, u, None, None
             idx = np.clip(np.searchsorted(times, times[:-1] + dt, side="right") - 1, 0, m - 1)
             per = NX + NU
@@ -362,6 +364,7 @@ class MPCC:
         warm = self._guess(shape, z0, path)
         brake_guess = None
         iters, failed, last = 0, None, None
+        self.trace = []
         for level in levels:
             w = weights if level is PlanLevel.SHARED else weights.automation()
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
@@ -389,13 +392,19 @@ class MPCC:
                                               active=active, n_circles=cfg.n_circles)
                         brake_guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
                     guess = brake_guess
+                kind = "rti" if one else ("warm" if first else ("brake" if guess is brake_guess else "failed"))
+                t_a = time.perf_counter()
                 out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline)
+                self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
                 if one and not out.ok and out.guess is not None and \
                         time.perf_counter() + 1e-3 * self._expected_ms(3) <= deadline:
                     # a rejected real-time iteration: converge from it at the same level
                     iters += out.iterations
+                    t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
                                         False, deadline)
+                    self.trace.append((level, "rescue", out.ok, out.why, out.iterations,
+                                       1e3 * (time.perf_counter() - t_a)))
                 iters += out.iterations
                 last = out
                 if out.ok:
@@ -406,11 +415,13 @@ class MPCC:
                                 solve_ms=(time.perf_counter() - t0) * 1e3, cost=out.res.cost)
                 if out.guess is not None:
                     failed = out.guess
-        self._warm = None
-        if last is None:
-            return self._fallback(ego, path, obs_data, active, t0, "over budget", iters, math.nan, math.nan)
-        why = f"{last.res.status}; rejected: {last.why}"
-        return self._fallback(ego, path, obs_data, active, t0, why, iters, last.slack, last.res.cost)
+        why = "over budget" if last is None else f"{last.res.status}; rejected: {last.why}"
+        plan = self._fallback(ego, path, obs_data, active, t0, why, iters,
+                              math.nan if last is None else last.slack, math.nan if last is None else last.res.cost)
+        # the next cycle starts from the fallback plan (primal only): a cold start would drive
+        # into what the failed solve could not avoid and fail again
+        self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
+        return plan
 
     def _expected_ms(self, iterations: int) -> float:
         """A guess of an attempt's wall time from the SQP iterations it may take and the time per
@@ -475,12 +486,17 @@ class MPCC:
             if not ok:
                 why = "slack" if slack > cfg.slack_tol else ("unsafe replay" if one else "not converged")
                 return _Attempt(res, iters, zs, False, slack, why, nxt)
-            if (covered and inside) or one:
-                return _Attempt(res, iters, zs, covered, slack, "" if covered else "window", nxt)
+            if (covered and inside) or one:  # a real-time iteration's replay passed plan_is_safe on the whole path
+                return _Attempt(res, iters, zs, True, slack, "", nxt)
             why = "window" if not covered else "envelope"
             if time.perf_counter() + 1e-3 * self._expected_ms(2) > deadline:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
+        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
+                                                       cfg.body_corners, cfg.n_circles):
+            # the windows kept moving between two local solutions (a car ahead: follow or pass);
+            # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
+            return _Attempt(res, iters, zs, True, slack, "", nxt)
         return _Attempt(res, iters, zs, False, slack, why, nxt)
 
     def _fallback(
