@@ -35,6 +35,7 @@ class AdapterConfig:
     spacing: float = 1.0  # sample spacing of the lane views [m]
     perception: float = 100.0  # other vehicles farther than this are not passed on [m]
     max_obstacles: int = 6  # nearest first
+    follow_gap: float = 2.0  # a vehicle behind the ego in its lane is predicted to stop this far behind it [m]
     # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
     # area (its connector), see PlannerAdapter._decide; while the ego yields it sees a stop
     # line, a stationary virtual obstacle, stop_line_gap before the area
@@ -611,7 +612,12 @@ class PlannerAdapter:
 
     def predict(self, vehicle, times: np.ndarray) -> np.ndarray:
         """Map-frame (x, y, heading, v) at ``times``: constant speed along the vehicle's lane
-        (and its route, when it has one), keeping its lateral offset."""
+        (and its route, when it has one), keeping its lateral offset.
+
+        A vehicle behind the ego in its lane follows the ego: its prediction stops a gap behind
+        the ego's present position instead of driving through it. Keeping the distance is the
+        follower's duty; a constant-speed prediction through the ego made every plan infeasible
+        while the ego slowed for a turn, and the braking fallback then made it worse."""
         net: LaneNetwork = self.env.road.network
         speed = float(getattr(vehicle, "speed", 0.0))
         x0, y0, h0 = sim_to_map(vehicle.position[0], vehicle.position[1], vehicle.heading)
@@ -624,6 +630,18 @@ class PlannerAdapter:
         spans = net.chain_ahead(index, lon, speed * times[-1] + 1.0, route)
         offsets = np.concatenate(([0.0], np.cumsum([sp.s_to - sp.s_from for sp in spans])))
         dist = speed * times
+        ego = self.env.vehicle
+        ego_index = getattr(ego, "lane_index", None)
+        for k, sp in enumerate(spans):  # the ego ahead on this vehicle's way: follow it
+            if sp.index != ego_index:
+                continue
+            ego_lon, _ = net.lane(sp.index).local_coordinates(ego.position)
+            if sp.s_from <= ego_lon <= sp.s_to + 1e-6:
+                ahead = offsets[k] + ego_lon - sp.s_from
+                gap = 0.5 * (float(ego.LENGTH) + float(vehicle.LENGTH)) + self.config.follow_gap
+                if ahead > 0.0:
+                    dist = np.minimum(dist, max(ahead - gap, 0.0))
+            break
         out = np.empty((len(times), 4))
         for k, sp in enumerate(spans):
             sel = (dist >= offsets[k]) & ((dist < offsets[k + 1]) | (k == len(spans) - 1))
@@ -633,6 +651,6 @@ class PlannerAdapter:
             ln = net.lane(sp.index)
             out[sel, :2] = ln.map_points(s, -lat)
             out[sel, 2] = ln.map_heading(s)
-        out[:, 3] = speed
+        out[:, 3] = np.gradient(dist, times) if len(times) > 1 else speed
         out[:, 2] = np.unwrap(out[:, 2])
         return out

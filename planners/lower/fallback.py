@@ -117,11 +117,12 @@ def braking_plan(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
     with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
-    limited to lat_max / v^2 of (17e); the limit is dropped when the plan that keeps it would
-    collide or leave the road and the one without it would not.  Never raises."""
+    limited to lat_max / v^2 of (17e); the limit is dropped, and then the deceleration raised to
+    the ego's full braking, only while the plan would collide or leave the road; the least bad
+    plan of the four is returned.  Never raises."""
     z0 = np.nan_to_num(np.asarray(z0, dtype=float))
     z0[2] = max(z0[2], 0.0)
-    limited = _brake_rollout(z0, path, dts, vehicle, decel, lookahead, vehicle.lat_max)
+    full = -vehicle.accel_min
 
     def badness(z: np.ndarray) -> float:
         try:
@@ -132,11 +133,18 @@ def braking_plan(
         except Exception:  # noqa: BLE001
             return np.inf
 
-    b_lim = badness(limited[0])
-    if b_lim <= 0.0:
-        return limited
-    free = _brake_rollout(z0, path, dts, vehicle, decel, lookahead, None)
-    return free if badness(free[0]) < b_lim else limited
+    # in this order: at decel within (17e), without the curvature limit, then both at full braking
+    best, best_bad = None, np.inf
+    for d, lat in ((decel, vehicle.lat_max), (decel, None), (full, vehicle.lat_max), (full, None)):
+        if d != decel and d <= decel:
+            continue
+        plan = _brake_rollout(z0, path, dts, vehicle, d, lookahead, lat)
+        bad = badness(plan[0])
+        if bad <= 0.0:
+            return plan
+        if bad < best_bad:
+            best, best_bad = plan, bad
+    return best
 
 
 class Replay:
