@@ -382,7 +382,7 @@ class MPCC:
                 starts.append(None)
             for guess in starts:
                 first = level is levels[0] and guess is warm
-                one = first and cfg.solver.backend == "rti" and warm[2] is not None
+                one = first and cfg.solver.backend == "rti" and self._warm is not None  # warm: one SQP step
                 n_exp = 1 if one else (3 if guess is not None and guess[2] is not None else cfg.solver.max_iter)
                 if not first and time.perf_counter() + 1e-3 * self._expected_ms(n_exp) > deadline:
                     continue  # over budget: hand over to the next level
