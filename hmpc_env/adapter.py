@@ -293,7 +293,8 @@ class PlannerAdapter:
         * **commit** once the gap is acceptable and the ego is at its decision point (it could
           no longer stop before the stop line at ``commit_decel``, plus ``commit_time`` of
           travel and ``commit_buffer``) or already in the area. A committed ego stays
-          committed until its rear has left the area: no stop line, ``Conflict.committed``.
+          committed until its rear has left the area (no stop line, ``Conflict.committed``),
+          unless it comes to rest before the area: then the gap is checked again.
         * **yield** while the gap is not acceptable and the ego can stop before the line: the
           stop line (a wall of zero speed) ``stop_line_gap`` before the area.
         * the **dangerous case**, the gap not acceptable and the line out of reach at
@@ -321,6 +322,8 @@ class PlannerAdapter:
         line = area.start - cfg.stop_line_gap  # where the stop line is
         reach = half + 1.0  # the centroid stops about half a body (and the wall's ellipse) before the line
         result, gap = None, None
+        if state == "commit" and enter > 0.0 and speed < cfg.stopped_speed and cfg.yield_at_junctions:
+            state = None  # at rest before the area (a human who stopped): a stale commit is checked again
         if state != "commit" and cfg.yield_at_junctions:
             gap = self._gap(area, speed)
             decision_point = speed * speed / (2.0 * cfg.commit_decel) + speed * cfg.commit_time + cfg.commit_buffer
