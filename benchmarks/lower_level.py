@@ -31,17 +31,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from scenario_left_turn import CycleInput, EnvLeftTurnLoop, LeftTurnLoop
 
+from planners.lower import terms
 from planners.lower.model import rk4_step, yaw_rate
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
-from planners.lower.problem import (
-    BODY_CORNERS,
-    circle_layout,
-    collision_terms,
-    obstacle_params,
-    piecewise_poly,
-    stage_factors,
-)
+from planners.lower.problem import obstacle_params, stage_factors
 from planners.lower.solvers import SolverOptions
+from planners.lower.terms import circle_layout
 from planners.types import Plan
 from planners.upper.planner import UpperConfig
 
@@ -63,18 +58,14 @@ class PlainOpti:
         offsets, radius = circle_layout(veh, config.n_circles)
         b1, b21, b22, b23, b3, b41, b42 = (beta[i] for i in range(7))
 
-        def ref(s, rows):
-            return piecewise_poly(s, breaks, coeffs, rows, pieces, order)
+        rows = terms.window_rows(ca.vertcat(breaks, coeffs), pieces, order)  # the whole path, one window
 
         cost = 0
         opti.subject_to(Z[:, 0] == z0)
         for k in range(m + 1):
             z = Z[:, k]
-            X, Y, Phi = ref(z[5], (0, 1, 2))
-            e_l = -(z[0] - X) * ca.cos(Phi) - (z[1] - Y) * ca.sin(Phi)
-            Xc, Yc, Phic, Bl, Br = ref(z[5] - e_l, (0, 1, 2, 3, 4))
-            e_c = -(z[0] - Xc) * ca.sin(Phic) + (z[1] - Yc) * ca.cos(Phic)
-            track = b1 * e_c**2 + b23 * yaw_rate(z[2], z[4], veh) ** 2 + b3 * (z[2] - v_ref) ** 2
+            c = terms.contouring(z, rows)
+            track = b1 * c["e_c"] ** 2 + b23 * yaw_rate(z[2], z[4], veh) ** 2 + b3 * (z[2] - v_ref) ** 2
             if k == m:
                 cost += w_t[k] * track
                 break
@@ -90,26 +81,15 @@ class PlainOpti:
             opti.subject_to(opti.bounded(0, zn[2], veh.speed_max))
             opti.subject_to(opti.bounded(-veh.steer_max, zn[4], veh.steer_max))
             opti.subject_to(opti.bounded(-veh.lat_max, zn[2] * yaw_rate(zn[2], zn[4], veh), veh.lat_max))
-            X, Y, Phi = ref(zn[5], (0, 1, 2))
-            e_l = -(zn[0] - X) * ca.cos(Phi) - (zn[1] - Y) * ca.sin(Phi)
-            Xc, Yc, Phic, Bl, Br = ref(zn[5] - e_l, (0, 1, 2, 3, 4))
-            e_c = -(zn[0] - Xc) * ca.sin(Phic) + (zn[1] - Yc) * ca.cos(Phic)
-            d = zn[3] - Phic
-            w = veh.width / 2 * ca.cos(d) + veh.length / 2 * ca.sin(ca.sqrt(d**2 + config.abs_smoothing**2))
+            cn = terms.contouring(zn, rows, veh, config.abs_smoothing)
             mb = config.boundary_margin
-            opti.subject_to(e_c - Br - w - mb + S[k] >= 0)
-            opti.subject_to(Bl - w - e_c - mb + S[k] >= 0)
-            if config.body_corners:  # each corner inside B_l / B_r, as planners.lower.problem.corner_terms
-                for fwd, left in BODY_CORNERS:
-                    lo, la = fwd * veh.length / 2, left * veh.width / 2
-                    px = zn[0] + lo * ca.cos(zn[3]) - la * ca.sin(zn[3])
-                    py = zn[1] + lo * ca.sin(zn[3]) + la * ca.cos(zn[3])
-                    el = -(px - X) * ca.cos(Phi) - (py - Y) * ca.sin(Phi)
-                    Xj, Yj, Phij, Blj, Brj = ref(zn[5] - el, (0, 1, 2, 3, 4))
-                    ej = -(px - Xj) * ca.sin(Phij) + (py - Yj) * ca.cos(Phij)
-                    opti.subject_to((Blj - ej if left > 0 else ej - Brj) - mb + S[k] >= 0)
+            for t in terms.boundary_terms(cn, mb):
+                opti.subject_to(t + S[k] >= 0)
+            if config.body_corners:
+                for t in terms.corner_terms(zn, rows, cn, veh):
+                    opti.subject_to(t - mb + S[k] >= 0)
             for i in range(n_obstacles):
-                for t in collision_terms(zn, obs[:, i * m + k], offsets, radius):
+                for t in terms.collision_terms(zn, obs[:, i * m + k], offsets, radius):
                     opti.subject_to(t + S[k] >= 0)
         opti.minimize(cost)
         opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})

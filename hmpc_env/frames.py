@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.geometry import wrap_angle  # noqa: F401  (one definition, re-exported)
+
 
 def map_to_sim(x, y, heading=None):
     """Map frame to highway-env's frame (and back: the mirror is its own inverse)."""
@@ -25,6 +27,12 @@ def map_to_sim(x, y, heading=None):
 
 
 sim_to_map = map_to_sim
+
+
+def mirror(value):
+    """A signed angular or lateral quantity (heading, curvature, yaw rate, offset to the left)
+    between the map frame and highway-env's mirrored frame (its own inverse)."""
+    return -np.asarray(value, dtype=float)
 
 
 def map_to_ego(x, y, heading, pose):
@@ -56,6 +64,3 @@ def ego_to_sim(x, y, heading, sim_pose):
     return map_to_sim(*ego_to_map(x, y, heading, pose))
 
 
-def wrap_angle(a):
-    """Wrap to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi

@@ -8,13 +8,14 @@ planner's first input delta_dot_0 maps onto a command exactly (DESIGN.md).
 """
 from __future__ import annotations
 
-from math import copysign, tan
+from math import copysign
 
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from planners.lower.model import rk4_step
+from hmpc_env.frames import map_to_sim, sim_to_map
+from planners.lower.model import rk4_step, yaw_rate
 from planners.types import VehicleParams
 
 
@@ -50,12 +51,13 @@ class EgoVehicle(QuickCollisionCheck, Vehicle):
     # map-frame state z = (x, y, v, phi, delta, s) of the paper
     @property
     def state(self) -> np.ndarray:
-        return np.array([self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s])
+        x, y, phi = sim_to_map(self.position[0], self.position[1], self.heading)
+        return np.array([float(x), float(y), self.speed, float(phi), self.delta, self.s])
 
     @property
     def yaw_rate(self) -> float:
         """Map-frame yaw rate v tan(delta) / (l_f + l_r) of eq. (1)."""
-        return self.speed * tan(self.delta) / self.params.wheelbase
+        return float(yaw_rate(self.speed, self.delta, self.params))
 
     def act(self, action: dict | None = None) -> None:
         """Take a command {"acceleration": m/s^2, "steering": rad (positive left)}."""
@@ -82,11 +84,11 @@ class EgoVehicle(QuickCollisionCheck, Vehicle):
             accel = -self.speed / dt
         elif self.speed + accel * dt > p.speed_max:
             accel = (p.speed_max - self.speed) / dt
-        z = np.array([self.position[0], -self.position[1], self.speed, -self.heading, self.delta, self.s])
-        x, y, v, phi, delta, s = rk4_step(z, np.array([rate, accel]), dt, p).tolist()
-        self.position = np.array([x, -y])
+        x, y, v, phi, delta, s = rk4_step(self.state, np.array([rate, accel]), dt, p).tolist()
+        sx, sy, sh = map_to_sim(x, y, phi)
+        self.position = np.array([float(sx), float(sy)])
         self.speed = min(max(v, 0.0), p.speed_max)
-        self.heading = -phi
+        self.heading = float(sh)
         self.delta = min(max(delta, -p.steer_max), p.steer_max)
         self.s = s
         self.on_state_update()

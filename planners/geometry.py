@@ -206,9 +206,22 @@ class RoadGeometry:
         return out[0], out[1]
 
 
+def wrap_angle(a):
+    """Angle(s) into [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def corner_point(x, y, phi, lon, lat, lib=np):
+    """The point (lon forward, lat left) of a body at (x, y, phi) in a right-handed frame;
+    ``lib`` is numpy or casadi (the MPCC's corner terms use the same function)."""
+    c, s = lib.cos(phi), lib.sin(phi)
+    return x + lon * c - lat * s, y + lon * s + lat * c
+
+
 def body_corners(position, heading: float, length: float, width: float) -> np.ndarray:
-    """The four corners of a rectangle centred at ``position`` (any right- or left-handed frame), shape (4, 2)."""
-    c, s = np.cos(heading), np.sin(heading)
+    """The four corners (front left, front right, rear right, rear left) of a rectangle centred at
+    ``position``, shape (4, 2). In highway-env's mirrored frame the same formula holds (the
+    mirror maps a rectangle onto a rectangle), with "left" and "right" swapped."""
+    x, y = np.asarray(position, dtype=float)
     hl, hw = 0.5 * length, 0.5 * width
-    local = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
-    return np.asarray(position, dtype=float) + local @ np.array([[c, s], [-s, c]])
+    return np.array([corner_point(x, y, heading, lon, lat) for lon, lat in ((hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw))])

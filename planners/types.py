@@ -12,6 +12,8 @@ from math import radians
 
 import numpy as np
 
+from planners import poly
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -210,26 +212,12 @@ class ReferencePath:
         return float(self.breaks[-1])
 
     def evaluate(self, s: np.ndarray | float) -> np.ndarray:
-        """All five functions at s: array of shape (5,) + shape(s)."""
-        s = np.asarray(s, dtype=float)
-        p = np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.breaks) - 2)
-        u = s - self.breaks[p]
-        c = self.coeffs[:, p, :]  # (5, ..., order + 1)
-        out = np.zeros((5,) + s.shape)
-        for j in range(c.shape[-1] - 1, -1, -1):  # Horner
-            out = out * u + c[..., j]
-        return out
+        """All five functions at s: array of shape (5,) + shape(s) (:func:`planners.poly.evaluate`)."""
+        return poly.evaluate(self.breaks, self.coeffs, s)
 
     def derivative(self, s: np.ndarray | float) -> np.ndarray:
         """d/ds of the five functions at s."""
-        s = np.asarray(s, dtype=float)
-        p = np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.breaks) - 2)
-        u = s - self.breaks[p]
-        c = self.coeffs[:, p, :]
-        out = np.zeros((5,) + s.shape)
-        for j in range(c.shape[-1] - 1, 0, -1):
-            out = out * u + j * c[..., j]
-        return out
+        return poly.evaluate(self.breaks, self.coeffs, s, derivative=True)
 
 
 class PlanLevel(str, Enum):

@@ -18,7 +18,7 @@ from math import cos, pi, sin
 import numpy as np
 from highway_env.road.lane import AbstractLane, LineType
 
-from hmpc_env.frames import map_to_sim
+from hmpc_env.frames import map_to_sim, mirror, sim_to_map
 
 DRIVING = "driving"
 # OpenDRIVE lane types a car may drive in (and change into)
@@ -110,7 +110,7 @@ class SampledLane(AbstractLane):
             hs = np.array([h[0], h[0]])
         self._hs = hs
         self._hs_list = hs.tolist()
-        self._kappa = -np.gradient(hs, self._s)
+        self._kappa = mirror(np.gradient(hs, self._s))
         self.line_types = line_types or [LineType.STRIPED, LineType.STRIPED]
         self.speed_limit = meta.speed_limit
         self.forbidden = False
@@ -198,14 +198,15 @@ class SampledLane(AbstractLane):
         u = s - self._s[i]
         d = self._seg_dir[i]
         hn = np.interp(s, self._s, self._hs)
-        lat = -np.asarray(lateral_left, dtype=float)  # sim lateral is to the right
+        lat = mirror(lateral_left)  # sim lateral is to the right
         x = self._xy[i, 0] + u * d[..., 0] - lat * np.sin(hn)
         y = self._xy[i, 1] + u * d[..., 1] + lat * np.cos(hn)
-        return np.stack([x, -y], axis=-1)
+        mx, my = sim_to_map(x, y)
+        return np.stack([mx, my], axis=-1)
 
     def map_heading(self, s: np.ndarray) -> np.ndarray:
         """Heading in the map frame (counter-clockwise), continuous along the lane."""
-        return -np.interp(s, self._s, self._hs)
+        return sim_to_map(0.0, 0.0, np.interp(s, self._s, self._hs))[2]
 
     def widths(self, s: np.ndarray) -> np.ndarray:
         return np.interp(s, self._s, self._width)
@@ -215,7 +216,7 @@ class SampledLane(AbstractLane):
         return np.interp(s, self._s, self._kappa)
 
     def end_pose_map(self) -> tuple[float, float, float]:
-        return self._x_list[-1], -self._y_list[-1], -self._hs_list[-1]
+        return tuple(float(v) for v in sim_to_map(self._x_list[-1], self._y_list[-1], self._hs_list[-1]))
 
     def __repr__(self) -> str:
         m = self.meta

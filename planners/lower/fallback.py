@@ -13,9 +13,11 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
+from planners.lower import terms
 from planners.lower.model import NX, rk4_step, yaw_rate
-from planners.lower.problem import circle_layout, corner_margins, reference_point
+from planners.lower.problem import reference_point
 from planners.lower.solvers import BufferedFunction
+from planners.lower.terms import circle_layout
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -41,27 +43,21 @@ def shift_trajectory(
 
 
 def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, corners: bool = True) -> np.ndarray:
-    """Eq. (14) (and the body corners, see problem.corner_terms): the smallest safe distance to
-    the boundaries, per node."""
-    ref = reference_point(path, z)
-    dphi = np.abs(z[:, 3] - ref["Phi"])
-    w = vehicle.width / 2 * np.cos(dphi) + max(vehicle.front_overhang, vehicle.rear_overhang) * np.sin(dphi)
-    margin = np.minimum(ref["e_c"] - ref["B_r"] - w, ref["B_l"] - w - ref["e_c"])
-    return np.minimum(margin, corner_margins(path, z, vehicle).min(axis=1)) if corners else margin
+    """Eq. (14) (and the body corners, :func:`planners.lower.terms.corner_terms`) on the whole
+    path, numpy: the smallest safe distance to the boundaries, per node."""
+    rows = terms.path_rows(path)
+    c = terms.contouring(z, rows, vehicle)
+    margin = np.minimum(*terms.boundary_terms(c))
+    return np.minimum(margin, np.min(terms.corner_terms(z, rows, c, vehicle), axis=0)) if corners else margin
 
 
 def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:
-    """Eq. (16) at nodes 1..m: min over active obstacles and circles of sqrt(ellipse) - 1."""
+    """Eq. (16) at nodes 1..m (:func:`planners.lower.terms.collision_terms`): min over active
+    obstacles and circles."""
     offsets, r = circle_layout(vehicle, n_circles)
     out = np.full(len(z) - 1, np.inf)
     for i in np.flatnonzero(active):
-        ox, oy, ophi, a, b = obstacle_data[i].T
-        for off in offsets:
-            cx = z[1:, 0] + off * np.cos(z[1:, 3]) - ox
-            cy = z[1:, 1] + off * np.sin(z[1:, 3]) - oy
-            lon = np.cos(ophi) * cx + np.sin(ophi) * cy
-            lat = -np.sin(ophi) * cx + np.cos(ophi) * cy
-            out = np.minimum(out, np.sqrt((lon / (a + r)) ** 2 + (lat / (b + r)) ** 2) - 1.0)
+        out = np.minimum(out, np.min(terms.collision_terms(z[1:], obstacle_data[i].T, offsets, r), axis=0))
     return out
 
 

@@ -22,7 +22,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from planners.lower import terms
 from planners.lower.model import NX, rk4_step, yaw_rate
+from planners.lower.terms import BODY_CORNERS, circle_layout, collision_terms
 from planners.types import ObstacleTrack, ReferencePath, VehicleParams
 
 NU = 3  # [delta_dot, v_dot, sigma]: one slack per stage for (14) and (16)
@@ -67,14 +69,6 @@ class ProblemShape:
 # --------------------------------------------------------------------------------------------
 # Geometry shared by the OCP and the numpy side
 # --------------------------------------------------------------------------------------------
-
-
-def circle_layout(vehicle: VehicleParams, n: int = 4) -> tuple[np.ndarray, float]:
-    """Centres (offsets along the body axis from the centroid) and radius of the n circles
-    covering the ego's L_v x W_v rectangle (Fig. 7)."""
-    half = vehicle.length / (2 * n)
-    offsets = -vehicle.length / 2 + half * (2 * np.arange(n) + 1)
-    return offsets, float(np.hypot(half, vehicle.width / 2))
 
 
 def ellipse_axes(
@@ -250,111 +244,8 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
 # --------------------------------------------------------------------------------------------
 
 
-def piecewise_poly(s: ca.SX, breaks: ca.SX, coeffs: ca.SX, rows: Sequence[int], pieces: int, order: int) -> list:
-    """Rows of a piecewise polynomial at s (symbolic), ``pieces`` pieces with breaks
-    ``breaks`` (pieces + 1) and flat (5, pieces, order + 1) ``coeffs``; the end pieces are
-    extrapolated like :meth:`ReferencePath.evaluate`."""
-    n = order + 1
-    base = 0
-    sel = {r: [0] * n for r in rows}
-    for p_ in range(pieces):
-        lo = 1 if p_ == 0 else (s >= breaks[p_])
-        hi = 1 if p_ == pieces - 1 else (s < breaks[p_ + 1])
-        ind = lo * hi
-        base = base + ind * breaks[p_]
-        for r in rows:
-            for j in range(n):
-                sel[r][j] = sel[r][j] + ind * coeffs[(r * pieces + p_) * n + j]
-    u = s - base
-    out = []
-    for r in rows:
-        acc = sel[r][n - 1]
-        for j in range(n - 2, -1, -1):
-            acc = acc * u + sel[r][j]
-        out.append(acc)
-    return out
-
-
-def contouring(z, ref, shape: ProblemShape) -> dict:
-    """e_l, the corrected reference point s - e_l and e'_c of eqs. (7)-(8), and W' of eq. (13).
-
-    ``ref`` is one node's block of p (window breaks, then coefficients)."""
-    W = shape.window
-    breaks, coeffs = ref[: W + 1], ref[W + 1 :]
-    x, y, phi, s = z[0], z[1], z[3], z[5]
-    X, Y, Phi = piecewise_poly(s, breaks, coeffs, (0, 1, 2), W, shape.order)
-    e_l = -(x - X) * ca.cos(Phi) - (y - Y) * ca.sin(Phi)
-    s_c = s - e_l
-    Xc, Yc, Phic, Bl, Br = piecewise_poly(s_c, breaks, coeffs, (0, 1, 2, 3, 4), W, shape.order)
-    e_c = -(x - Xc) * ca.sin(Phic) + (y - Yc) * ca.cos(Phic)
-    veh = shape.vehicle
-    dphi = phi - Phic
-    abs_dphi = ca.sqrt(dphi**2 + shape.abs_smoothing**2)  # >= |dphi|: errs on the safe side
-    w_proj = veh.width / 2 * ca.cos(dphi) + max(veh.front_overhang, veh.rear_overhang) * ca.sin(abs_dphi)
-    return {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "W": w_proj, "X": X, "Y": Y, "Phi": Phi}
-
-
-BODY_CORNERS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))  # (front +/rear -, left +/right -)
-
-
-def _corner(x, y, phi, lon, lat, lib):
-    c, s = lib.cos(phi), lib.sin(phi)
-    return x + lon * c - lat * s, y + lon * s + lat * c
-
-
-def corner_terms(z, ref, c: dict, shape: ProblemShape) -> list:
-    """Beyond eq. (14): each body corner's own e'_c (eq. 8 with its own corrected reference
-    point) inside B_l (left corners) or B_r (right corners), all >= 0 when inside.
-
-    W' of eq. (13) projects the body at the centroid's reference point; on a curve that misses
-    a corner by up to about L_v^2 / (8 R) (0.28 m at R = 10 m), enough to put a corner off a
-    5 m junction lane while (14) holds. The corners are the rectangle's extreme points, so with
-    (14) kept for the sides this bounds the whole body."""
-    W = shape.window
-    breaks, coeffs = ref[: W + 1], ref[W + 1 :]
-    x, y, phi, s = z[0], z[1], z[3], z[5]
-    veh = shape.vehicle
-    out = []
-    for fwd, left in BODY_CORNERS:
-        px, py = _corner(x, y, phi, fwd * veh.length / 2, left * veh.width / 2, ca)
-        e_l = -(px - c["X"]) * ca.cos(c["Phi"]) - (py - c["Y"]) * ca.sin(c["Phi"])
-        Xc, Yc, Phic, Bl, Br = piecewise_poly(s - e_l, breaks, coeffs, (0, 1, 2, 3, 4), W, shape.order)
-        e_c = -(px - Xc) * ca.sin(Phic) + (py - Yc) * ca.cos(Phic)
-        out.append(Bl - e_c if left > 0 else e_c - Br)
-    return out
-
-
-def corner_margins(path: ReferencePath, z: np.ndarray, vehicle: VehicleParams) -> np.ndarray:
-    """numpy twin of :func:`corner_terms` on the whole path: (n, 4) margins, >= 0 inside."""
-    z = np.atleast_2d(z)
-    X, Y, Phi = path.evaluate(z[:, 5])[:3]
-    out = np.empty((len(z), len(BODY_CORNERS)))
-    for j, (fwd, left) in enumerate(BODY_CORNERS):
-        px, py = _corner(z[:, 0], z[:, 1], z[:, 3], fwd * vehicle.length / 2, left * vehicle.width / 2, np)
-        e_l = -(px - X) * np.cos(Phi) - (py - Y) * np.sin(Phi)
-        Xc, Yc, Phic, Bl, Br = path.evaluate(z[:, 5] - e_l)
-        e_c = -(px - Xc) * np.sin(Phic) + (py - Yc) * np.cos(Phic)
-        out[:, j] = Bl - e_c if left > 0 else e_c - Br
-    return out
-
-
-def collision_terms(z, obs, offsets: np.ndarray, radius: float) -> list:
-    """Eq. (16) for one obstacle at one node: for each ego circle,
-    sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
-    Minkowski sum with the ellipse approximated by the enlarged ellipse, as in [27]).  The
-    square root keeps far obstacles' values small: QP solvers replace infinite bounds by a
-    finite number (1e4 for hpipm here), which the squared form exceeds beyond ~200 m."""
-    ox, oy, ophi, a, b = (obs[i] for i in range(OBS_FIELDS))
-    c, s_ = ca.cos(ophi), ca.sin(ophi)
-    out = []
-    for off in offsets:
-        cx = z[0] + off * ca.cos(z[3])
-        cy = z[1] + off * ca.sin(z[3])
-        dx, dy = cx - ox, cy - oy
-        lon = c * dx + s_ * dy
-        lat = -s_ * dx + c * dy
-        out.append(ca.sqrt((lon / (a + radius)) ** 2 + (lat / (b + radius)) ** 2 + 1e-6) - 1.0)
-    return out
+def _rows(ref, shape: ProblemShape):
+    return terms.window_rows(ref, shape.window, shape.order)
 
 
 @dataclass(frozen=True)
@@ -457,7 +348,7 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     reg = np.sqrt(shape.regularisation)
 
     def tracking(zz, rr):
-        c = contouring(zz, rr, shape)
+        c = terms.contouring(zz, _rows(rr, shape), veh, shape.abs_smoothing)
         return [
             r_ec * c["e_c"],  # J_r, eq. (7)
             r_yaw * yaw_rate(zz[2], zz[4], veh),  # J_c's yaw-rate term, eq. (9)
@@ -476,14 +367,15 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     ]
     r = ca.vertcat(*res)
     z_next = rk4_step(z, u[:2], dt, veh)  # (17d)
-    c = contouring(z_next, ref_n, shape)
+    rows_n = _rows(ref_n, shape)
+    c = terms.contouring(z_next, rows_n, veh, shape.abs_smoothing)
     con = [z_next[2] * yaw_rate(z_next[2], z_next[4], veh)]  # (17e)
     mb = shape.boundary_margin
-    con += [c["e_c"] - c["B_r"] - c["W"] - mb + sig, c["B_l"] - c["W"] - c["e_c"] - mb + sig]  # (14)
+    con += [t + sig for t in terms.boundary_terms(c, mb)]  # (14)
     for i in range(shape.n_obstacles):  # (16)
         con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
     if shape.body_corners:  # after (16): constraint_bounds indexes the obstacle block from the front
-        con += [t - mb + sig for t in corner_terms(z_next, ref_n, c, shape)]
+        con += [t - mb + sig for t in terms.corner_terms(z_next, rows_n, c, veh)]
     ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(
@@ -565,28 +457,19 @@ def gauss_newton_hessian(ocp: OCP) -> ca.Function:
 
 
 def reference_point(path: ReferencePath, z: np.ndarray) -> dict:
-    """numpy twin of :func:`contouring` on the whole path (for checks and fallbacks).
-
-    z is (n, 6); returns s - e_l, e'_c and the rows of the path at s - e_l, per node."""
-    z = np.atleast_2d(z)
-    X, Y, Phi = path.evaluate(z[:, 5])[:3]
-    e_l = -(z[:, 0] - X) * np.cos(Phi) - (z[:, 1] - Y) * np.sin(Phi)
-    s_c = z[:, 5] - e_l
-    Xc, Yc, Phic, Bl, Br = path.evaluate(s_c)
-    e_c = -(z[:, 0] - Xc) * np.sin(Phic) + (z[:, 1] - Yc) * np.cos(Phic)
-    return {"s_c": s_c, "e_c": e_c, "Phi": Phic, "B_l": Bl, "B_r": Br}
+    """:func:`planners.lower.terms.contouring` on the whole path, numpy (checks and fallbacks):
+    per node s - e_l, e'_c and the rows of the path there."""
+    c = terms.contouring(z, terms.path_rows(path))
+    return {"s_c": c["s_c"], "e_c": c["e_c"], "Phi": c["Phi_c"], "B_l": c["B_l"], "B_r": c["B_r"]}
 
 
 def windows_cover(path: ReferencePath, z: np.ndarray, cover: np.ndarray, vehicle: VehicleParams | None = None) -> bool:
     """True when every node's s_k and s_k - e_l (and, given ``vehicle``, each body corner's own
     reference point of :func:`corner_terms`) lie where its window equals the path."""
-    s_c = reference_point(path, z)["s_c"]
-    s = z[:, 5]
+    c = terms.contouring(z, terms.path_rows(path))
     lo, hi = cover[:, 0] - 1e-6, cover[:, 1] + 1e-6
-    points = [s, s_c]
-    if vehicle is not None:
-        X, Y, Phi = path.evaluate(s)[:3]
-        for fwd, left in BODY_CORNERS:
-            px, py = _corner(z[:, 0], z[:, 1], z[:, 3], fwd * vehicle.length / 2, left * vehicle.width / 2, np)
-            points.append(s + (px - X) * np.cos(Phi) + (py - Y) * np.sin(Phi))  # s - e_l of the corner
+    s = z[:, 5]
+    points = [s, c["s_c"]]
+    if vehicle is not None:  # s - e_l of each corner, as terms.corner_terms uses it
+        points += [s - e_l for _, _, e_l in terms.corner_lags(z, c, vehicle)]
     return bool(all(np.all((q >= lo) & (q <= hi)) for q in points))

@@ -20,6 +20,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.interpolate import BSpline
 
+from planners import poly
+
 
 @lru_cache(maxsize=32)
 def _breaks(s0: float, s1: float, pieces: int, first_piece: float) -> tuple[float, ...]:
@@ -128,33 +130,8 @@ def path_parameter_size(pieces: int, order: int, rows: int = 5) -> int:
 
 
 def casadi_evaluate(s, params, pieces: int, order: int, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> list:
-    """The reference path's functions at ``s`` in CasADi (SX, MX or DM), Sec. 3.1.3.
-
-    ``params`` is :func:`path_parameters` (numeric or a symbolic parameter of length
-    :func:`path_parameter_size`), so a solver built once takes each cycle's path as data. The
-    piece is selected with indicator products, matching ReferencePath.evaluate (end pieces are
-    extrapolated); derivatives by CasADi's AD are those of the selected piece. Returns one
-    expression per requested row (0..4: X, Y, Phi, B_l, B_r).
-    """
-    k = order + 1
-    b = [params[i] for i in range(pieces + 1)]
-    out = []
-    for r in rows:
-        val = 0
-        for p in range(pieces):
-            base = pieces + 1 + (r * pieces + p) * k
-            u = s - b[p]
-            poly = params[base + k - 1]
-            for j in range(k - 2, -1, -1):  # Horner
-                poly = poly * u + params[base + j]
-            if pieces == 1:
-                ind = 1
-            elif p == 0:
-                ind = s < b[1]
-            elif p == pieces - 1:
-                ind = s >= b[p]
-            else:
-                ind = (s >= b[p]) * (s < b[p + 1])
-            val = val + ind * poly
-        out.append(val)
-    return out
+    """The reference path's functions at ``s`` in CasADi (SX, MX or DM), Sec. 3.1.3:
+    :func:`planners.poly.symbolic` on :func:`path_parameters` (numeric or a symbolic parameter
+    of length :func:`path_parameter_size`), so a solver built once takes each cycle's path as
+    data. Returns one expression per requested row (0..4: X, Y, Phi, B_l, B_r)."""
+    return poly.symbolic(s, params, pieces, order, rows)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.geometry import RoadGeometry
+from planners.geometry import RoadGeometry, wrap_angle
 from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
@@ -40,7 +40,7 @@ class UpperConfig:
     q_min: int = 6  # Q in {6..10}, Remark 3.2
     q_max: int = 10
     q_speed_step: float = 3.0  # [m/s] per extra row (our rule; the paper gives none)
-    horizon: float = 5.0  # lower level's horizon, Sec. 4.1.1 [s]
+    horizon: float = 5.0  # lower level's horizon, Sec. 4.1.1 [s]; a PlannerConfig sets it from lower.horizon
     min_length: float = 30.0  # shortest lattice [m]
     length_margin: float = 5.0  # [m]
     ds_min: float = 5.0  # bounds on Delta s_c [m]
@@ -115,7 +115,7 @@ class UpperPlan:
 
 def _wrap_to(target: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """target + 2 pi k nearest to ref."""
-    return ref + (target - ref + np.pi) % (2 * np.pi) - np.pi
+    return ref + wrap_angle(target - ref)
 
 
 def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),

@@ -1,0 +1,126 @@
+"""The MPCC's geometric terms, eqs. (7), (8), (13), (14), (16), written once for CasADi and numpy.
+
+Like :mod:`planners.lower.model`, each function dispatches on its arguments: in the OCP it gets
+one node's symbolic state (a (6,) SX column) and a window of the reference path
+(:func:`window_rows`); in the fallback checks it gets states (n, 6) as numpy and the whole path
+(:func:`path_rows`). ``rows(s, which)`` returns the path's functions ``which`` (0..4: X, Y, Phi,
+B_l, B_r) at s.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from planners import poly
+from planners.geometry import corner_point
+from planners.types import ReferencePath, VehicleParams
+
+Rows = Callable[[Any, Sequence[int]], list]
+BODY_CORNERS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))  # (front +/rear -, left +/right -)
+
+
+def _lib(a: Any):
+    return ca if isinstance(a, (ca.SX, ca.MX, ca.DM)) else np
+
+
+def _state(z: Any) -> tuple:
+    """(x, y, v, phi, delta, s) of one symbolic node or of numpy nodes (n, 6)."""
+    if isinstance(z, (ca.SX, ca.MX, ca.DM)):
+        return tuple(z[i] for i in range(6))
+    z = np.atleast_2d(np.asarray(z, dtype=float))
+    return tuple(z[:, i] for i in range(6))
+
+
+def path_rows(path: ReferencePath) -> Rows:
+    """The whole path, numpy."""
+    return lambda s, which: list(path.evaluate(s)[list(which)])
+
+
+def window_rows(ref: Any, pieces: int, order: int) -> Rows:
+    """One node's window of the path in the OCP: ``ref`` is its parameter block (breaks, then
+    coefficients; see :func:`planners.lower.problem.select_windows`)."""
+    return lambda s, which: poly.symbolic(s, ref, pieces, order, which)
+
+
+def contouring(z: Any, rows: Rows, vehicle: VehicleParams | None = None, abs_smoothing: float = 0.0) -> dict:
+    """Eqs. (7)-(8) and (13): the lag error e_l, the corrected reference point s_c = s - e_l,
+    the contouring error e'_c there, the boundaries B_l, B_r at s_c and the projected half
+    width W' (given ``vehicle``). ``abs_smoothing`` > 0 writes |phi - Phi'| as sqrt(d^2 + eps^2) >= |d| (smooth and
+    conservative, for the solver); 0 is the exact |d|."""
+    lib = _lib(z)
+    x, y, _, phi, _, s = _state(z)
+    X, Y, Phi = rows(s, (0, 1, 2))
+    e_l = -(x - X) * lib.cos(Phi) - (y - Y) * lib.sin(Phi)
+    s_c = s - e_l
+    Xc, Yc, Phic, Bl, Br = rows(s_c, (0, 1, 2, 3, 4))
+    e_c = -(x - Xc) * lib.sin(Phic) + (y - Yc) * lib.cos(Phic)
+    out = {"s": s, "s_c": s_c, "e_l": e_l, "e_c": e_c, "B_l": Bl, "B_r": Br, "X": X, "Y": Y, "Phi": Phi, "Phi_c": Phic}
+    if vehicle is not None:
+        dphi = phi - Phic
+        abs_dphi = lib.sqrt(dphi**2 + abs_smoothing**2)
+        out["W"] = vehicle.width / 2 * lib.cos(dphi) + max(vehicle.front_overhang, vehicle.rear_overhang) * lib.sin(abs_dphi)
+    return out
+
+
+def boundary_terms(c: dict, margin: float = 0.0) -> tuple:
+    """Eq. (14): (e'_c - B_r - W', B_l - W' - e'_c) less ``margin``, both >= 0 inside."""
+    return c["e_c"] - c["B_r"] - c["W"] - margin, c["B_l"] - c["W"] - c["e_c"] - margin
+
+
+def corner_lags(z: Any, c: dict, vehicle: VehicleParams) -> list:
+    """Each body corner's own lag error along the path at the centroid's reference point s."""
+    lib = _lib(z)
+    x, y, _, phi, _, _ = _state(z)
+    out = []
+    for fwd, left in BODY_CORNERS:
+        px, py = corner_point(x, y, phi, fwd * vehicle.length / 2, left * vehicle.width / 2, lib)
+        out.append((px, py, -(px - c["X"]) * lib.cos(c["Phi"]) - (py - c["Y"]) * lib.sin(c["Phi"])))
+    return out
+
+
+def corner_terms(z: Any, rows: Rows, c: dict, vehicle: VehicleParams) -> list:
+    """Beyond eq. (14): each body corner's own e'_c (eq. 8 at its own corrected reference point)
+    inside B_l (left corners) or B_r (right corners), all >= 0 when inside.
+
+    W' of eq. (13) projects the body at the centroid's reference point; on a curve that misses a
+    corner by up to about L_v^2 / (8 R) (0.28 m at R = 10 m), enough to put a corner off a 5 m
+    junction lane while (14) holds. The corners are the rectangle's extreme points, so with (14)
+    kept for the sides this bounds the whole body."""
+    lib = _lib(z)
+    s = _state(z)[5]
+    out = []
+    for (fwd, left), (px, py, e_l) in zip(BODY_CORNERS, corner_lags(z, c, vehicle), strict=True):
+        Xc, Yc, Phic, Bl, Br = rows(s - e_l, (0, 1, 2, 3, 4))
+        e_c = -(px - Xc) * lib.sin(Phic) + (py - Yc) * lib.cos(Phic)
+        out.append(Bl - e_c if left > 0 else e_c - Br)
+    return out
+
+
+def circle_layout(vehicle: VehicleParams, n: int = 4) -> tuple[np.ndarray, float]:
+    """Centres (offsets along the body axis from the centroid) and radius of the n circles
+    covering the ego's L_v x W_v rectangle (Fig. 7)."""
+    half = vehicle.length / (2 * n)
+    offsets = -vehicle.length / 2 + half * (2 * np.arange(n) + 1)
+    return offsets, float(np.hypot(half, vehicle.width / 2))
+
+
+def collision_terms(z: Any, obstacle: Sequence, offsets: np.ndarray, radius: float) -> list:
+    """Eq. (16) for one obstacle: for each ego circle,
+    sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
+    Minkowski sum with the ellipse approximated by the enlarged ellipse, as in [27]).
+    ``obstacle`` is (x, y, phi, a, b), scalars for one node or arrays over the nodes. The square
+    root keeps far obstacles' values small: QP solvers replace infinite bounds by a finite
+    number (1e4 for hpipm here), which the squared form exceeds beyond ~200 m."""
+    lib = _lib(z)
+    x, y, _, phi, _, _ = _state(z)
+    ox, oy, ophi, a, b = (obstacle[i] for i in range(5))
+    c, s_ = lib.cos(ophi), lib.sin(ophi)
+    out = []
+    for off in offsets:
+        dx, dy = x + off * lib.cos(phi) - ox, y + off * lib.sin(phi) - oy
+        lon, lat = c * dx + s_ * dy, -s_ * dx + c * dy
+        out.append(lib.sqrt((lon / (a + radius)) ** 2 + (lat / (b + radius)) ** 2 + 1e-6) - 1.0)
+    return out
