@@ -37,7 +37,7 @@ from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.problem import obstacle_params, stage_factors
 from planners.lower.solvers import SolverOptions
 from planners.lower.terms import circle_layout
-from planners.types import Plan
+from planners.types import PathStatus, Plan
 from planners.upper.planner import UpperConfig
 
 
@@ -169,7 +169,7 @@ def run_loop(planner: MPCC, cycles: int, shadow: PlainOpti | None = None, kind: 
         for ci, cmd in zip(inputs, commands, strict=True):
             ref, t = shadow.solve(ci, planner.config.weights)
             plain_ms.append(t)
-            if ref.status == "ok" and cmd is not None:
+            if ref.status is PathStatus.OK and cmd is not None:
                 diff.append(np.abs(np.subtract(ref.command(), cmd)))
         d = np.array(diff) if diff else np.zeros((1, 2))
         out["plain_ms"] = plain_ms

@@ -53,6 +53,8 @@ class PlannerController:
         if res.path is not None:
             extra["v_ref"] = res.path.v_ref
             extra["upper_status"] = res.path.status
+        if res.upper_error is not None:
+            extra["upper_error"] = res.upper_error
         pose = self.policy.last_input.world_pose  # the ego frame's origin on the map
         if pose is not None:
             self._drawing = plan_drawing(self.policy, pose)

@@ -15,7 +15,7 @@ import numpy as np
 from planners.lower.envelope import Limits
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
-from planners.types import CycleTimings, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
+from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
 from planners.upper.planner import UpperConfig, plan_reference
 
 MODES = ("hmpc", "auto", "human", "blend")
@@ -112,6 +112,7 @@ class CycleResult:
     timings: CycleTimings
     replanned: bool = True
     fallback: bool = False  # not served by the mode's first level (shared in hmpc, auto in auto / blend)
+    upper_error: str | None = None  # what the upper level raised, when the last path was reused instead
 
 
 def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> ReferencePath:
@@ -182,7 +183,7 @@ class HierarchicalPlanner:
         """The reference path in the current ego frame (ego at s = 0), and whether it is new."""
         cfg = self.config
         reuse = (self._path is not None and self._pose is not None and inp.world_pose is not None
-                 and self._cycle % cfg.replan_period != 0 and self._path.status == "ok")
+                 and self._cycle % cfg.replan_period != 0 and self._path.status is PathStatus.OK)
         if reuse:
             path, offset = self._previous_here(inp)
             horizon = sum(cfg.lower.horizon.dts) * max(inp.ego.v, 1.0)
@@ -195,7 +196,8 @@ class HierarchicalPlanner:
             if self._path is None:
                 raise
             path, _ = self._previous_here(inp)
-            return dataclasses.replace(path, status=f"upper_error: {type(exc).__name__}: {exc}"), False
+            self._upper_error = f"{type(exc).__name__}: {exc}"
+            return dataclasses.replace(path, status=PathStatus.REUSED), False
         stages.update({f"upper_{k}": v for k, v in upper.items()})
         self._path, self._pose = path, inp.world_pose
         return path, True
@@ -208,14 +210,15 @@ class HierarchicalPlanner:
             ms = 1e3 * (time.perf_counter() - t0)
             return CycleResult(None, None, human, PlanLevel.HUMAN, CycleTimings(0.0, 0.0, ms), replanned=False)
         stages: dict[str, float] = {}
+        self._upper_error = None
         try:
             path, replanned = self._reference(inp, stages)
-        except Exception:  # noqa: BLE001 - no previous path to fall back on: brake in place
+        except Exception as exc:  # noqa: BLE001 - no previous path to fall back on: brake in place
             ms = 1e3 * (time.perf_counter() - t0)
             p = cfg.lower.vehicle
             brake = (max(-cfg.lower.brake_decel, p.accel_min) if inp.ego.v > 0 else 0.0, float(inp.ego.delta))
             return CycleResult(None, None, brake, PlanLevel.BRAKE, CycleTimings(ms, 0.0, ms), replanned=False,
-                               fallback=True)
+                               fallback=True, upper_error=f"{type(exc).__name__}: {exc}")
         t1 = time.perf_counter()
         weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
         left = cfg.budget_ms - 1e3 * (t1 - t0)
@@ -232,7 +235,7 @@ class HierarchicalPlanner:
                                stages=stages)
         first = PlanLevel.SHARED if cfg.mode == "hmpc" else PlanLevel.AUTO
         return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned,
-                           fallback=plan.status is not first)
+                           fallback=plan.status is not first, upper_error=self._upper_error)
 
 
 def road_limits(road: RoadView) -> Limits:

@@ -184,6 +184,18 @@ class PlanningInput:
     # when known: lets the planner carry its last reference path into the next cycle's ego frame
 
 
+class PathStatus(str, Enum):
+    """How the upper level's search ended (values print and serialise as plain strings)."""
+
+    OK = "ok"  # a spiral chain reached the lattice's last row
+    PARTIAL = "partial"  # none did: the path follows the deepest reachable row's lane
+    NO_PATH = "no_path"  # no spiral out of the ego solved: a straight stop
+    REUSED = "reused"  # the upper level raised: the last path, moved into the new ego frame
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass(frozen=True)
 class ReferencePath:
     """The upper level's output, Sec. 3.1.3-3.1.4.
@@ -203,7 +215,7 @@ class ReferencePath:
     v_ref: float  # reference speed, Sec. 3.1.4 [m/s]
     lane_ids: tuple[int, ...] = ()  # lane id of each lattice row on the chosen path
     fit_error: float = 0.0  # max distance between fit and spiral path [m]
-    status: str = "ok"
+    status: PathStatus = PathStatus.OK
 
     ROWS = ("X", "Y", "Phi", "B_l", "B_r")
 

@@ -10,7 +10,7 @@ What the road view must satisfy: every LaneView's ``station`` is the reference-l
 its samples (the ego at station 0 of ``RoadView.ego_lane``), samples about every metre (every
 0.5 m on arcs tighter than 15 m radius: the lanes are linear between samples), ``left`` /
 ``right`` index the neighbour that lies there, and ``change_left`` / ``change_right`` are per
-sample. The returned ReferencePath has ``status`` "ok", "partial" (no spiral chain reached row
+sample. The returned ReferencePath has ``status`` (:class:`planners.types.PathStatus`) "ok", "partial" (no spiral chain reached row
 Q; the path follows the deepest reachable row's lane) or "no_path" (no spiral out of the ego
 solved; the path follows the ego lane's centre and v_ref = 0).
 """

@@ -13,12 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planners.types import PathStatus
+
 
 @dataclass(frozen=True)
 class SearchResult:
     """``nodes``: node indices from the start to a goal node ("ok"), empty with "no_path"."""
 
-    status: str  # "ok" or "no_path"
+    status: PathStatus  # OK or NO_PATH
     nodes: tuple[int, ...]
     edges: tuple[int, ...]  # edge indices along the path
     cost: float
@@ -64,7 +66,7 @@ def astar(row: np.ndarray, edges: np.ndarray, cost: np.ndarray, start: int, goal
                 n, k = parent[n]
                 nodes.append(n)
                 eds.append(k)
-            return SearchResult("ok", tuple(reversed(nodes)), tuple(reversed(eds)), g[nodes[0]], expanded)
+            return SearchResult(PathStatus.OK, tuple(reversed(nodes)), tuple(reversed(eds)), g[nodes[0]], expanded)
         gn = g[n]
         for j in range(first[n], first[n + 1]):
             b, k = dst_l[j], k_l[j]
@@ -73,4 +75,4 @@ def astar(row: np.ndarray, edges: np.ndarray, cost: np.ndarray, start: int, goal
                 g[b] = gb
                 parent[b] = (n, k)
                 heapq.heappush(heap, (gb + h(b), -rows[b], b))
-    return SearchResult("no_path", (), (), float("inf"), expanded)
+    return SearchResult(PathStatus.NO_PATH, (), (), float("inf"), expanded)

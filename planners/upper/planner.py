@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.geometry import RoadGeometry, wrap_angle
-from planners.types import PlanningInput, ReferencePath, VehicleParams, ego_curvature
+from planners.types import PathStatus, PlanningInput, ReferencePath, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
@@ -154,14 +154,14 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges[:ns], total, 0, lat.rows)
-    status = "ok"
-    if res.status != "ok":
+    status = PathStatus.OK
+    if res.status is not PathStatus.OK:
         reach = _deepest_reachable(lat, costs.total)
         if reach > 0:
             res = astar(lat.row, lat.edges[:ns], total, 0, reach)
-            status = "partial"
+            status = PathStatus.PARTIAL
         else:
-            status = "no_path"
+            status = PathStatus.NO_PATH
     t4 = time.perf_counter()
 
     path, dense, samples = _fit_path(inp, cfg, lat, spirals, res, geo, status, pts)
@@ -210,10 +210,10 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
               pts: tuple[np.ndarray, ...] | None = None) -> tuple[ReferencePath, DensePath, np.ndarray]:
     """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
     road = inp.road
-    if res.status == "ok":
+    if res.status is PathStatus.OK:
         nodes = np.asarray(res.nodes)
         used = list(res.edges)
-        if status == "ok":  # continue on the extension spirals of the last lane while they solved
+        if status is PathStatus.OK:  # continue on the extension spirals of the last lane while they solved
             ok = spirals.ok
             for k in lat.extension_chain(int(nodes[-1])):
                 if not ok[k]:
@@ -230,11 +230,11 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     lanes = tuple(sorted(set(lat.lane[path_nodes].tolist())))
     # s_end: v_max * horizon + margin, or past the lattice if that is longer, rounded up to 5 m
     # so that the cached fit operator (it depends on the breaks) is reused cycle after cycle
-    s_lat = float(spirals.sf[list(res.edges)].sum()) if res.status == "ok" else 0.0
+    s_lat = float(spirals.sf[list(res.edges)].sum()) if res.status is PathStatus.OK else 0.0
     s_end = max(cfg.vehicle.speed_max * cfg.horizon + cfg.end_margin, s_lat + 1.0)
     s_end = 5.0 * math.ceil(s_end / 5.0)
     reuse = pts is not None and cfg.nodes_per_spiral == 0
-    idx = np.asarray(used if res.status == "ok" else [], dtype=int)
+    idx = np.asarray(used if res.status is PathStatus.OK else [], dtype=int)
     dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
                          lanes, cfg.back_length, s_end, max(cfg.nodes_per_spiral, 3),
                          samples=tuple(a[idx] for a in pts) if reuse else None)
@@ -247,8 +247,8 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     coeffs = np.concatenate([coeffs, conservative_linear(s, bl_true, br_true, breaks, cfg.fit_order)])
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
     stop = road.stop_station is not None and road.stop_station <= cfg.stop_distance
-    v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status == "no_path",
-                            cfg.speed_gain, stop_in=road.stop_station if status != "no_path" else None,
+    v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status is PathStatus.NO_PATH,
+                            cfg.speed_gain, stop_in=road.stop_station if status is not PathStatus.NO_PATH else None,
                             stop_decel=cfg.stop_decel)
     path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
                          lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
