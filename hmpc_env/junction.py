@@ -1,0 +1,444 @@
+"""The junction rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's
+conflict area, a stop line while the ego yields, a latched commit once it goes.
+
+It reads the simulator (the other vehicles' lanes, routes and speeds), so it lives in
+``hmpc_env`` beside the adapter, which puts its result into the planner's input:
+``RoadView.conflict`` (:class:`planners.types.Conflict`) and the stop line as a stationary
+virtual obstacle. It keeps the decision of the last cycles (a commit is latched), and forgets
+it on a new episode (:meth:`JunctionRule.reset`, or by itself when the env's road or ego are
+new objects or its time goes back).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmpc_env.frames import map_to_ego
+from hmpc_env.road.network import LaneNetwork, LaneSpan
+from planners.types import Conflict, Horizon, ObstacleTrack, VehicleParams
+
+
+@dataclass(frozen=True)
+class JunctionState:
+    """The junction rule's outcome for one cycle (:meth:`PlannerAdapter.junction`)."""
+
+    wall: tuple[float, ObstacleTrack] | None = None  # (centroid stop station, stop line) while yielding
+    conflict: Conflict | None = None  # the next conflict area in view, for RoadView.conflict
+    state: str | None = None  # None (no area) | "go" (gap open, not yet committed) | "commit" | "yield" | "hard"
+    gap: _Gap | None = None  # the gap check of this cycle, when one was made (not once committed)
+
+
+@dataclass(frozen=True)
+class _Area:
+    """A conflict area on the route: the junction lanes ``lanes``, from station ``start`` to
+    ``end`` (the ego at 0); ``spans`` run along the route from ``offset`` metres behind the ego."""
+
+    key: tuple
+    lanes: tuple
+    start: float
+    end: float
+    spans: list
+    offset: float
+    junction: str
+    entry: frozenset  # the lanes the area leaves from: their other connectors do not conflict
+
+
+@dataclass(frozen=True)
+class _Blocker:
+    """A vehicle in the conflict during the ego's crossing: its times in and out of it (front
+    in, rear out), and where on the area (metres from its start) its path is close."""
+
+    ident: int
+    t_in: float
+    t_out: float
+    ego_from: float
+    ego_to: float
+
+
+@dataclass(frozen=True)
+class _Gap:
+    ok: bool
+    t_enter: float
+    t_exit: float
+    blockers: tuple
+    exit_free: bool
+
+
+class JunctionRule:
+    """The junction rule of one env; see the module docstring and :meth:`_decide`."""
+
+    def __init__(self, env, config, horizon: Horizon, ego_pose: Callable[[], tuple[float, float, float]]):
+        self.env = env
+        self.config = config
+        self.horizon = horizon
+        self._pose = ego_pose
+        self._last_time = 0.0
+        self._crossings: dict = {}  # (area lanes, lane) -> where they conflict, see _crossing
+        self._hard_at = 0.0
+        self.reset()
+
+    @property
+    def ego_pose(self) -> tuple[float, float, float]:
+        return self._pose()
+
+    def reset(self) -> None:
+        """Forget the junction decisions of the last episode (call on every env reset; a new
+        episode is also detected by itself, by the env's road or ego being new objects)."""
+        self._decision = None  # (area key, "commit" | "yield" | "hard") of the area ahead
+        self._episode = (getattr(self.env, "road", None), getattr(self.env, "vehicle", None))
+        self._yielding = False  # a stop line is up
+        self._cycle = None
+        self._crossings = {}
+        self.last_junction: JunctionState | None = None
+
+    def _new_episode(self) -> bool:
+        env = self.env
+        new = (env.road is not self._episode[0] or env.vehicle is not self._episode[1]
+               or env.time < self._last_time)
+        self._last_time = env.time
+        if new:
+            self.reset()
+        return new
+
+    def stop_line(self) -> tuple[float, ObstacleTrack] | None:
+        """(station where the ego's centroid must stop, the stop line as a stationary virtual
+        obstacle) while the ego yields before the next junction, else None. See :meth:`junction`."""
+        return self.junction().wall
+
+    def junction(self) -> JunctionState:
+        """The junction rule for this cycle (computed once per env step; see :meth:`_decide`)."""
+        self._new_episode()
+        stamp = (self.env.time, getattr(self.env, "steps", None))
+        if self._cycle is None or self._cycle[0] != stamp:
+            self._cycle = (stamp, self._decide())
+        self.last_junction = self._cycle[1]
+        return self._cycle[1]
+
+    def _decide(self) -> JunctionState:
+        """Gap acceptance at the next conflict area of the route (Sec. 3.1.4's stop rule).
+
+        The area is the route's next junction connector (consecutive lanes of one junction);
+        a vehicle conflicts when its path, on another lane of that junction that does not
+        leave from the ego's own entry lane, comes within half the connector's width plus half
+        the ego's width of the connector. Each cycle until it commits, the ego estimates when
+        it would enter (front at the area) and clear it (rear past its exit), from its speed
+        at ``yield_accel`` up to the speed limit and the envelope sqrt(lat_max / |kappa|) of
+        the route's curvature; a conflicting vehicle at constant speed along its lane (every
+        branch, where its route does not decide) blocks the gap when it is in the conflict
+        during [t_enter - yield_margin, t_exit + yield_margin]; a stopped one blocks when it is
+        in it already. A stopped or slow vehicle within the ego's length after the exit also
+        blocks (the ego would have to stop inside).
+
+        Decisions, with their states kept over the cycles (``_decision``):
+
+        * **commit** once the gap is acceptable and the ego is at its decision point (it could
+          no longer stop before the stop line at ``commit_decel``, plus ``commit_time`` of
+          travel and ``commit_buffer``) or already in the area. A committed ego stays
+          committed until its rear has left the area (no stop line, ``Conflict.committed``),
+          unless it comes to rest before the area: then the gap is checked again.
+        * **yield** while the gap is not acceptable and the ego can stop before the line: the
+          stop line (a wall of zero speed) ``stop_line_gap`` before the area.
+        * the **dangerous case**, the gap not acceptable and the line out of reach at
+          ``commit_decel`` (a human who sped up, a vehicle that appeared): the safer of
+          (1) stopping hard, up to ``hard_decel``, with the front before the line, (2) going,
+          when at full acceleration the ego's rear passes every blocking vehicle's path before
+          that vehicle gets there, or the vehicle has left before the ego's front arrives,
+          (3) stopping hard inside the connector but with the front short of every blocking
+          vehicle's path (the ego then waits there, "hard", and goes when the gap opens),
+          (4) otherwise going: an ego that cannot keep out of the other's path at rest is
+          better moving through it than standing in it. When it is the exit that is blocked
+          (and (1) fails), the ego stops as soon as it can and waits ("hard").
+        """
+        env, cfg = self.env, self.config
+        area = self._area()
+        if area is None:
+            self._decision = None
+            return JunctionState()
+        half = 0.5 * env.vehicle.LENGTH
+        enter, exit_ = area.start - half, area.end + half
+        state = self._decision[1] if self._decision is not None and self._decision[0] == area.key else None
+        if not cfg.yield_at_junctions:
+            state = "commit"  # the rule is off: the ego never yields, so it always goes through
+        speed = float(env.vehicle.speed)
+        line = area.start - cfg.stop_line_gap  # where the stop line is
+        reach = half + 1.0  # the centroid stops about half a body (and the wall's ellipse) before the line
+        result, gap = None, None
+        if state == "commit" and enter > 0.0 and speed < cfg.stopped_speed and cfg.yield_at_junctions:
+            state = None  # at rest before the area (a human who stopped): a stale commit is checked again
+        if state != "commit" and cfg.yield_at_junctions:
+            gap = self._gap(area, speed)
+            decision_point = speed * speed / (2.0 * cfg.commit_decel) + speed * cfg.commit_time + cfg.commit_buffer
+            stop_at = line - reach  # the centroid's station at the stop line
+            if gap.ok and (state == "hard" or stop_at <= decision_point or enter <= 0.0):
+                state = "commit"
+            elif gap.ok:
+                state = None  # free to go, not yet committed
+            elif enter <= 0.0 and state != "hard":
+                state = "commit"  # in the area (it started there): complete the crossing
+            elif state == "hard":
+                result = self._wall(area, station=area.start + self._hard_at, why="hard")  # keep waiting there
+            elif stop_at >= speed * speed / (2.0 * cfg.commit_decel):
+                state, result = "yield", self._wall(area, station=line, why="yield")
+            else:
+                state, result = self._dangerous(area, gap, speed, line, reach)
+        self._decision = (area.key, state) if state is not None else None
+        self._yielding = state in ("yield", "hard")
+        conflict = Conflict(enter=float(enter), exit=float(exit_), committed=state == "commit",
+                            stop=None if result is None else float(result[0]))
+        return JunctionState(wall=result, conflict=conflict, state=state or "go", gap=gap)
+
+    def _dangerous(self, area, gap, speed: float, line: float, reach: float):
+        """See :meth:`_decide`, the dangerous case; returns (state, wall or None)."""
+        cfg, p = self.config, getattr(self.env, "params", None) or VehicleParams()
+        half = 0.5 * self.env.vehicle.LENGTH
+        hard = min(cfg.hard_decel, -p.accel_min)
+        cycle = 1.0 / getattr(getattr(self.env, "scenario", None), "policy_frequency", 10.0)
+        d_hard = speed * speed / (2.0 * hard) + speed * cycle  # the centroid's stopping distance, one cycle late
+        if line - reach >= d_hard:
+            return "yield", self._wall(area, station=line, why="hard")  # (1)
+        if not gap.exit_free:  # a stopped car after the exit: the ego stops in the area anyway, stop soonest
+            self._hard_at = d_hard + reach - area.start
+            return "hard", self._wall(area, station=d_hard + reach, why="hard")
+        fast = self._profile(area, speed, p.accel_max, area.end + half + 1.0)
+        comfortable = self._profile(area, speed, cfg.yield_accel, area.end + half + 1.0)
+
+        def clears(b):
+            rear_past = float(np.interp(area.start + b.ego_to + half, *fast))
+            front_at = float(np.interp(area.start + b.ego_from - half, *comfortable))
+            return rear_past <= b.t_in - cfg.dangerous_margin or front_at >= b.t_out + cfg.dangerous_margin
+
+        if all(clears(b) for b in gap.blockers):
+            return "commit", None  # (2)
+        first = area.start + min(b.ego_from for b in gap.blockers)
+        wall = first - cfg.hard_buffer  # the front stops before the first blocking vehicle's path
+        if d_hard <= wall - reach:
+            self._hard_at = wall - area.start
+            return "hard", self._wall(area, station=wall, why="hard")  # (3)
+        return "commit", None  # (4)
+
+    def _wall(self, area, station: float, why: str) -> tuple[float, ObstacleTrack]:
+        """(centroid stop station, wall obstacle) with the wall across the lane at ``station``
+        (a distance along the ego's route; "hard" walls may stand inside the connector)."""
+        env, net = self.env, self.env.road.network
+        half = 0.5 * env.vehicle.LENGTH
+        reach = half + 1.0
+        if why == "hard" and station <= reach:
+            station = reach  # never behind the ego's front: the lower level brakes fully instead
+        index, s_at = self._locate_along(area.spans, station + area.offset)
+        lane = net.lane(index)
+        wx, wy = lane.map_points(np.array(s_at))
+        wh = float(lane.map_heading(np.array(s_at)))
+        ex, ey, eh = map_to_ego(wx, wy, wh, self.ego_pose)
+        width = float(lane.widths(np.array(s_at)))
+        states = np.tile([float(ex), float(ey), float(eh), 0.0], (len(self.horizon.times), 1))
+        return station - reach, ObstacleTrack(ident=-1, length=0.5, width=width, states=states)
+
+    # ---- the conflict area ahead -------------------------------------------------------
+    def _area(self) -> _Area | None:
+        """The next conflict area on the route within the lookahead: the lanes of the first
+        junction ahead, or the one the ego is in, or the one its rear has not left yet."""
+        env, cfg = self.env, self.config
+        net: LaneNetwork = env.road.network
+        pos = env.route_position
+        spans = net.chain_ahead(pos.index, pos.longitudinal, cfg.lookahead, env.route_for_chain)
+        offset, lanes, start, junction = 0.0, [], None, None
+        for span in spans:
+            lane = net.lane(span.index)
+            if junction is None and lane.meta.junction is not None:
+                junction, start = lane.meta.junction, offset - span.s_from
+            if junction is not None:
+                if lane.meta.junction != junction:
+                    break
+                lanes.append(span.index)
+            offset += span.s_to - span.s_from
+        half = 0.5 * env.vehicle.LENGTH
+        behind = self._decision[0] if self._decision is not None else None
+        if behind is not None and (junction is None or tuple(lanes) != behind):
+            # the ego's rear may still be in the area it has just crossed
+            last = behind[-1]
+            if pos.index in net.successors(last) and pos.longitudinal < half:
+                length = sum(net.lane(i).length for i in behind)
+                back = [LaneSpan(i, 0.0, net.lane(i).length) for i in behind] + spans
+                return _Area(key=behind, lanes=behind, start=-pos.longitudinal - length, end=-pos.longitudinal,
+                             spans=back, offset=length, junction=net.lane(last).meta.junction,
+                             entry=frozenset(net.predecessors(behind[0])))
+        if junction is None:
+            return None
+        end = start + sum(net.lane(i).length for i in lanes)
+        return _Area(key=tuple(lanes), lanes=tuple(lanes), start=start, end=end, spans=spans, offset=0.0,
+                     junction=junction, entry=frozenset(net.predecessors(lanes[0])))
+
+    def _profile(self, area, v0: float, accel: float, until: float) -> tuple[np.ndarray, np.ndarray]:
+        """(stations, times) of the ego from station 0 along the route: from ``v0`` at
+        ``accel`` up to the speed limit and sqrt(lat_max / |kappa|), braking towards slower
+        parts at ``yield_decel`` (v0 itself is kept: the ego is where it is)."""
+        net, cfg = self.env.road.network, self.config
+        lat_max = VehicleParams().lat_max
+        ds = 0.5
+        st, cap = [], []
+        off = -area.offset
+        for span in area.spans:
+            lane = net.lane(span.index)
+            n = max(int(np.ceil((span.s_to - span.s_from) / ds)), 1)
+            s = np.linspace(span.s_from, span.s_to, n + 1)[:-1]
+            st.append(off + s - span.s_from)
+            kappa = np.abs(lane.curvature_at(s))
+            cap.append(np.minimum(lane.speed_limit, np.sqrt(lat_max / np.maximum(kappa, 1e-6))))
+            off += span.s_to - span.s_from
+        st, cap = np.concatenate(st), np.concatenate(cap)
+        keep = st >= 0.0
+        st, cap = np.concatenate(([0.0], st[keep])), np.concatenate(([cap[keep][0] if keep.any() else cap[-1]], cap[keep]))
+        if st[-1] < until:  # the route ends: the last speed holds
+            st, cap = np.append(st, until + ds), np.append(cap, cap[-1])
+        cap = np.minimum(cap, VehicleParams().speed_max)
+        # backward pass at yield_decel, forward pass at accel from v0 (kept)
+        d = np.diff(st)
+        v2 = cap**2
+        for k in range(len(st) - 2, -1, -1):
+            v2[k] = min(v2[k], v2[k + 1] + 2.0 * cfg.yield_decel * d[k])
+        v = np.empty_like(v2)
+        v[0] = v0
+        for k in range(1, len(st)):
+            v[k] = min(np.sqrt(v2[k]), np.sqrt(v[k - 1] ** 2 + 2.0 * accel * d[k - 1]))
+        v = np.maximum(v, 1e-3)
+        t = np.concatenate(([0.0], np.cumsum(2.0 * d / (v[1:] + v[:-1]))))
+        return st, t
+
+    def _gap(self, area: _Area, speed: float) -> _Gap:
+        """Whether the ego may go now (see :meth:`_decide`), and the vehicles that block it."""
+        env, cfg = self.env, self.config
+        half = 0.5 * env.vehicle.LENGTH
+        st, t = self._profile(area, speed, cfg.yield_accel, area.end + half + 1.0)
+        t_enter = float(np.interp(area.start - half, st, t)) if area.start - half > 0 else 0.0
+        t_exit = float(np.interp(area.end + half, st, t))
+        blockers = []
+        for v in env.road.vehicles:
+            if v is env.vehicle or getattr(v, "lane_index", None) is None:
+                continue
+            for hit in self._occupancy(v, area, t_exit + cfg.yield_margin):
+                if hit.t_in < t_exit + cfg.yield_margin and hit.t_out > t_enter - cfg.yield_margin:
+                    blockers.append(hit)
+                    break
+        exit_free = self._exit_free(area)
+        gap = _Gap(ok=not blockers and exit_free, t_enter=t_enter, t_exit=t_exit, blockers=tuple(blockers),
+                   exit_free=exit_free)
+        return gap
+
+    def _exit_free(self, area: _Area) -> bool:
+        """No stopped or slow vehicle on the area's lanes or within the ego's length (plus
+        ``exit_space``) after its exit, where the ego would have to stop inside the area."""
+        env, cfg = self.env, self.config
+        net: LaneNetwork = env.road.network
+        room = env.vehicle.LENGTH + cfg.exit_space
+        after = net.next_on_route(area.lanes[-1], env.route_for_chain)
+        ahead = set(area.lanes) | ({after} if after is not None else set())
+        for v in env.road.vehicles:
+            if v is env.vehicle or getattr(v, "lane_index", None) not in ahead:
+                continue
+            if float(getattr(v, "speed", 0.0)) >= cfg.exit_slow_speed:
+                continue
+            lon, _ = net.lane(v.lane_index).local_coordinates(v.position)
+            if v.lane_index in area.lanes and area.start + self._along(area, v.lane_index, lon) > 0.0:
+                return False  # stopped inside, ahead of the ego
+            if v.lane_index == after and lon - 0.5 * v.LENGTH < room:
+                return False
+        return True
+
+    def _along(self, area: _Area, index, lon: float) -> float:
+        net = self.env.road.network
+        k = area.lanes.index(index)
+        return sum(net.lane(i).length for i in area.lanes[:k]) + lon
+
+    def _occupancy(self, vehicle, area: _Area, horizon: float) -> list[_Blocker]:
+        """When ``vehicle`` is in the conflict with the area, on each way it may drive (its route
+        where it decides, every successor where not): (t_in, t_out) of its body at constant speed."""
+        net: LaneNetwork = self.env.road.network
+        index = vehicle.lane_index
+        lon, _ = net.lane(index).local_coordinates(vehicle.position)
+        speed = max(float(getattr(vehicle, "speed", 0.0)), 0.0)
+        reach = max(speed * horizon, 0.0) + 2.0 * vehicle.LENGTH + 30.0
+        half = 0.5 * vehicle.LENGTH
+        out = []
+        for path in self._ways(vehicle, index, lon, reach):
+            dist = -lon  # distance from the vehicle's centroid to the start of the current lane
+            for lane_index in path:
+                hit = self._crossing(area, lane_index)
+                if hit is not None:
+                    u_a, u_b, e_a, e_b = hit
+                    d_in, d_out = dist + u_a - half, dist + u_b + half  # front in, rear out
+                    if d_out > 0.0:
+                        if speed < self.config.stopped_speed:
+                            t_in, t_out = (0.0, np.inf) if d_in <= 0.0 else (np.inf, np.inf)
+                        else:
+                            t_in, t_out = max(d_in, 0.0) / speed, d_out / speed
+                        out.append(_Blocker(ident=id(vehicle), t_in=t_in, t_out=t_out, ego_from=e_a, ego_to=e_b))
+                        break
+                dist += net.lane(lane_index).length
+                if dist > reach:
+                    break
+        return out
+
+    def _ways(self, vehicle, index, lon: float, reach: float) -> list[list]:
+        """The lane sequences ``vehicle`` may follow from ``lon`` on ``index`` for ``reach`` metres: its route
+        where a successor's edge is on it, else every successor (highway-env picks one at random)."""
+        net: LaneNetwork = self.env.road.network
+        route = getattr(vehicle, "route", None) or []
+        edges = {tuple(r[:2]) for r in route}
+        out, stack = [], [([index], net.lane(index).length - lon)]
+        while stack:
+            path, length = stack.pop()
+            succ = net.successors(path[-1])
+            chosen = [s for s in succ if s[:2] in edges] or succ
+            if length >= reach or not chosen or len(path) > 8:
+                out.append(path)
+                continue
+            for nxt in chosen:
+                if nxt in path:
+                    continue
+                stack.append((path + [nxt], length + net.lane(nxt).length))
+        return out
+
+    def _crossing(self, area: _Area, lane_index):
+        """(u_a, u_b, e_a, e_b): where on ``lane_index`` (its own s) its centre line comes within
+        half the area's width plus half the ego's width of the area's centre line, and where
+        on the area (from its start) that is; None when it does not or is not a conflicting lane."""
+        key = (area.key, lane_index)
+        if key in self._crossings:
+            return self._crossings[key]
+        net: LaneNetwork = self.env.road.network
+        lane = net.lane(lane_index)
+        hit = None
+        if (lane_index not in area.lanes and lane.meta.junction == area.junction
+                and not area.entry & set(net.predecessors(lane_index))):
+            pts, st = [], []
+            off = 0.0
+            width = 0.0
+            for i in area.lanes:
+                a = net.lane(i)
+                s = np.linspace(0.0, a.length, max(int(np.ceil(a.length / 0.5)), 2) + 1)
+                pts.append(a.map_points(s))
+                st.append(off + s)
+                off += a.length
+                width = max(width, a.width)
+            mine, mst = np.concatenate(pts), np.concatenate(st)
+            gap = 0.5 * width + 0.5 * self.env.vehicle.WIDTH
+            s = np.linspace(0.0, lane.length, max(int(np.ceil(lane.length / 0.5)), 2) + 1)
+            other = lane.map_points(s)
+            d = np.hypot(other[:, None, 0] - mine[None, :, 0], other[:, None, 1] - mine[None, :, 1])
+            close = d < gap
+            rows, cols = np.nonzero(close)
+            if len(rows):
+                hit = (float(s[rows.min()]), float(s[rows.max()]), float(mst[cols.min()]), float(mst[cols.max()]))
+        self._crossings[key] = hit
+        return hit
+
+    @staticmethod
+    def _locate_along(spans: list[LaneSpan], distance: float) -> tuple:
+        for span in spans:
+            length = span.s_to - span.s_from
+            if distance <= length:
+                return span.index, span.s_from + max(distance, 0.0)
+            distance -= length
+        return spans[-1].index, spans[-1].s_to
