@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from hmpc_env.config import ConfigError
+from hmpc_env.road.opendrive.errors import OpenDriveError
 
 TABLE_KEYS = ("seed", "collided", "offroad", "arrived", "min_boundary_margin_m", "min_clearance_m",
               "mean_speed_mps", "max_lat_acc_mps2", "intervention_steer_mean_deg", "intervention_steer_max_deg",
@@ -34,7 +35,14 @@ SHORT = {"min_boundary_margin_m": "margin_m", "min_clearance_m": "clear_m", "mea
 
 def parse_sets(items: list[str]) -> dict:
     """``key=value`` pairs (values read as YAML); ``planner.key=value`` goes to the planner section."""
+    return parse_sets_labelled(items)[0]
+
+
+def parse_sets_labelled(items: list[str]) -> tuple[dict, dict]:
+    """The nested overrides of ``--set`` items and, per key path, the item that set it (so an
+    error names the item, not the scenario file)."""
     out: dict = {}
+    labels: dict = {}
     for item in items:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected key=value")
@@ -44,13 +52,18 @@ def parse_sets(items: list[str]) -> dict:
         except yaml.YAMLError:
             value = raw
         *parents, leaf = key.split(".")
+        if not all(parents) or not leaf:
+            raise ConfigError(f"--set {item}: empty key in {key!r}")
         node = out
-        for part in parents:  # planner.lower.n_obstacles=6 -> {"planner": {"lower": {...}}}
+        for k, part in enumerate(parents):  # planner.lower.n_obstacles=6 -> {"planner": {"lower": {...}}}
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r}: '{part}' is both a value and a section")
+                raise ConfigError(f"--set {item}: '{'.'.join(parents[:k + 1])}' is both a value and a section")
+        if isinstance(node.get(leaf), dict):
+            raise ConfigError(f"--set {item}: '{key}' is both a value and a section")
         node[leaf] = value
-    return out
+        labels[tuple(key.split("."))] = f"--set {item}"
+    return out, labels
 
 
 def _finite(obj):
@@ -66,28 +79,16 @@ def _finite(obj):
     return obj
 
 
-def _make_env(scenario: str, overrides: dict, render: bool):
+def _make_env(scenario: str, overrides: dict, render: bool, labels: dict | None = None):
+    """The env of a scenario with ``overrides`` on top; the file and then the overrides are
+    validated first, so an error names the file or the ``--set`` item (``labels``)."""
     import gymnasium as gym
 
     import hmpc_env  # noqa: F401  (registers the envs)
-    from hmpc_env.config import load_scenario, read_yaml
-    from hmpc_env.envs import env_class
-    from scenarios import scenario_path
+    from hmpc_env.config import load_scenario
 
-    data = read_yaml(scenario_path(scenario))
-    env_id = data.get("env", "")
-    cls = env_class(env_id)
-    base = load_scenario(scenario, cls.Config)  # validates the file
-    if "planner" in overrides:
-        overrides = {**overrides, "planner": _merge(base.planner, overrides["planner"])}
-    return gym.make(env_id, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for key, value in extra.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
+    config = load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
+    return gym.make(config.env, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
 
 
 def _positive(text: str) -> int:
@@ -128,10 +129,11 @@ def cmd_eval(args) -> int:
     from hmpc_env.controllers import make_controller
     from hmpc_env.runner import run_episode, summary_over
 
-    overrides = parse_sets(args.set)
+    overrides, labels = parse_sets_labelled(args.set)
     if args.human:
         overrides["human"] = args.human
-    env = _make_env(args.scenario, overrides, render=bool(args.video))
+        labels[("human",)] = f"--human {args.human}"
+    env = _make_env(args.scenario, overrides, render=bool(args.video), labels=labels)
     controller = make_controller(args.controller, env)
     episodes = []
     frames: list | None = [] if args.video else None
@@ -175,15 +177,18 @@ def _cmd_stress(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from hmpc_env.config import describe, load_scenario, read_yaml
-    from hmpc_env.envs import env_class
+    from hmpc_env.config import ScenarioConfig, key_rows, load_scenario, markdown_table, read_yaml
     from scenarios import scenario_names, scenario_path
 
-    if args.keys:
-        cls = env_class(read_yaml(scenario_path(args.keys)).get("env", "")).Config
-        config = load_scenario(args.keys, cls)
-        for key, _default, doc in describe(cls):
-            print(f"{key:<22} {getattr(config, key)!r:<28} {doc}")
+    if args.keys is not None:  # a scenario's keys (its values as defaults), or the keys every scenario has
+        config = load_scenario(args.keys) if args.keys else ScenarioConfig()
+        rows = key_rows(type(config), config)
+        if args.markdown:
+            print(markdown_table([{**r, "default": r["value"]} for r in rows]))
+            return 0
+        width = max(len(r["key"]) for r in rows)
+        for r in rows:
+            print(f"{r['key']:<{width}}  {r['type']:<12} {r['value']:<14} {r['range']:<20} {r['meaning']}")
         return 0
     for name in scenario_names():
         data = read_yaml(scenario_path(name))
@@ -201,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=_positive, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
     ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a scenario key (planner.KEY for planner settings)")
+                    help="override a scenario key: planner.KEY, planner.lower.KEY, adapter.KEY, reward.KEY "
+                         "(`hmpc list --keys` lists them)")
     ev.add_argument("--json", help="write per-episode metrics and the summary to this file")
     ev.add_argument("--plot", help="write the figures into this folder")
     ev.add_argument("--video", help="write a GIF or MP4 of the first episode")
@@ -220,7 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--json", help="write the table, the failures and every episode's settings and metrics")
     st.set_defaults(func=_cmd_stress)
     ls = sub.add_parser("list", help="list the scenarios (or one scenario's keys)")
-    ls.add_argument("--keys", metavar="SCENARIO", help="print this scenario's keys, values and meanings")
+    ls.add_argument("--keys", metavar="SCENARIO", nargs="?", const="",
+                    help="print every key (of SCENARIO, with its values) with type, default, range and meaning")
+    ls.add_argument("--markdown", action="store_true", help="with --keys: as a Markdown table (the README's)")
     ls.set_defaults(func=cmd_list)
     return ap
 
@@ -229,7 +237,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, ValueError) as err:  # bad input: a message, not a traceback
+    except (ConfigError, OpenDriveError) as err:  # bad input: a message, not a traceback
         print(f"hmpc: error: {err}", file=sys.stderr)
         return 2
 

@@ -1,20 +1,42 @@
-"""Scenario configs: YAML files in ``scenarios/`` loaded into validated frozen dataclasses.
+"""One config layer: scenario, planner, adapter and reward keys, validated where they come in.
 
-Each scenario env declares a config dataclass whose fields carry ``metadata`` with a range
-(``min``/``max``), allowed values (``choices``) and a one-line ``doc``. Loading checks every
-key: an unknown key or a bad value raises :class:`ConfigError` naming the file (or "config
-override") and the key, before anything is built.
+Every key is defined once, as a field of a frozen stdlib dataclass with its default and its
+meaning: the scenario's keys here and in :mod:`hmpc_env.envs.scenarios` (``option(...)``
+carries the meaning, range and choices), the planner's in ``planners`` (their comments carry
+the meaning, ``typing.Literal`` the choices, ``metadata={"min": .., "max": ..}`` a range;
+their ``__post_init__`` checks stay the enforcement), :class:`hmpc_env.adapter.AdapterConfig`
+and :class:`RewardConfig`. :func:`model_for` derives a pydantic model from each dataclass
+(``extra="forbid"``, numbers coerced, so YAML 1.1's string ``1e6`` is a float); its JSON
+schema drives ``hmpc list --keys`` and the README's key table.
+
+A scenario file and then the overrides (``config={...}``, ``--set``) are applied in layers
+on top of the dataclasses' defaults (:func:`apply`): each layer is validated by the model,
+then the dataclasses are rebuilt with ``dataclasses.replace`` so their ``__post_init__`` checks
+run. Any failure is a :class:`ConfigError` that names its source (the file's path, the
+``--set`` item, "config override") and the key's dotted path.
 """
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
+import inspect
+import io
+import math
+import re
+import tokenize
+import types
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
+from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, ValidationError, create_model
+from pydantic_core import PydanticCustomError
 
+from hmpc_env.adapter import AdapterConfig
+from planners.hierarchical import PlannerConfig
+from planners.lower.mpcc import MPCCWeights
 from scenarios import scenario_names, scenario_path
 
 
@@ -28,6 +50,22 @@ def option(default, doc: str, *, min=None, max=None, choices=None):
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: type(default)(default), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def section(cls, doc: str):
+    """A nested config (a dataclass) as a key of the scenario."""
+    return field(default_factory=cls, metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The env's reward per step: progress * (route progress / distance at the speed limit)
+    - collision * [collided] - offroad * [left the driving area]."""
+
+    progress: float = option(1.0, "weight of the progress per step over the distance at the speed limit",
+                             min=0.0, max=1e3)
+    collision: float = option(10.0, "penalty on a collision", min=0.0, max=1e6)
+    offroad: float = option(5.0, "penalty on leaving the driving area", min=0.0, max=1e6)
 
 
 @dataclass(frozen=True)
@@ -46,66 +84,278 @@ class ScenarioConfig:
     randomize: bool = option(True, "randomise the scenario per seed within the documented ranges")
     arrive_margin: float = option(5.0, "distance before the route's end that counts as arrival [m]", min=0.0, max=100.0)
     observed_vehicles: int = option(5, "nearby vehicles in the observation", min=0, max=50)
-    planner: dict = option({}, "planner settings passed to planners (validated there)")
+    planner: PlannerConfig = section(PlannerConfig, "the planner (planners.hierarchical.PlannerConfig)")
+    adapter: AdapterConfig = section(AdapterConfig, "what the planner sees of the env, the junction rule "
+                                     "(hmpc_env.adapter.AdapterConfig)")
+    reward: RewardConfig = section(RewardConfig, "the env's reward terms")
 
     def __post_init__(self):
         if self.simulation_frequency % self.policy_frequency:
             raise ConfigError(
                 f"simulation_frequency ({self.simulation_frequency}) must be a multiple of "
                 f"policy_frequency ({self.policy_frequency})")
+        from hmpc_env.humans import HUMANS  # drivers register at run time
+
+        if self.human not in HUMANS:
+            raise ConfigError(f"key 'human' = {self.human!r} is not a driver; known: {', '.join(sorted(HUMANS))}")
 
 
-def _check_value(f: dataclasses.Field, hint, value, where: str):
-    meta = f.metadata
-    if get_origin(hint) is tuple:  # a list of numbers in YAML
-        item = get_args(hint)[0]
-        ok = int if item is int else (int, float)
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, ok) and not isinstance(v, bool) for v in value):
-            kind = "integers" if item is int else "numbers"
-            raise ConfigError(f"{where}: key '{f.name}' must be a list of {kind}, got {value!r}")
-        for v in value:
-            _check_range(f, v, where)
-            if f.metadata.get("choices") is not None and v not in f.metadata["choices"]:
-                raise ConfigError(f"{where}: key '{f.name}' entries must be in {list(f.metadata['choices'])}, got {v!r}")
-        return tuple(item(v) for v in value)
-    if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if isinstance(hint, type) and (not isinstance(value, hint) or (hint in (int, float) and isinstance(value, bool))):
-        raise ConfigError(f"{where}: key '{f.name}' must be {hint.__name__}, got {value!r}")
-    if meta.get("choices") is not None and value not in meta["choices"]:
-        raise ConfigError(f"{where}: key '{f.name}' must be one of {list(meta['choices'])}, got {value!r}")
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        _check_range(f, value, where)
+# ---- the pydantic models derived from the dataclasses ---------------------------------------------
+# keys of a section that are shortcuts for a nested one: planner.beta42 -> planner.lower.weights.beta42
+SHORTCUTS: dict[type, tuple[tuple[str, ...], type]] = {PlannerConfig: (("lower", "weights"), MPCCWeights)}
+
+
+def _not_bool(value):
+    if isinstance(value, bool):
+        raise PydanticCustomError("number_type", "must be a number, not true/false")
     return value
 
 
-def _check_range(f: dataclasses.Field, value, where: str) -> None:
-    meta = f.metadata
-    if value != value:
-        raise ConfigError(f"{where}: key '{f.name}' is NaN")
-    if meta.get("min") is not None and value < meta["min"]:
-        raise ConfigError(f"{where}: key '{f.name}' = {value!r} is below its minimum {meta['min']}")
-    if meta.get("max") is not None and value > meta["max"]:
-        raise ConfigError(f"{where}: key '{f.name}' = {value!r} is above its maximum {meta['max']}")
+def _not_nan(value):
+    if isinstance(value, float) and value != value:
+        raise PydanticCustomError("nan", "must be a number, not NaN")
+    return value
 
 
-def build_config(cls, values: dict[str, Any], where: str, base=None):
-    """Validate ``values`` against ``cls`` (on top of ``base``, an instance) and build it."""
-    if not isinstance(values, dict):
-        raise ConfigError(f"{where}: expected a mapping of keys to values, got {type(values).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    hints = get_type_hints(cls)
-    checked = {}
-    for key, value in values.items():
-        if key not in fields:
-            close = difflib.get_close_matches(str(key), fields, n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise ConfigError(f"{where}: unknown key '{key}'{hint}; known keys: {', '.join(sorted(fields))}")
-        checked[key] = _check_value(fields[key], hints[key], value, where)
+def _annotation(hint, meta: dict):
+    """The pydantic type of a dataclass field: nested configs become their models, numbers
+    reject booleans and NaN and carry the field's range, choices become a Literal."""
+    origin = get_origin(hint)
+    if dataclasses.is_dataclass(hint):
+        return model_for(hint)
+    if origin is Literal or hint is type(None):
+        return hint
+    if origin in (Union, types.UnionType):
+        return Union[tuple(_annotation(a, meta) for a in get_args(hint))]  # noqa: UP007
+    if origin is tuple:
+        args = get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple[_annotation(args[0], meta), ...]
+        return tuple[tuple(_annotation(a, meta) for a in args)]
+    if hint is list or origin is list:
+        item = get_args(hint)[0] if get_args(hint) else Any
+        return list[_annotation(item, meta) if item is not Any else Any]
+    if meta.get("choices") is not None:
+        return Literal[tuple(meta["choices"])]
+    if hint in (int, float):
+        bounds = {k: meta[m] for k, m in (("ge", "min"), ("le", "max")) if meta.get(m) is not None}
+        return Annotated[hint, BeforeValidator(_not_bool), AfterValidator(_not_nan), Field(**bounds)]
+    return hint
+
+
+_COMMENT = re.compile(r"^\s*#\s?(.*)$")
+
+
+@functools.cache
+def field_docs(cls) -> dict[str, str]:
+    """A field's meaning: its ``metadata["doc"]``, else the comments of its line in the source
+    (the trailing comment and the comment lines under it, or those above a field without one)."""
+    docs = {f.name: f.metadata["doc"] for f in dataclasses.fields(cls) if f.metadata.get("doc")}
     try:
-        return dataclasses.replace(base, **checked) if base is not None else cls(**checked)
-    except ConfigError as err:
-        raise ConfigError(f"{where}: {err}") from None
+        lines = inspect.getsource(cls).splitlines()
+    except (OSError, TypeError):
+        return docs
+    names = {f.name for f in dataclasses.fields(cls)}
+    comments: dict[str, list[str]] = {}
+    pending: list[str] = []
+    last = None
+    start = next((k for k, line in enumerate(lines) if line.lstrip().startswith("class ")), 0)
+    for line in lines[start + 1:]:
+        m = _COMMENT.match(line)
+        if m:
+            pending.append(m.group(1).strip())
+            continue
+        head = re.match(r"^\s+(\w+)\s*:", line)
+        if not head or head.group(1) not in names:
+            if line.strip().startswith(("def ", "@")):
+                break
+            continue
+        trailing = ""
+        try:
+            toks = list(tokenize.generate_tokens(io.StringIO(line.strip() + "\n").readline))
+            trailing = next((t.string[1:].strip() for t in toks if t.type == tokenize.COMMENT), "")
+        except (tokenize.TokenError, IndentationError, SyntaxError):
+            pass
+        previous = comments[last][-1] if last is not None and comments.get(last) else ""
+        if pending and trailing and previous and not previous.endswith((")", ".", "]")):
+            comments[last] += pending  # lines under a field whose comment breaks off mid-sentence continue it
+        elif pending:
+            trailing = " ".join(pending + ([trailing] if trailing else []))
+        pending = []
+        last = head.group(1)
+        comments[last] = [trailing] if trailing else []
+    for name, parts in comments.items():
+        if name not in docs and parts:
+            docs[name] = " ".join(p for p in parts if p)
+    return docs
+
+
+def _jsonable(value):
+    if dataclasses.is_dataclass(value):
+        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+@functools.cache
+def model_for(cls):
+    """The pydantic model of a config dataclass: the same keys, types, defaults and meanings."""
+    hints = get_type_hints(cls)
+    docs = field_docs(cls)
+    default = cls()
+    fields = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        meta = dict(f.metadata)
+        extra = {k: meta[k] for k in ("min", "max") if meta.get(k) is not None and get_origin(hints[f.name]) is tuple}
+        fields[f.name] = (_annotation(hints[f.name], meta),
+                          Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, ""),
+                                json_schema_extra={"item_range": [extra.get("min"), extra.get("max")]} if extra else None))
+    if cls in SHORTCUTS:
+        path, target = SHORTCUTS[cls]
+        for f in dataclasses.fields(target):
+            fields[f.name] = (_annotation(get_type_hints(target)[f.name], dict(f.metadata)) | None,
+                              Field(default=None, description=f"shortcut for {'.'.join(path)}.{f.name}"))
+    config = ConfigDict(extra="forbid", ser_json_inf_nan="strings", title=cls.__name__)
+    return create_model(f"{cls.__name__}Keys", __config__=config, **fields)
+
+
+# ---- errors ---------------------------------------------------------------------------------------
+def _blame(path: tuple, source: str, labels: dict | None, message: str = "") -> str:
+    """The source of a key: the override item that set it (or one under it, preferring one whose
+    key the ``message`` of a section's own check names), else ``source``."""
+    found = [(key, label) for key, label in (labels or {}).items()
+             if key[:min(len(key), len(path))] == path[:min(len(key), len(path))]]
+    named = [label for key, label in found if len(key) > len(path) and re.search(rf"\b{key[len(path)]}\b", message)]
+    return named[0] if named else found[0][1] if found else source
+
+
+def _keys_of(model) -> list[str]:
+    return [k for k in model.model_fields if k not in _shortcut_names(model)]
+
+
+def _shortcut_names(model) -> set[str]:
+    return {k for k, f in model.model_fields.items() if (f.description or "").startswith("shortcut for")}
+
+
+def _model_at(model, loc: tuple):
+    for part in loc:
+        f = model.model_fields.get(part) if isinstance(part, str) else None
+        ann = f.annotation if f is not None else None
+        if not (isinstance(ann, type) and hasattr(ann, "model_fields")):
+            return None
+        model = ann
+    return model
+
+
+def _describe_error(err: dict, model, prefix: tuple, source: str, labels: dict | None) -> str:
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    keys = tuple(p for p in loc if isinstance(p, str))
+    path = prefix + keys
+    where = _blame(path, source, labels)
+    dotted = ".".join(path)
+    kind, value = err["type"], err.get("input")
+    if kind == "extra_forbidden":
+        parent = _model_at(model, keys[:-1])
+        known = _keys_of(parent) if parent is not None else []
+        close = difflib.get_close_matches(str(keys[-1]), list(parent.model_fields) if parent is not None else [], n=3)
+        inside = f" in {'.'.join(path[:-1])}" if len(path) > 1 else ""
+        hint = ("; did you mean " + " or ".join(f"'{c}'" for c in close) + "?") if close else (
+            f"; known keys: {', '.join(known)}")
+        return f"{where}: unknown key '{keys[-1]}'{inside}{hint}"
+    index = [p for p in loc if isinstance(p, int)]
+    entry = f" entry {index[-1]}" if index else ""
+    ctx = err.get("ctx") or {}
+    if kind in ("greater_than_equal", "greater_than"):
+        text = f"= {value!r} is below its minimum {ctx.get('ge', ctx.get('gt'))}"
+    elif kind in ("less_than_equal", "less_than"):
+        text = f"= {value!r} is above its maximum {ctx.get('le', ctx.get('lt'))}"
+    elif kind in ("model_type", "dict_type", "model_attributes_type"):
+        sub = _model_at(model, keys)
+        names = f" ({', '.join(_keys_of(sub))})" if sub is not None else ""
+        text = f"must be a mapping of its keys{names}, got {value!r}"
+    elif kind in ("tuple_type", "list_type"):
+        text = f"must be a list, got {value!r}"
+    else:
+        msg = err["msg"]
+        msg = "must be " + msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
+        text = f"{msg}, got {value!r}"
+    return f"{where}: key '{dotted}'{entry} {text}"
+
+
+def _post_init_message(err: Exception, cls, path: tuple) -> str:
+    """A dataclass's own check, its class name replaced by the key path (MPCCConfig.x -> planner.lower.x)."""
+    msg = str(err)
+    dotted = ".".join(path)
+    if dotted:
+        names = {f.name for f in dataclasses.fields(cls)}
+        msg = re.sub(rf"\b{cls.__name__}: ([a-z_]\w*)", lambda m: f"{dotted}.{m.group(1)}" if m.group(1) in names
+                     else m.group(0), msg)  # PlannerConfig: upper.horizon ... -> planner.upper.horizon ...
+        msg = re.sub(rf"\b{cls.__name__}(\.|:)", lambda m: dotted + m.group(1), msg)
+        if dotted not in msg:
+            msg = f"{dotted}: {msg}"
+    return msg
+
+
+# ---- validating and building --------------------------------------------------------------------
+def _move_shortcuts(cls, values: dict) -> dict:
+    if cls not in SHORTCUTS or not isinstance(values, dict):
+        return values
+    path, target = SHORTCUTS[cls]
+    names = {f.name for f in dataclasses.fields(target)}
+    moved = {k: values[k] for k in values if k in names}
+    if not moved:
+        return values
+    out = {k: v for k, v in values.items() if k not in names}
+    node = out
+    for part in path:
+        node[part] = dict(node.get(part) or {})
+        node = node[part]
+    node.update(moved)
+    return out
+
+
+def _build(base, values: dict, path: tuple, source: str, labels: dict | None):
+    cls = type(base)
+    values = _move_shortcuts(cls, values)
+    changes = {}
+    for key, value in values.items():
+        current = getattr(base, key)
+        if dataclasses.is_dataclass(current) and isinstance(value, dict):
+            value = _build(current, value, path + (key,), source, labels)
+        changes[key] = value
+    try:
+        return dataclasses.replace(base, **changes)
+    except (ValueError, TypeError, ArithmeticError) as err:
+        msg = _post_init_message(err, cls, path)
+        raise ConfigError(f"{_blame(path, source, labels, str(err))}: {msg}") from None
+
+
+def apply(base, values: dict | None, source: str, labels: dict | None = None, path: tuple = ()):
+    """``base`` (a config dataclass instance) with ``values`` (a possibly nested, partial
+    mapping) on top, validated. ``source`` names where the values come from; ``labels`` maps
+    key paths (tuples) to a finer source (the ``--set`` item that gave them)."""
+    if values is None:
+        return base
+    if not isinstance(values, dict):
+        where = f" key '{'.'.join(path)}'" if path else ""
+        raise ConfigError(f"{source}:{where} expected a mapping of keys to values, got {values!r}")
+    model = model_for(type(base))
+    try:
+        checked = model.model_validate(values).model_dump(exclude_unset=True)
+    except ValidationError as err:
+        errors = err.errors()
+        msg = _describe_error(errors[0], model, path, source, labels)
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise ConfigError(msg + more) from None
+    return _build(base, checked, path, source, labels)
+
+
+def build(cls, values: dict | None = None, source: str = "config"):
+    """``cls``'s defaults with ``values`` on top: ``build(PlannerConfig, {"beta42": 3})``."""
+    return apply(cls(), values or {}, source)
 
 
 def read_yaml(path: str | Path) -> dict:
@@ -114,32 +364,146 @@ def read_yaml(path: str | Path) -> dict:
         names = ", ".join(scenario_names())
         raise ConfigError(f"{path}: no such scenario file (scenarios: {names})")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if data is None:
+        raise ConfigError(f"scenario file {path} is empty")
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a scenario file must be a mapping of keys to values")
+        raise ConfigError(f"{path}: a scenario file must be a mapping of keys to values, got {type(data).__name__}")
     return data
 
 
-def load_scenario(name: str, cls=None, overrides: dict | None = None):
-    """Load ``scenarios/<name>.yaml`` (or a YAML path) into ``cls`` with ``overrides`` on top."""
+def scenario_class(data: dict, path) -> type:
+    """The config class of the env a scenario file names in its ``env`` key."""
+    from hmpc_env.envs import ENVS, env_class
+
+    env = data.get("env")
+    if not env:
+        raise ConfigError(f"{path}: key 'env' is missing: the registered env id it runs in ({', '.join(ENVS)})")
+    if not isinstance(env, str) or env not in ENVS:
+        close = difflib.get_close_matches(str(env), ENVS, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else f"; known: {', '.join(ENVS)}"
+        raise ConfigError(f"{path}: key 'env' = {env!r} is not a registered env{hint}")
+    return env_class(env).Config
+
+
+def load_scenario(name: str, cls=None, overrides: dict | None = None, labels: dict | None = None,
+                  source: str = "config override"):
+    """Load ``scenarios/<name>.yaml`` (or a YAML path) into ``cls`` with ``overrides`` on top.
+    Errors in the file name its path; errors in the overrides name ``labels``' item or ``source``."""
     path = scenario_path(name)
     data = read_yaml(path)
     if cls is None:
-        from hmpc_env.envs import env_class  # the env named in the file decides the schema
-
-        cls = env_class(data.get("env", "")).Config
-    config = build_config(cls, data, str(path))
+        cls = scenario_class(data, path)
+    config = apply(cls(), data, str(path))
     if overrides:
-        config = build_config(cls, overrides, "config override", base=config)
+        config = apply(config, overrides, source, labels)
     return config
 
 
+# ---- the keys, from the JSON schema ---------------------------------------------------------------
+def _schema_type(prop: dict, defs: dict) -> str:
+    if "$ref" in prop:
+        return "mapping"
+    if "anyOf" in prop:
+        kinds = [_schema_type(p, defs) for p in prop["anyOf"]]
+        return " | ".join(k for k in kinds)
+    if "enum" in prop or "const" in prop:
+        return "str" if prop.get("type", "string") == "string" else prop.get("type", "")
+    kind = prop.get("type", "any")
+    if kind == "array":
+        if "prefixItems" in prop:
+            return f"list[{len(prop['prefixItems'])} x {_schema_type(prop['prefixItems'][0], defs)}]"
+        return f"list[{_schema_type(prop.get('items', {}), defs)}]"
+    return {"number": "float", "integer": "int", "boolean": "bool", "string": "str", "null": "null"}.get(kind, kind)
+
+
+def _schema_range(prop: dict) -> str:
+    for p in [prop, *prop.get("anyOf", []), prop.get("items", {}), *prop.get("prefixItems", [])[:1]]:
+        if "enum" in p:
+            return " | ".join(str(v) for v in p["enum"])
+        if "const" in p:
+            return str(p["const"])
+        lo, hi = p.get("minimum", p.get("ge")), p.get("maximum", p.get("le"))
+        if lo is not None or hi is not None:
+            return f"[{'' if lo is None else _fmt(lo)}, {'' if hi is None else _fmt(hi)}]"
+    return ""
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return f"{value:g}"
+    if isinstance(value, str) and value in ("Infinity", "-Infinity"):
+        return value.replace("Infinity", "inf")
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if value is None:
+        return "null"
+    if value == "":
+        return '""'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def key_rows(cls, instance=None) -> list[dict]:
+    """Every key of ``cls`` (nested ones dotted) with its type, default, range or choices and
+    meaning, from the JSON schema of :func:`model_for`; ``value`` is ``instance``'s."""
+    schema = model_for(cls).model_json_schema()
+    defs = schema.get("$defs", {})
+    rows: list[dict] = []
+
+    def walk(node: dict, prefix: str, obj):
+        for name, prop in node.get("properties", {}).items():
+            if (prop.get("description") or "").startswith("shortcut for"):
+                continue
+            key = prefix + name
+            value = getattr(obj, name, None) if obj is not None else None
+            ref = prop.get("$ref")
+            if ref:
+                walk(defs[ref.split("/")[-1]], key + ".", value)
+                continue
+            rows.append({"key": key, "type": _schema_type(prop, defs), "default": _fmt(prop.get("default")),
+                         "range": _schema_range(prop), "meaning": prop.get("description", ""),
+                         "value": _fmt(_jsonable(value)) if obj is not None else _fmt(prop.get("default"))})
+
+    walk(schema, "", instance)
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    def cell(text: str) -> str:
+        return str(text).replace("|", "\\|")
+
+    out = ["| key | type | default | range / choices | meaning |", "|---|---|---|---|---|"]
+    out += [f"| `{r['key']}` | {cell(r['type'])} | `{cell(r['default'])}` | {cell(r['range'])} | {cell(r['meaning'])} |"
+            for r in rows]
+    return "\n".join(out)
+
+
 def describe(cls) -> list[tuple[str, Any, str]]:
-    """(key, default, doc) of every key of a config class, for docs and `--help`."""
-    out = []
-    for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        out.append((f.name, default, f.metadata.get("doc", "")))
-    return out
+    """(key, default, meaning) of every top-level key of a config class."""
+    docs = field_docs(cls)
+    default = cls()
+    return [(f.name, getattr(default, f.name), docs.get(f.name, "")) for f in dataclasses.fields(cls)]
+
+
+README_BEGIN, README_END = "<!-- keys: generated by `hmpc list --keys --markdown` -->\n", "<!-- end of keys -->"
+
+
+def readme_table() -> str:
+    """The README's key table: the keys every scenario has."""
+    rows = key_rows(ScenarioConfig, ScenarioConfig())
+    return markdown_table([{**r, "default": r["value"]} for r in rows])
+
+
+if __name__ == "__main__":  # python -m hmpc_env.config README.md: rewrite the README's key table
+    import sys
+
+    target = Path(sys.argv[1] if len(sys.argv) > 1 else "README.md")
+    head, rest = target.read_text().split(README_BEGIN, 1)
+    target.write_text(head + README_BEGIN + readme_table() + "\n" + README_END + rest.split(README_END, 1)[1])
+    print(f"wrote the key table of {target}")

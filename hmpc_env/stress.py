@@ -325,8 +325,8 @@ def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
 def cmd_stress(args) -> int:
     import json
 
-    from hmpc_env.cli import _finite, parse_sets
-    from hmpc_env.config import ConfigError
+    from hmpc_env.cli import _finite, parse_sets_labelled
+    from hmpc_env.config import ConfigError, load_scenario
     from hmpc_env.humans import HUMANS
     from scenarios import scenario_names
 
@@ -339,11 +339,12 @@ def cmd_stress(args) -> int:
     missing = [h for h in HUMAN_KINDS if h not in HUMANS]
     if missing:
         raise ConfigError(f"hmpc stress: human driver(s) {missing} are not registered")
-    fixed = parse_sets(args.set)
+    fixed, labels = parse_sets_labelled(args.set)
     if "human" in fixed:
         raise ConfigError("hmpc stress: --set human=... is drawn per episode; leave it out")
     jobs = make_jobs(scenarios, args.episodes, args.seed, args.controller, fixed)
-    for scenario in scenarios:  # a bad --set fails here, with its message, before any worker starts
+    for scenario in scenarios:  # a bad --set fails here, naming the item, before any worker starts
+        load_scenario(scenario, overrides=fixed, labels=labels, source="--set")
         _env_and_controller(scenario, args.controller, fixed)
     results = run_jobs(jobs, workers=args.workers, progress=sys.stderr.isatty() or len(jobs) > 1)
     rows, fails = table_rows(results), failures(results)

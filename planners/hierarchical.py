@@ -9,16 +9,18 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Literal, get_args
 
 import numpy as np
 
 from planners.lower.envelope import Limits
-from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
+from planners.lower.mpcc import MPCC, MPCCConfig
 from planners.lower.solvers import SolverOptions
 from planners.types import CycleTimings, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
 from planners.upper.planner import UpperConfig, plan_reference
 
-MODES = ("hmpc", "auto", "human", "blend")
+Mode = Literal["hmpc", "auto", "human", "blend"]
+MODES = get_args(Mode)
 
 
 @dataclass(frozen=True)
@@ -32,12 +34,14 @@ class PlannerConfig:
     # rejected): over Scenario II in the env 2.7 ms median against the full SQP's 4.3 ms, with the
     # same outcome (benchmarks/lower_level.py); `lower: {solver: {backend: sqp}}` to converge fully
     lower: MPCCConfig = field(default_factory=lambda: MPCCConfig(solver=SolverOptions(backend="rti")))
-    mode: str = "hmpc"
-    blend_lambda: float = 0.5
-    replan_period: int = 1  # upper-level runs every N cycles
-    command_dt: float | None = None  # how long the command is held (the env's policy period); None: dts[0]
+    mode: Mode = "hmpc"  # hmpc: shared control; auto: beta41 = beta42 = 0; human: pass through; blend: linear blend
+    blend_lambda: float = field(default=0.5, metadata={"min": 0.0, "max": 1.0})  # lambda of mode blend
+    replan_period: int = field(default=1, metadata={"min": 1})  # upper-level runs every N cycles
+    command_dt: float | None = field(default=None, metadata={"min": 0.0, "max": 1.0})  # how long the command is
+    # held (the env's policy period) [s]; None: dts[0]
     reuse_max_offset: float = 1.0  # a kept reference path must pass within this of the ego [m]
-    budget_ms: float = 35.0  # wall-clock budget of a whole cycle; the lower level gets what the upper left
+    # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]
+    budget_ms: float = field(default=35.0, metadata={"min": 5.0, "max": 1000.0})
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -56,49 +60,6 @@ class PlannerConfig:
                              f"horizon ({sum(self.lower.horizon.dts):.2f} s), else the path ends inside the plan")
         if not isinstance(self.budget_ms, (int, float)) or not 5.0 <= self.budget_ms <= 1000.0:
             raise ValueError(f"PlannerConfig.budget_ms must be in [5, 1000] ms, got {self.budget_ms!r}")
-
-    @classmethod
-    def from_dict(cls, values: dict, where: str = "planner") -> PlannerConfig:
-        """From a scenario's ``planner:`` section: ``mode``, ``blend_lambda``, ``replan_period``,
-        the betas of Table 2 by name (``beta41: 2``), and ``upper`` / ``lower`` sub-mappings of
-        :class:`UpperConfig` / :class:`MPCCConfig` fields. Errors name the key."""
-        values = dict(values or {})
-        weights = {k: values.pop(k) for k in list(values) if k in MPCCWeights.__dataclass_fields__}
-        upper = values.pop("upper", {}) or {}
-        lower = values.pop("lower", {}) or {}
-        top = {f.name for f in dataclasses.fields(cls)} - {"upper", "lower"}
-        for key in values:
-            if key not in top:
-                known = sorted(top | set(MPCCWeights.__dataclass_fields__) | {"upper", "lower"})
-                raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(known)}")
-        try:
-            default = cls()
-            up = _replace(default.upper, upper, f"{where}.upper")
-            low = _replace(default.lower, lower, f"{where}.lower")
-            if weights:
-                low = dataclasses.replace(low, weights=dataclasses.replace(low.weights, **weights))
-            return cls(upper=up, lower=low, **values)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{where}: {err}") from None
-
-
-def _replace(obj, values: dict, where: str):
-    """``dataclasses.replace`` that names unknown keys and recurses into nested configs
-    (``lower: {solver: {backend: rti}}``, ``lower: {weights: {beta42: 2}}``)."""
-    if not isinstance(values, dict):
-        raise ValueError(f"{where}: expected a mapping of keys to values, got {values!r}")
-    names = {f.name for f in dataclasses.fields(obj)}
-    changes = {}
-    for key, value in values.items():
-        if key not in names:
-            raise ValueError(f"{where}: unknown key '{key}'; known keys: {', '.join(sorted(names))}")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current) and isinstance(value, dict):
-            value = _replace(current, value, f"{where}.{key}")
-        elif isinstance(current, tuple) and isinstance(value, list):
-            value = tuple(value)
-        changes[key] = value
-    return dataclasses.replace(obj, **changes)
 
 
 @dataclass(frozen=True)

@@ -36,20 +36,21 @@ class HMPCPolicy:
     @classmethod
     def from_env(cls, env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
         """Build for an hmpc env; the planner config comes from the scenario's ``planner:``
-        section unless given, with ``mode`` on top."""
+        section unless given, with ``mode`` on top; the adapter's from its ``adapter:`` section."""
+        import dataclasses
+
         from hmpc_env.adapter import PlannerAdapter  # the simulator side, imported only here
 
         base = env.unwrapped
         if config is None:
-            config = PlannerConfig.from_dict(base.scenario.planner, where="scenario key 'planner'")
-        import dataclasses
+            config = base.scenario.planner  # validated with the scenario (hmpc_env.config)
 
         if mode is not None:
             config = dataclasses.replace(config, mode=mode)
         # the command is held for one env step: plan and warm-start shift on that period
         dt = 1.0 / base.scenario.policy_frequency
         config = dataclasses.replace(config, command_dt=dt, lower=dataclasses.replace(config.lower, cycle_dt=dt))
-        adapter = PlannerAdapter(env, horizon=config.lower.horizon)
+        adapter = PlannerAdapter(env, horizon=config.lower.horizon, config=getattr(base.scenario, "adapter", None))
         policy = cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
         policy.resets.append(adapter.reset)
         return policy

@@ -7,7 +7,7 @@ import pytest
 
 import hmpc_env  # noqa: F401
 from hmpc_env.cli import main, parse_sets
-from hmpc_env.config import ConfigError
+from hmpc_env.config import ConfigError, build
 from hmpc_env.wrappers import SharedControl
 from planners import HierarchicalPlanner, HMPCPolicy, PlannerConfig
 from planners.types import PlanLevel
@@ -39,13 +39,14 @@ def test_shared_control_wrapper_lets_an_agent_drive_as_the_human():
 
 
 def test_planner_config_from_scenario_keys():
-    cfg = PlannerConfig.from_dict({"mode": "blend", "beta42": 3.0, "lower": {"solver": {"backend": "sqp"}},
-                                   "upper": {"fit_pieces": 24}})
+    cfg = build(PlannerConfig, {"mode": "blend", "beta42": 3.0, "lower": {"solver": {"backend": "sqp"}},
+                                "upper": {"fit_pieces": 24}})
     assert cfg.mode == "blend" and cfg.lower.weights.beta42 == 3.0 and cfg.lower.solver.backend == "sqp"
-    with pytest.raises(ValueError, match="unknown key 'beta99'"):
-        PlannerConfig.from_dict({"beta99": 1.0})
-    with pytest.raises(ValueError, match=r"planner\.lower\.solver: unknown key 'bakend'"):
-        PlannerConfig.from_dict({"lower": {"solver": {"bakend": "rti"}}})
+    assert build(PlannerConfig, {"lower": {"n_obstacles": 6}}).lower.solver.backend == "rti"  # the default kept
+    with pytest.raises(ConfigError, match="unknown key 'beta99'; did you mean 'beta"):
+        build(PlannerConfig, {"beta99": 1.0})
+    with pytest.raises(ConfigError, match=r"unknown key 'bakend' in lower\.solver; did you mean 'backend'"):
+        build(PlannerConfig, {"lower": {"solver": {"bakend": "rti"}}})
     with pytest.raises(ConfigError, match="key 'planner'"):
         gym.make("HMPCLeftTurn-v0", config={"planner": {"mode": "telepathy"}})
 
@@ -75,11 +76,12 @@ def test_hmpc_eval_writes_json_and_figures(tmp_path, capsys):
 
 def test_hmpc_eval_bad_key_is_a_message_not_a_traceback(capsys):
     assert main(["eval", "left-turn", "--controller", "human", "--set", "oncomming_speed=3"]) == 2
-    assert "unknown key 'oncomming_speed'" in capsys.readouterr().err
+    assert "--set oncomming_speed=3: unknown key 'oncomming_speed'" in capsys.readouterr().err
     assert main(["eval", "no-such-scenario"]) == 2
 
 
 def test_hmpc_list_keys(capsys):
     assert main(["list", "--keys", "shared-control"]) == 0
     out = capsys.readouterr().out
-    assert "step_angle_deg" in out and "36.0" in out and "driver steps to" in out
+    assert "step_angle_deg" in out and "36" in out and "driver steps to" in out
+    assert "planner.lower.boundary_margin" in out and "adapter.yield_margin" in out and "reward.collision" in out

@@ -74,13 +74,16 @@ def test_unknown_and_bad_keys_are_named(tmp_path):
         gym.make("HMPCLeftTurn-v0", config={"oncoming_speed": 99})
     with pytest.raises(ConfigError, match="'human'"):
         gym.make("HMPCLeftTurn-v0", config={"human": "nobody"})
-    with pytest.raises(ConfigError, match="'duration' must be float"):
+    with pytest.raises(ConfigError, match="config override: key 'duration' must be a valid number"):
         gym.make("HMPCSharedControl-v0", config={"duration": "long"})
     bad = tmp_path / "bad.yaml"
     bad.write_text("env: HMPCOvertake-v0\nego_speed: 6\nobstacles_s: [1, 2]\n")
     from hmpc_env.envs.scenarios import OvertakeEnv
-    with pytest.raises(ConfigError, match=r"bad\.yaml: unknown key 'obstacles_s'"):
+    with pytest.raises(ConfigError, match=rf"{bad}: unknown key 'obstacles_s'; did you mean 'obstacle_s'"):
         OvertakeEnv(scenario=str(bad))
+    bad.write_text("env: HMPCOvertake-v0\nplanner: {lower: {boundary_margin: -0.5}}\n")
+    with pytest.raises(ConfigError, match=rf"{bad}: planner\.lower\.boundary_margin must be in \[0, 1\)"):
+        gym.make("HMPCOvertake-v0", scenario=str(bad))  # a custom file is named by its path
 
 
 def test_overrides_apply_and_reset_options():

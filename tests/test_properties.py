@@ -1,6 +1,7 @@
 """Property tests of the planner (issue 9): on random valid roads, obstacles and human inputs it
 never raises, always commands finite values within the actuator bounds, and every plan an MPCC
 solve produced keeps the rollover bound (17e) and the boundaries (14) within tolerance."""
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -21,7 +22,7 @@ PROPERTY_SETTINGS = settings(max_examples=15, deadline=None, derandomize=True, d
 def planner() -> HierarchicalPlanner:
     # built once (it prepares the compiled solvers); a generous wall-clock budget, so that which
     # level serves an example does not depend on the machine's load
-    return HierarchicalPlanner(PlannerConfig.from_dict({"budget_ms": 1000.0, "lower": {"budget_ms": 1000.0}}))
+    return HierarchicalPlanner(replace(PlannerConfig(), budget_ms=1000.0, lower=replace(PlannerConfig().lower, budget_ms=1000.0)))
 
 
 @st.composite

@@ -201,7 +201,7 @@ def test_planners_never_import_the_simulator():
     root = pathlib.Path(__file__).resolve().parents[1] / "planners"
     for f in root.rglob("*.py"):
         text = f.read_text()
-        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.MULTILINE), f
+        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env|pydantic)", text, re.MULTILINE), f
 
 
 def test_casadi_evaluation_matches_numpy():

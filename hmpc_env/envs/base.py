@@ -12,7 +12,8 @@ of the ego (offsets to the route lane's centre, positive left), then for each of
 (ISO 8855: x forward, y left), zeros where absent.
 
 **Reward**: progress along the route per step divided by the distance at the speed limit
-(about 1 per step at the limit), -10 on collision, -5 on leaving the driving area.
+(about 1 per step at the limit), -10 on collision, -5 on leaving the driving area (the
+``reward:`` keys, :class:`hmpc_env.config.RewardConfig`).
 
 **Episode end**: terminated on collision, off-road (any body corner outside the driving area)
 or arrival (within ``arrive_margin`` of the route's end); truncated at ``duration``.
@@ -34,9 +35,9 @@ from highway_env.envs.common.action import ActionType
 from highway_env.envs.common.observation import ObservationType
 from highway_env.road.road import Road
 
-from hmpc_env.config import ConfigError, ScenarioConfig, build_config, load_scenario
+from hmpc_env.config import ConfigError, ScenarioConfig, apply, load_scenario
 from hmpc_env.frames import sim_to_ego
-from hmpc_env.humans import HUMANS, make_human
+from hmpc_env.humans import make_human
 from hmpc_env.metrics import clearance
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.road.route import RouteTracker
@@ -46,7 +47,6 @@ from planners.types import VehicleParams
 
 EGO_FEATURES = ("v", "delta", "a_cmd", "lateral_offset", "heading_error", "lane_width", "speed_limit", "route_remaining")
 VEHICLE_FEATURES = ("present", "x", "y", "vx", "vy", "heading")
-COLLISION_PENALTY, OFFROAD_PENALTY = 10.0, 5.0
 PERCEPTION_RADIUS = 80.0  # [m]
 OBS_BOUND = 1e4  # every feature is clipped to +/- this
 
@@ -105,10 +105,7 @@ class HMPCEnv(AbstractEnv):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None, scenario: str | None = None):
-        self.scenario = load_scenario(scenario or self.SCENARIO, self.Config)
-        if self.scenario.human not in HUMANS:
-            raise ConfigError(f"{scenario or self.SCENARIO}: key 'human' = {self.scenario.human!r} is not a "
-                              f"driver; known: {', '.join(sorted(HUMANS))}")
+        self.scenario = load_scenario(scenario or self.SCENARIO, self.Config)  # errors name the file's path
         self.params = VehicleParams()
         self._built: BuiltRoad | None = None
         self._built_key = None
@@ -135,25 +132,10 @@ class HMPCEnv(AbstractEnv):
         if config:
             if "hmpc" in config or "observation" in config:  # a highway-env style dict
                 raise ConfigError("config override: pass scenario keys directly, e.g. config={'ego_speed': 6}")
-            self.scenario = build_config(self.Config, dict(config), "config override", base=self.scenario)
-            if self.scenario.human not in HUMANS:
-                raise ConfigError(f"config override: key 'human' = {self.scenario.human!r} is not a driver; "
-                                  f"known: {', '.join(sorted(HUMANS))}")
-        self._check_planner_section()
+            self.scenario = apply(self.scenario, dict(config), "config override")
         super().configure(None)
         self.config["policy_frequency"] = self.scenario.policy_frequency
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
-
-    def _check_planner_section(self) -> None:
-        """The ``planner:`` keys are validated when the env is made, not when a planner first runs."""
-        if not self.scenario.planner:
-            return
-        from planners.hierarchical import PlannerConfig
-
-        try:
-            PlannerConfig.from_dict(self.scenario.planner, where="key 'planner'")
-        except ValueError as err:
-            raise ConfigError(f"{self.SCENARIO or 'scenario'}: {err}") from None
 
     def define_spaces(self) -> None:
         self.observation_type = EgoObservation(self)
@@ -276,8 +258,8 @@ class HMPCEnv(AbstractEnv):
                 "offroad": float(m.get("offroad", False))}
 
     def _reward(self, action) -> float:
-        r = self._rewards(action)
-        return float(r["progress"] - COLLISION_PENALTY * r["collision"] - OFFROAD_PENALTY * r["offroad"])
+        r, w = self._rewards(action), self.scenario.reward
+        return float(w.progress * r["progress"] - w.collision * r["collision"] - w.offroad * r["offroad"])
 
     def _is_terminated(self) -> bool:
         m = self._step_metrics

@@ -31,6 +31,12 @@ class OvertakeConfig(ScenarioConfig):
     obstacle_lanes: tuple[int, ...] = option([1, 0], "their lanes (0 = left, 1 = right)", choices=(0, 1))
     obstacle_jitter: float = option(5.0, "per-seed shift of each stationary vehicle, +/- [m]", min=0.0, max=20.0)
 
+    def __post_init__(self):
+        super().__post_init__()
+        if len(self.obstacle_s) != len(self.obstacle_lanes):
+            raise ConfigError(f"keys 'obstacle_s' ({len(self.obstacle_s)} entries) and 'obstacle_lanes' "
+                              f"({len(self.obstacle_lanes)}) need the same length")
+
 
 class OvertakeEnv(HMPCEnv):
     """Scenario I: a crooked two-lane road (3.75 m lanes, lane change allowed, 12 m/s limit,
@@ -55,8 +61,6 @@ class OvertakeEnv(HMPCEnv):
         c = self.scenario
         edge = ("start", "end")
         self._make_ego((*edge, c.ego_lane), c.ego_start, c.ego_speed + _jitter(rng, c, 0.5))
-        if len(c.obstacle_s) != len(c.obstacle_lanes):
-            raise ConfigError(f"{self.SCENARIO}: keys 'obstacle_s' and 'obstacle_lanes' need the same length")
         length = self.road.network.lane((*edge, 0)).length
         for s in c.obstacle_s:
             if not c.ego_start < s < length - 10.0:

@@ -14,6 +14,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from typing import Literal
 
 import numpy as np
 
@@ -77,7 +78,7 @@ class MPCCConfig:
     weights: MPCCWeights = field(default_factory=MPCCWeights)  # Table 2
     # Eq. (17a) prints e^{+beta5 k} on J_h, eq. (12) e^{-beta5 k}; we read eq. (12) (DESIGN.md).
     # "step": k is the node number; "time": k = t_k / dts[0] (faster decay on the 0.2 s tail).
-    decay_index: str = "step"
+    decay_index: Literal["step", "time"] = "step"
     terminal_cost: bool = True  # J_r + J_s + yaw-rate term also on z_m (the sum of (17a) stops at m - 1)
     n_obstacles: int = 4  # obstacle slots of eq. (16); unused slots are inactive, extra obstacles dropped (farthest first)
     slot_buckets: bool = True  # solve with the smallest of 1, 2, 4, .. slots that holds the obstacles (QP cost grows with slots)

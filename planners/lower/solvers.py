@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -32,14 +33,14 @@ IPOPT_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "n
 class SolverOptions:
     """How the OCP is solved (separate from what is solved)."""
 
-    backend: str = "sqp"  # "sqp" | "rti" | "ipopt"
+    backend: Literal["sqp", "rti", "ipopt"] = "sqp"  # sqpmethod + hpipm, its real-time iteration, or ipopt
     max_iter: int = 8  # SQP iterations per full solve (also "rti"'s cold starts and rescues)
     tol_pr: float = 1e-5  # sqpmethod primal tolerance
     tol_du: float = 0.1  # sqpmethod dual tolerance; over the Scenario II loop the first command stays within
     # 1e-4 m/s^2 and 5e-5 rad of a tol_du = 1e-5 solve, with 2.5 instead of 3-4 Gauss-Newton iterations
     accept_pr: float = 1e-3  # an SQP iterate that hit max_iter is accepted below this infeasibility
     qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (DESIGN.md)
-    qp_mode: str = "robust"  # hpipm mode
+    qp_mode: Literal["speed_abs", "speed", "balance", "robust"] = "robust"  # hpipm mode
     qp_iter_max: int = 50
     qp_tol: float | None = 1e-5  # hpipm res_g/b/d/m_max (None: the mode's tighter defaults): inexact QPs in the SQP;
     # over Scenario II the command moved < 4e-4 rad, the solve got ~10 % faster (11 -> 9 IPM iterations)

@@ -1,0 +1,223 @@
+"""One config layer (issue 10): scenario, planner, adapter and reward keys validated where they
+come in, errors that name their source and the key, a schema that drives `hmpc list --keys`."""
+import dataclasses
+import random
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+import hmpc_env  # noqa: F401
+from hmpc_env.cli import main, parse_sets_labelled
+from hmpc_env.config import (
+    README_BEGIN,
+    README_END,
+    ConfigError,
+    RewardConfig,
+    apply,
+    load_scenario,
+    readme_table,
+)
+from planners.hierarchical import PlannerConfig
+from scenarios import scenario_names
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _set(scenario, *items):
+    overrides, labels = parse_sets_labelled(list(items))
+    return load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
+
+
+def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
+    cfg = _set("left-turn", "planner.beta41=1e6", "planner.lower.slack_tol=1e-12", "adapter.yield_margin=2",
+               "reward.collision=20", "planner.lower.solver.backend=sqp", "planner.upper.alpha=[1,2,3,4,5]")
+    assert cfg.planner.lower.weights.beta41 == 1e6 and cfg.planner.lower.slack_tol == 1e-12
+    assert cfg.adapter.yield_margin == 2.0 and isinstance(cfg.adapter.yield_margin, float)
+    assert cfg.reward == RewardConfig(collision=20.0)
+    assert cfg.planner.upper.alpha == (1.0, 2.0, 3.0, 4.0, 5.0)
+    # a partial section keeps the rest of the default (PlannerConfig's lower runs "rti")
+    assert _set("left-turn", "planner.lower.n_obstacles=6").planner.lower.solver.backend == "rti"
+
+
+@pytest.mark.parametrize("item, message", [
+    ("planner.lower.bogus=1", r"--set planner\.lower\.bogus=1: unknown key 'bogus' in planner\.lower"),
+    ("planner.lower.n_obstcles=1", r"unknown key 'n_obstcles' in planner\.lower; did you mean 'n_obstacles'"),
+    ("planner=3", r"--set planner=3: key 'planner' must be a mapping of its keys \(upper, lower, mode"),
+    ("planner.lower.solver=3", r"key 'planner\.lower\.solver' must be a mapping"),
+    ("planner.lower.horizon=3", r"key 'planner\.lower\.horizon' must be a mapping of its keys \(dts\)"),
+    ("planner.lower.weights=1", r"key 'planner\.lower\.weights' must be a mapping"),
+    ("planner.lower.solver.backend=3", r"key 'planner\.lower\.solver\.backend' must be 'sqp', 'rti' or 'ipopt'"),
+    ("planner.lower.boundary_margin=-1", (r"--set planner\.lower\.boundary_margin=-1: planner\.lower\.boundary_margin "
+                                         r"must be in \[0, 1\)")),
+    ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) must cover"),
+    ("planner.lower.vehicle.accel_min=1", r"planner\.lower\.vehicle\.accel_min must be in \[-20, 0\)"),
+    ("adapter.yield_margin=-2", r"--set adapter\.yield_margin=-2: adapter\.yield_margin must be a finite number"),
+    ("adapter.yield_margn=2", r"unknown key 'yield_margn' in adapter; did you mean 'yield_margin'"),
+    ("reward.collision=lots", r"key 'reward\.collision' must be a valid number"),
+    ("traffic=true", r"key 'traffic' must be a number, not true/false"),
+    ("traffic=2.5", r"key 'traffic' must be a valid integer"),
+    ("duration=.nan", r"key 'duration' must be a number, not NaN"),
+    ("ego_speed=99", r"key 'ego_speed' = 99 is above its maximum 16\.67"),
+    ("human=nobody", r"--set human=nobody: key 'human' = 'nobody' is not a driver"),
+    ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human' or 'blend'"),
+])
+def test_set_errors_name_the_item_and_the_key(item, message):
+    with pytest.raises(ConfigError, match=message):
+        _set("left-turn", "duration=10", item)
+
+
+def test_set_errors_blame_the_item_not_the_file():
+    with pytest.raises(ConfigError) as err:
+        _set("left-turn", "ego_speed=3", "planner.lower.bogus=1")
+    assert str(err.value).startswith("--set planner.lower.bogus=1:") and "left-turn.yaml" not in str(err.value)
+    with pytest.raises(ConfigError, match=r"^--set planner\.upper\.q_min=12: planner\.upper\.q_min \(12\)"):
+        _set("left-turn", "planner.upper.q_min=12")
+    assert _set("left-turn", "planner.upper.q_min=12", "planner.upper.q_max=14").planner.upper.q_max == 14
+
+
+def test_file_errors_name_the_path(tmp_path):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# nothing\n")
+    with pytest.raises(ConfigError, match=f"scenario file {re.escape(str(empty))} is empty"):
+        load_scenario(str(empty))
+    noenv = tmp_path / "noenv.yaml"
+    noenv.write_text("ego_speed: 3\n")
+    with pytest.raises(ConfigError, match=rf"{re.escape(str(noenv))}: key 'env' is missing"):
+        load_scenario(str(noenv))
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("env: HMPCLeftTurn-v1\n")
+    with pytest.raises(ConfigError, match=r"key 'env' = 'HMPCLeftTurn-v1' is not a registered env; did you mean "
+                                          r"'HMPCLeftTurn-v0'"):
+        load_scenario(str(typo))
+    custom = tmp_path / "custom.yaml"
+    custom.write_text("env: HMPCLeftTurn-v0\nplanner:\n  lower:\n    boundary_margin: -0.1\n")
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(custom))}: planner\.lower\.boundary_margin"):
+        load_scenario(str(custom))
+    custom.write_text("env: HMPCOvertake-v0\nobstacle_s: [40, 90, 120]\n")  # checked at load, not at reset
+    with pytest.raises(ConfigError, match=r"'obstacle_s' \(3 entries\) and 'obstacle_lanes' \(2\)"):
+        load_scenario(str(custom))
+
+
+def test_adapter_and_reward_sections_reach_the_env_and_the_policy():
+    from planners import HMPCPolicy
+
+    env = gym.make("HMPCSharedControl-v0", config={"adapter": {"yield_margin": 2}, "reward": {"progress": 0.0},
+                                                    "planner": {"beta42": 3}})
+    base = env.unwrapped
+    assert base.scenario.adapter.yield_margin == 2.0 and base.scenario.planner.lower.weights.beta42 == 3.0
+    env.reset(seed=0)
+    *_, reward, _, _, _ = env.step([0.0, 0.0])[:2], *env.step([0.0, 0.0])[1:]
+    assert reward == 0.0  # progress weighted 0, no collision, on the road
+    policy = HMPCPolicy.from_env(env)
+    assert policy.planner.config.lower.weights.beta42 == 3.0
+    assert policy.resets[0].__self__.config.yield_margin == 2.0
+
+
+def test_cli_catches_its_own_errors_only(capsys, monkeypatch):
+    assert main(["eval", "left-turn", "--controller", "human", "--set", "planner.lower.horizon=3"]) == 2
+    assert "--set planner.lower.horizon=3: key 'planner.lower.horizon'" in capsys.readouterr().err
+
+    def boom(*args, **kwargs):
+        raise ValueError("a bug, not bad input")
+
+    monkeypatch.setattr("hmpc_env.cli._make_env", boom)
+    with pytest.raises(ValueError, match="a bug"):
+        main(["eval", "left-turn"])
+
+
+def test_list_keys_shows_types_defaults_ranges_and_planner_keys(capsys):
+    assert main(["list", "--keys", "left-turn"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("planner.blend_lambda "))
+    assert "float" in line and "0.5" in line and "[0, 1]" in line and "lambda" in line
+    line = next(x for x in out.splitlines() if x.startswith("planner.lower.solver.backend "))
+    assert "rti" in line and "sqp | rti | ipopt" in line
+    line = next(x for x in out.splitlines() if x.startswith("oncoming_speed "))
+    assert "[0, 16.67]" in line and "oncoming vehicle" in line
+    assert "adapter.yield_margin" in out and "reward.offroad" in out
+
+
+def test_readme_key_table_is_current(capsys):
+    text = README.read_text()
+    assert README_BEGIN in text and README_END in text
+    table = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0].strip()
+    assert table == readme_table(), "README's key table is stale: run `python -m hmpc_env.config README.md`"
+    assert main(["list", "--keys", "--markdown"]) == 0
+    assert capsys.readouterr().out.strip() == readme_table()
+
+
+def test_every_packaged_scenario_loads():
+    for name in scenario_names():
+        if name.startswith("map-"):
+            continue  # the maps need ../shared/maps; their keys are checked at load all the same
+        load_scenario(name)
+
+
+# ---- fuzz: a few hundred mutated values, never a traceback from deep inside ------------------------
+def _leaves(obj, prefix=()):
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            yield from _leaves(value, prefix + (f.name,))
+        else:
+            yield prefix + (f.name,), value
+
+
+def _garbage(rng: random.Random, value):
+    kinds = [
+        lambda: "".join(rng.choice("abcxyz_-.") for _ in range(rng.randint(0, 6))),
+        lambda: rng.choice([None, True, False, [], {}, [1, "a"], {"x": {"y": 1}}, "1e6", ".inf", "nan"]),
+        lambda: rng.choice([-1e12, -1.0, 0, 0.0, 1e-12, 1e12, float("inf"), float("-inf"), float("nan"), 3, 2.5]),
+        lambda: [rng.uniform(-5, 5) for _ in range(rng.randint(0, 4))],
+    ]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        kinds.append(lambda: value * rng.choice([-1, 0, 0.5, 2, 1e3, 1e9]))
+    return rng.choice(kinds)()
+
+
+def _typo(rng: random.Random, name: str) -> str:
+    k = rng.randrange(len(name))
+    return name[:k] + rng.choice("aeiouxz_") + name[k + 1:]
+
+
+def _nest(path, value):
+    out = value
+    for part in reversed(path):
+        out = {part: out}
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["left-turn", "overtake"])
+def test_fuzzed_values_fail_as_config_errors_naming_the_key(scenario):
+    rng = random.Random(10 + len(scenario))
+    base = load_scenario(scenario)
+    leaves = list(_leaves(base))
+    failures = accepted = 0
+    for _ in range(200):
+        path, value = rng.choice(leaves)
+        mode = rng.random()
+        if mode < 0.15:  # a typo in the key
+            path = path[:-1] + (_typo(rng, path[-1]),)
+            new = value
+        elif mode < 0.25:  # garbage where a section is
+            path = path[:-1] if len(path) > 1 else path
+            new = _garbage(rng, None)
+        else:
+            new = _garbage(rng, value)
+        try:
+            apply(base, _nest(path, new), "fuzz")
+        except ConfigError as err:
+            failures += 1
+            text = str(err)
+            assert text.startswith("fuzz: "), text
+            named = [".".join(path[:k]) for k in range(len(path), 0, -1)]
+            assert any(n in text for n in named) or path[-1] in text, (path, new, text)
+        else:
+            accepted += 1
+    assert failures > 120 and accepted > 0
+
+
+def test_a_valid_config_builds_the_planner_config_unchanged():
+    assert load_scenario("left-turn").planner == PlannerConfig()
