@@ -353,6 +353,15 @@ def apply(base, values: dict | None, source: str, labels: dict | None = None, pa
     return _build(base, checked, path, source, labels)
 
 
+def merge(base: dict, extra: dict) -> dict:
+    """Two override mappings as one, ``extra`` winning, nested sections merged (not validated:
+    :func:`apply` does that)."""
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def build(cls, values: dict | None = None, source: str = "config"):
     """``cls``'s defaults with ``values`` on top: ``build(PlannerConfig, {"beta42": 3})``."""
     return apply(cls(), values or {}, source)

@@ -190,7 +190,7 @@ def run_job(job: dict) -> dict:
 
 # ---- the whole run ---------------------------------------------------------------------------
 def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, fixed: dict) -> list[dict]:
-    from hmpc_env.cli import _merge
+    from hmpc_env.config import merge as _merge
 
     jobs = []
     for scenario in scenarios:

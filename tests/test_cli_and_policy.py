@@ -47,7 +47,7 @@ def test_planner_config_from_scenario_keys():
         build(PlannerConfig, {"beta99": 1.0})
     with pytest.raises(ConfigError, match=r"unknown key 'bakend' in lower\.solver; did you mean 'backend'"):
         build(PlannerConfig, {"lower": {"solver": {"bakend": "rti"}}})
-    with pytest.raises(ConfigError, match="key 'planner'"):
+    with pytest.raises(ConfigError, match=r"config override: key 'planner\.mode' must be 'hmpc'"):
         gym.make("HMPCLeftTurn-v0", config={"planner": {"mode": "telepathy"}})
 
 
