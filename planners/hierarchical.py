@@ -55,8 +55,12 @@ class PlannerConfig:
         if self.upper.vehicle != self.lower.vehicle:
             raise ValueError("PlannerConfig: upper.vehicle and lower.vehicle must be the same vehicle, got "
                              f"{self.upper.vehicle!r} and {self.lower.vehicle!r}")
+        # one horizon: the lattice is sized for the lower level's, which a PlannerConfig copies in
         horizon = float(sum(self.lower.horizon.dts))
-        if self.upper.horizon != horizon:  # one horizon: the lattice is sized for the lower level's
+        if self.upper.horizon not in (horizon, UpperConfig.horizon):
+            raise ValueError(f"PlannerConfig.upper.horizon ({self.upper.horizon} s) is the lower level's horizon "
+                             f"({horizon:.2f} s); set lower.horizon.dts instead")
+        if self.upper.horizon != horizon:
             object.__setattr__(self, "upper", dataclasses.replace(self.upper, horizon=horizon))
         if not isinstance(self.budget_ms, (int, float)) or not 5.0 <= self.budget_ms <= 1000.0:
             raise ValueError(f"PlannerConfig.budget_ms must be in [5, 1000] ms, got {self.budget_ms!r}")

@@ -51,7 +51,7 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("planner.lower.solver.backend=3", r"key 'planner\.lower\.solver\.backend' must be 'sqp', 'rti' or 'ipopt'"),
     ("planner.lower.boundary_margin=-1", (r"--set planner\.lower\.boundary_margin=-1: planner\.lower\.boundary_margin "
                                          r"must be in \[0, 1\)")),
-    ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) must cover"),
+    ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) is the lower level's horizon"),
     ("planner.lower.vehicle.accel_min=1", r"planner\.lower\.vehicle\.accel_min must be in \[-20, 0\)"),
     ("adapter.yield_margin=-2", r"--set adapter\.yield_margin=-2: adapter\.yield_margin must be a finite number"),
     ("adapter.yield_margn=2", r"unknown key 'yield_margn' in adapter; did you mean 'yield_margin'"),
