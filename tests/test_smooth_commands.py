@@ -35,7 +35,9 @@ def test_reversals_counts_direction_changes_only():
 
 
 def _tail(overrides: dict, seconds: float = 4.0):
-    env = _make_env("shared-control", overrides, render=False)
+    # a generous cycle budget: this checks the commands, not the machine's load
+    planner = {"budget_ms": 1000.0, **overrides.get("planner", {})}
+    env = _make_env("shared-control", {**overrides, "planner": planner}, render=False)
     ep = run_episode(env, make_controller("hmpc", env), seed=0)
     n = int(round(seconds * env.unwrapped.scenario.policy_frequency))
     applied = np.array([s["applied_steer"] for s in ep.steps])
