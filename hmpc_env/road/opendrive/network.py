@@ -25,6 +25,10 @@ if TYPE_CHECKING:
 
 EdgeKey = tuple[str, int, int]  # road, section, direction
 
+MAX_LANE_POINTS = 200_000  # centre samples of one section-lane
+MIN_STEP = 0.01  # m of reference s between samples at the finest
+MAX_LANE_LENGTH = 1e5  # m of lane centre (jumps between geometries included), as parser.MAX_LENGTH
+
 _LINE = {"solid": LineType.CONTINUOUS_LINE, "solid solid": LineType.CONTINUOUS_LINE, "curb": LineType.CONTINUOUS,
          "broken": LineType.STRIPED, "broken broken": LineType.STRIPED, "none": LineType.NONE}
 
@@ -37,6 +41,14 @@ def sample_lane(m: OpenDriveMap, ref: LaneRef, spacing: float = 1.0, max_turn: f
     road = m.road(ref.road)
     s0, s1 = m.section_range(ref)
     n = max(2, math.ceil((s1 - s0) / (0.5 * spacing)) + 1)
+    if n > MAX_LANE_POINTS:
+        raise m.error(f"sampling the lane every {0.5 * spacing:g} m would take {n} points (at most "
+                      f"{MAX_LANE_POINTS})", element="laneSection", road=ref.road, lane=ref.lane,
+                      line=road.lanes.sections[ref.section].line)
+    # refine where chords are long or turn fast, but never below MIN_STEP of s: a jump in the
+    # reference line (a gap between geometries) stays a jump however finely it is sampled
+    n_max = min(MAX_LANE_POINTS, max(n, math.ceil((s1 - s0) / MIN_STEP) + 1))
+    previous = math.inf
     for _ in range(3):
         s = np.linspace(s0, s1, n)
         t, w = road.lanes.centre_t(ref.section, ref.lane, s)
@@ -46,9 +58,18 @@ def sample_lane(m: OpenDriveMap, ref: LaneRef, spacing: float = 1.0, max_turn: f
         chord = np.hypot(d[:, 0], d[:, 1])
         turn = np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0])))) if len(d) > 1 else np.zeros(1)
         factor = max(chord.max() / spacing, turn.max(initial=0.0) / max_turn)
-        if factor <= 1.0:
+        if factor <= 1.0 or n >= n_max or not math.isfinite(factor):
             break
-        n = math.ceil((n - 1) * factor * 1.1) + 1
+        if factor > 2.0 and factor > 0.5 * previous:  # a kink: finer sampling does not resolve it
+            break
+        previous = factor
+        n = min(n_max, math.ceil((n - 1) * factor * 1.1) + 1)
+    arc = float(chord.sum())
+    if not arc <= MAX_LANE_LENGTH:
+        raise m.error(f"the lane centre runs {arc:.4g} m (at most {MAX_LANE_LENGTH:g}) over {s1 - s0:.4g} m of "
+                      "reference line: its offset or the reference line jumps", element="laneSection",
+                      road=ref.road, lane=ref.lane,
+                      line=road.lanes.sections[ref.section].line)
     return pts, w, s
 
 

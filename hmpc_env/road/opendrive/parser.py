@@ -15,6 +15,21 @@ from hmpc_env.road.opendrive.lanes import MPS_PER_UNIT, Cubic, Lane, LaneModel, 
 _REQUIRED = object()
 _ANNOTATIONS = {"userData", "include", "dataQuality"}  # children any element may carry
 _NEGATIVE_WIDTH_TOL = 0.05  # m; cubic tapers of real maps overshoot zero by a little
+# Plausibility bounds, checked at parse time so that no later stage loops, samples or allocates
+# without bound (a lane id of 3.5e9 summed widths over 3.5e9 lanes; a 1e308 m road sampled 1e308 points).
+MAX_LENGTH = 1e5  # m: road length, s, sOffset and geometry length (100 km)
+MAX_COORD = 1e8  # m: |x|, |y| of a geometry
+MAX_HEADING = 1e4  # rad
+MAX_CURVATURE = 10.0  # 1/m: a 10 cm radius
+MAX_COEF = 1e7  # |poly3 / paramPoly3 coefficient|
+MAX_LANE_ID = 100  # |lane id|: lanes per side
+MAX_WIDTH = 100.0  # m: a lane's width anywhere in its section
+MAX_OFFSET = 1e3  # m: |laneOffset| anywhere on the road
+_RANGES = {"length": (0.0, MAX_LENGTH), "s": (0.0, MAX_LENGTH), "sOffset": (0.0, MAX_LENGTH),
+           "x": (-MAX_COORD, MAX_COORD), "y": (-MAX_COORD, MAX_COORD), "hdg": (-MAX_HEADING, MAX_HEADING),
+           "curvature": (-MAX_CURVATURE, MAX_CURVATURE), "curvStart": (-MAX_CURVATURE, MAX_CURVATURE),
+           "curvEnd": (-MAX_CURVATURE, MAX_CURVATURE)}
+_SAMPLES_PER_CHECK = 4096  # points a width or offset check evaluates at most per piece
 
 
 @dataclass(frozen=True)
@@ -75,7 +90,9 @@ class _Reader:
         return OpenDriveError(problem, file=self.file, element=None if el is None else el.tag,
                               road=road, lane=lane, line=None if el is None else el.sourceline)
 
-    def num(self, el, name: str, default=_REQUIRED, road=None, lane=None) -> float:
+    def num(self, el, name: str, default=_REQUIRED, road=None, lane=None, bounds=None) -> float:
+        """The attribute as a finite float within its plausible range (``_RANGES``, else
+        ``bounds``, else +/-``MAX_COEF``)."""
         raw = el.get(name)
         if raw is None:
             if default is _REQUIRED:
@@ -87,6 +104,9 @@ class _Reader:
             raise self.error(f"attribute {name}={raw!r} is not a number", el, road, lane) from None
         if not math.isfinite(value):
             raise self.error(f"attribute {name}={raw!r} is not finite", el, road, lane)
+        lo, hi = _RANGES.get(name, (-MAX_COEF, MAX_COEF)) if bounds is None else bounds
+        if not lo <= value <= hi:
+            raise self.error(f"attribute {name}={raw!r} is outside [{lo:g}, {hi:g}]", el, road, lane)
         return value
 
     def text(self, el, name: str, road=None, lane=None) -> str:
@@ -95,12 +115,18 @@ class _Reader:
             raise self.error(f"missing required attribute {name!r}", el, road, lane)
         return raw.strip()
 
-    def integer(self, el, name: str, road=None, lane=None) -> int:
+    def integer(self, el, name: str, road=None, lane=None, limit: int = MAX_LANE_ID) -> int:
+        """A lane id: an integer (written as one or as a float like "-1.0") of at most ``limit``."""
         raw = self.text(el, name, road, lane)
         try:
-            return int(float(raw)) if float(raw).is_integer() else int(raw)
+            value = float(raw)
         except ValueError:
             raise self.error(f"attribute {name}={raw!r} is not an integer", el, road, lane) from None
+        if not (math.isfinite(value) and value.is_integer()):
+            raise self.error(f"attribute {name}={raw!r} is not an integer", el, road, lane)
+        if abs(value) > limit:
+            raise self.error(f"attribute {name}={raw!r} is outside [-{limit}, {limit}]", el, road, lane)
+        return int(value)
 
     def speed(self, el, road=None, lane=None) -> float | None:
         raw = (el.get("max") or "").strip().lower()
@@ -111,7 +137,7 @@ class _Reader:
             return None
         if unit not in MPS_PER_UNIT:
             raise self.error(f"unknown speed unit {unit!r}", el, road, lane)
-        value = self.num(el, "max", road=road, lane=lane)
+        value = self.num(el, "max", road=road, lane=lane, bounds=(-math.inf, math.inf))
         if value < 0:
             raise self.error(f"negative speed {value}", el, road, lane)
         return value * MPS_PER_UNIT[unit]
@@ -128,8 +154,6 @@ class _Reader:
     def road(self, el) -> Road:
         rid = self.text(el, "id")
         length = self.num(el, "length", road=rid)
-        if length < 0:
-            raise self.error(f"negative road length {length}", el, rid)
         junction = (el.get("junction") or "-1").strip()
         rule = (el.get("rule") or "RHT").strip().upper()
         if rule not in ("RHT", "LHT"):
@@ -162,19 +186,21 @@ class _Reader:
         if pv is None:
             raise self.error("missing <planView>", el, rid)
         segments = []
-        for g in pv.findall("geometry"):
-            seg = self.segment(g, rid)
+        for k, g in enumerate(pv.findall("geometry")):
+            try:
+                seg = self.segment(g, rid)
+            except OpenDriveError as e:  # name the geometry by its index too
+                raise OpenDriveError(f"geometry {k}: {e.problem}", file=e.file, element=e.element, road=e.road,
+                                     line=e.line) from None
             if seg.length > 1e-9:
                 segments.append(seg)
         if not segments:
             raise self.error("<planView> has no geometry of positive length", pv, rid)
-        segments.sort(key=lambda g: g.s)
+        segments.sort(key=lambda seg: seg.s)
         return PlanView(tuple(segments))
 
     def segment(self, g, rid: str) -> Segment:
         s, x, y, hdg, length = (self.num(g, k, road=rid) for k in ("s", "x", "y", "hdg", "length"))
-        if length < 0:
-            raise self.error(f"negative geometry length {length}", g, rid)
         shapes = [c for c in g if isinstance(c.tag, str) and c.tag not in _ANNOTATIONS]
         if len(shapes) != 1:
             raise self.error(f"<geometry> must hold exactly one shape, found {[c.tag for c in shapes]}", g, rid)
@@ -203,7 +229,9 @@ class _Reader:
         lanes_el = el.find("lanes")
         if lanes_el is None:
             raise self.error("missing <lanes>", el, rid)
-        offset = self.cubic(lanes_el.findall("laneOffset"), "s", rid)
+        offset_els = lanes_el.findall("laneOffset")
+        offset = self.cubic(offset_els, "s", rid)
+        self.check_range(offset, offset_els, "s", length, -MAX_OFFSET, MAX_OFFSET, "laneOffset", rid, None)
         sec_els = sorted(lanes_el.findall("laneSection"), key=lambda e: self.num(e, "s", road=rid))
         if not sec_els:
             raise self.error("missing <laneSection>", lanes_el, rid)
@@ -265,14 +293,26 @@ class _Reader:
                     pred, succ, el.sourceline)
 
     def check_width(self, width: Cubic, records, rid, lid, sec_length: float) -> None:
-        ends = np.append(width.starts[1:], max(sec_length, width.starts[-1]))
-        for k, (a, b) in enumerate(zip(width.starts, ends)):
-            ds = np.linspace(a, b, max(2, int(b - a) + 2))
-            w = width(ds)
-            if np.min(w) < -_NEGATIVE_WIDTH_TOL:
+        self.check_range(width, records, "sOffset", sec_length, -_NEGATIVE_WIDTH_TOL, MAX_WIDTH, "width", rid, lid)
+
+    def check_range(self, cubic: Cubic, records, s_name: str, length: float, lo: float, hi: float, what: str,
+                    rid, lid) -> None:
+        """Each piece of ``cubic`` stays within [lo, hi] over its extent (sampled at most every metre,
+        at most ``_SAMPLES_PER_CHECK`` points)."""
+        if not records:
+            return
+        ordered = sorted(records, key=lambda r: self.num(r, s_name, 0.0, rid, lid))
+        ends = np.append(cubic.starts[1:], max(length, cubic.starts[-1]))
+        for k, (a, b) in enumerate(zip(cubic.starts, ends)):
+            ds = np.linspace(a, b, int(min(_SAMPLES_PER_CHECK, max(2, b - a + 2))))
+            w = cubic(ds)
+            if np.min(w) < lo:
                 i = int(np.argmin(w))
-                raise self.error(f"width is negative ({w[i]:.3f} m at ds={ds[i]:.2f})",
-                                 sorted(records, key=lambda r: float(r.get("sOffset", 0)))[k], rid, lid)
+                problem = "is negative" if what == "width" else f"is below {lo:g} m"
+                raise self.error(f"{what} {problem} ({w[i]:.3f} m at s={ds[i]:.2f})", ordered[k], rid, lid)
+            if not np.max(w) <= hi:  # also nan
+                i = int(np.nanargmax(w)) if np.any(np.isfinite(w)) else 0
+                raise self.error(f"{what} exceeds {hi:g} m ({w[i]:.4g} m at s={ds[i]:.2f})", ordered[k], rid, lid)
 
     # ---- junctions ----------------------------------------------------------------------
     def junction(self, el) -> tuple[str, tuple[Connection, ...]]:
@@ -284,7 +324,8 @@ class _Reader:
             contact = (c.get("contactPoint") or "").strip()
             if contact not in ("start", "end"):
                 raise self.error(f"contactPoint must be start or end, got {contact!r}", c)
-            links = tuple((self.integer(ll, "from"), self.integer(ll, "to")) for ll in c.findall("laneLink"))
+            links = tuple((self.integer(ll, "from", c.get("incomingRoad")), self.integer(ll, "to", c.get("connectingRoad")))
+                          for ll in c.findall("laneLink"))
             conns.append(Connection(str(c.get("id", len(conns))), jid, self.text(c, "incomingRoad"),
                                     self.text(c, "connectingRoad"), contact, links, c.sourceline))
         return jid, tuple(conns)
