@@ -96,3 +96,27 @@ def test_lane_on_the_wrong_side(tmp_path):
 def test_unknown_speed_unit(tmp_path):
     types = '<type s="0" type="town"><speed max="50" unit="furlongs"/></type>'
     fails(tmp_path, document(road("1", 100, LINE, types=types)), "unknown speed unit", "<speed>", "road 1")
+
+
+def test_huge_lane_id_is_refused_not_looped_over(tmp_path):
+    for lid in ("-1e308", "-3.5e9", "-inf"):
+        sec = section(right=lane(-1).replace('id="-1"', f'id="{lid}"'))
+        fails(tmp_path, document(road("5", 100, LINE, sec)), "attribute id=", "<lane>", "road 5")
+
+
+def test_a_million_metre_width_is_refused(tmp_path):
+    sec = section(right=lane(-1, '<width sOffset="0" a="1e6" b="0" c="0" d="0"/>'))
+    fails(tmp_path, document(road("5", 100, LINE, sec)), "width exceeds", "<width>", "road 5", "lane -1")
+
+
+def test_out_of_range_geometry_numbers_name_the_geometry(tmp_path):
+    geos = geometry("<line/>", 50) + geometry("<line/>", 50, x=50, s=50).replace('length="50"', 'length="1e308"')
+    err = fails(tmp_path, document(road("3", 100, geos)), "geometry 1", "length=", "<geometry>", "road 3")
+    assert err.road == "3"
+
+
+def test_a_tiny_heading_loads_quickly(tmp_path):
+    import time
+    t = time.perf_counter()
+    load_xodr(write(tmp_path, document(road("3", 100, geometry("<line/>", 100, hdg=1e-300))))).to_network()
+    assert time.perf_counter() - t < 1.0
