@@ -15,11 +15,8 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 import yaml
 
+from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from scenarios import scenario_names, scenario_path
-
-
-class ConfigError(ValueError):
-    """A scenario file or a config override is wrong; the message names where and which key."""
 
 
 def option(default, doc: str, *, min=None, max=None, choices=None):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmpc_env.frames import ego_to_map, map_to_sim
+from hmpc_env.policy import policy_for
 from planners.policy import HMPCPolicy
 
 
@@ -35,7 +36,7 @@ class PlannerController:
     def __init__(self, env, mode: str = "hmpc"):
         self.name = mode
         self.env = env
-        self.policy = HMPCPolicy.from_env(env, mode=mode)
+        self.policy = policy_for(env, mode=mode)
 
     def reset(self, env) -> None:
         self.policy.reset()

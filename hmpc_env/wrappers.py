@@ -18,9 +18,9 @@ class SharedControl(gym.Wrapper):
     def __init__(self, env: gym.Env, policy=None, mode: str = "hmpc"):
         super().__init__(env)
         if policy is None:
-            from planners.policy import HMPCPolicy
+            from hmpc_env.policy import policy_for
 
-            policy = HMPCPolicy.from_env(env, mode=mode)
+            policy = policy_for(env, mode=mode)
         self.policy = policy
         self._obs = None
 

@@ -3,7 +3,7 @@
 It follows stable-baselines3's ``predict`` convention (returns ``(action, state)``) so that it
 drops into code written for SB3 policies. What the planner needs beyond the observation (the
 road ahead, the other vehicles' predictions) comes from an ``observe`` callable that returns a
-:class:`planners.types.PlanningInput`; :meth:`HMPCPolicy.from_env` wires it to an hmpc env.
+:class:`planners.types.PlanningInput`; ``hmpc_env.policy.policy_for(env, mode)`` wires it to an hmpc env.
 """
 from __future__ import annotations
 
@@ -32,27 +32,6 @@ class HMPCPolicy:
         self.last: CycleResult | None = None
         self.last_input: PlanningInput | None = None
         self.resets: list[Callable[[], None]] = []  # called by reset(), e.g. the adapter's
-
-    @classmethod
-    def from_env(cls, env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
-        """Build for an hmpc env; the planner config comes from the scenario's ``planner:``
-        section unless given, with ``mode`` on top."""
-        from hmpc_env.adapter import PlannerAdapter  # the simulator side, imported only here
-
-        base = env.unwrapped
-        if config is None:
-            config = PlannerConfig.from_dict(base.scenario.planner, where="scenario key 'planner'")
-        import dataclasses
-
-        if mode is not None:
-            config = dataclasses.replace(config, mode=mode)
-        # the command is held for one env step: plan and warm-start shift on that period
-        dt = 1.0 / base.scenario.policy_frequency
-        config = dataclasses.replace(config, command_dt=dt, lower=dataclasses.replace(config.lower, cycle_dt=dt))
-        adapter = PlannerAdapter(env, horizon=config.lower.horizon)
-        policy = cls(adapter.planning_input, config, env.action_space.low, env.action_space.high)
-        policy.resets.append(adapter.reset)
-        return policy
 
     def reset(self) -> None:
         self.planner.reset()

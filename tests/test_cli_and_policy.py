@@ -8,6 +8,7 @@ import pytest
 import hmpc_env  # noqa: F401
 from hmpc_env.cli import main, parse_sets
 from hmpc_env.config import ConfigError
+from hmpc_env.policy import policy_for
 from hmpc_env.wrappers import SharedControl
 from planners import HierarchicalPlanner, HMPCPolicy, PlannerConfig
 from planners.types import PlanLevel
@@ -15,7 +16,8 @@ from planners.types import PlanLevel
 
 def test_policy_predict_follows_sb3_conventions_and_intervenes():
     env = gym.make("HMPCSharedControl-v0", config={"step_time": 0.0, "duration": 2.0})
-    policy = HMPCPolicy.from_env(env)
+    policy = policy_for(env)
+    assert isinstance(policy, HMPCPolicy) and not hasattr(HMPCPolicy, "from_env")  # the wiring left planners/
     obs, info = env.reset(seed=0)
     action, state = policy.predict(obs, human_action=info["human_action"], episode_start=np.array([True]))
     assert state is None and env.action_space.contains(action)

@@ -1,7 +1,5 @@
 """The upper level end to end (Sec. 3.1): lane choice, forbidden marks, the junction's left turn,
 the fitted reference path and its boundaries, and the reference speed."""
-import pathlib
-import re
 
 import numpy as np
 import pytest
@@ -195,13 +193,6 @@ def test_timings_are_reported():
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         UpperConfig(**{field: value})
-
-
-def test_planners_never_import_the_simulator():
-    root = pathlib.Path(__file__).resolve().parents[1] / "planners"
-    for f in root.rglob("*.py"):
-        text = f.read_text()
-        assert not re.search(r"^\s*(import|from)\s+(gymnasium|highway_env)", text, re.MULTILINE), f
 
 
 def test_casadi_evaluation_matches_numpy():

@@ -15,7 +15,7 @@ def env_class(env_id: str):
     """The env class registered under ``env_id`` (as named in a scenario file's ``env`` key)."""
     from importlib import import_module
 
-    from hmpc_env.config import ConfigError
+    from hmpc_env.errors import ConfigError
 
     if env_id not in ENVS:
         raise ConfigError(f"unknown env '{env_id}'; known: {', '.join(ENVS)}")

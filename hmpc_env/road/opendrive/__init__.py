@@ -21,8 +21,8 @@ elevation and superelevation (positions are 2-D), ``<border>`` lanes (rejected),
 junctions (``linkedRoad``), signals and objects.
 """
 from hmpc_env.road.opendrive.errors import OpenDriveError
-from hmpc_env.road.opendrive.links import LaneRef, classify_turn
-from hmpc_env.road.opendrive.map import JunctionLane, OpenDriveMap, load_xodr
+from hmpc_env.road.opendrive.links import JunctionLane, LaneRef, classify_turn
+from hmpc_env.road.opendrive.map import OpenDriveMap, load_xodr
 from hmpc_env.road.opendrive.routing import Route, RouteStep
 
 __all__ = ["JunctionLane", "LaneRef", "OpenDriveError", "OpenDriveMap", "Route", "RouteStep", "classify_turn",

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from hmpc_env.road.opendrive.map import JunctionLane, OpenDriveMap
+    from hmpc_env.road.opendrive.map import OpenDriveMap
     from hmpc_env.road.opendrive.parser import Road
 
 STRAIGHT_MAX_TURN = math.radians(35.0)  # |heading change| below this is "straight"
@@ -32,6 +32,16 @@ class LaneRef:
     road: str
     section: int
     lane: int
+
+
+@dataclass(frozen=True)
+class JunctionLane:
+    """One lane of a junction's connecting road, with the turn it makes."""
+
+    junction: str
+    lane: LaneRef
+    turn: str  # "left" | "straight" | "right"
+    heading_change: float  # rad, counter-clockwise positive, along the driving direction
 
 
 End = tuple[LaneRef, str]  # a lane and the section end ("start" | "end") in reference s
@@ -201,8 +211,6 @@ class _Builder:
                          {k: tuple(sorted(v)) for k, v in pred.items()}, turns, jl)
 
     def turns(self):
-        from hmpc_env.road.opendrive.map import JunctionLane
-
         turns: dict[LaneRef, str] = {}
         out = []
         for road in self.m.roads.values():

@@ -2,25 +2,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES, mark_at, mark_owner, may_cross
-from hmpc_env.road.opendrive.links import LaneGraph, LaneRef, build_lane_graph
+from hmpc_env.road.opendrive.links import JunctionLane, LaneGraph, LaneRef, build_lane_graph
 from hmpc_env.road.opendrive.parser import Connection, OpenDriveDocument, Road, parse_xodr
-
-
-@dataclass(frozen=True)
-class JunctionLane:
-    """One lane of a junction's connecting road, with the turn it makes."""
-
-    junction: str
-    lane: LaneRef
-    turn: str  # "left" | "straight" | "right"
-    heading_change: float  # rad, counter-clockwise positive, along the driving direction
 
 
 class OpenDriveMap:

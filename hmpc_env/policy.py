@@ -1,0 +1,38 @@
+"""The planner as a policy for an hmpc env: the env side of :class:`planners.policy.HMPCPolicy`.
+
+``planners`` never imports the simulator, so the wiring lives here::
+
+    from hmpc_env.policy import policy_for
+
+    policy = policy_for(env, mode="hmpc")   # was HMPCPolicy.from_env(env, mode="hmpc")
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from hmpc_env.adapter import PlannerAdapter
+from planners.hierarchical import PlannerConfig
+from planners.policy import HMPCPolicy
+
+
+def planner_config_for(env, mode: str | None = None, config: PlannerConfig | None = None) -> PlannerConfig:
+    """The planner config for an hmpc env: the scenario's ``planner:`` section unless ``config``
+    is given, ``mode`` on top, and the command period of the env's policy frequency."""
+    base = env.unwrapped
+    if config is None:
+        config = PlannerConfig.from_dict(base.scenario.planner, where="scenario key 'planner'")
+    if mode is not None:
+        config = dataclasses.replace(config, mode=mode)
+    # the command is held for one env step: plan and warm-start shift on that period
+    dt = 1.0 / base.scenario.policy_frequency
+    return dataclasses.replace(config, command_dt=dt, lower=dataclasses.replace(config.lower, cycle_dt=dt))
+
+
+def policy_for(env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
+    """An :class:`HMPCPolicy` observing ``env`` through a :class:`PlannerAdapter`, its command
+    clipped to the env's action space; ``policy.reset()`` also resets the adapter."""
+    config = planner_config_for(env, mode, config)
+    adapter = PlannerAdapter(env, horizon=config.lower.horizon)
+    policy = HMPCPolicy(adapter.planning_input, config, env.action_space.low, env.action_space.high)
+    policy.resets.append(adapter.reset)
+    return policy
