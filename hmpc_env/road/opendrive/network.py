@@ -27,6 +27,7 @@ EdgeKey = tuple[str, int, int]  # road, section, direction
 
 MAX_LANE_POINTS = 200_000  # centre samples of one section-lane
 MIN_STEP = 0.01  # m of reference s between samples at the finest
+UNIFORM_MAX = 4.0  # refinement factor up to which the whole lane is resampled evenly
 MAX_LANE_LENGTH = 1e5  # m of lane centre (jumps between geometries included), as parser.MAX_LENGTH
 
 _LINE = {"solid": LineType.CONTINUOUS_LINE, "solid solid": LineType.CONTINUOUS_LINE, "curb": LineType.CONTINUOUS,
@@ -45,25 +46,38 @@ def sample_lane(m: OpenDriveMap, ref: LaneRef, spacing: float = 1.0, max_turn: f
         raise m.error(f"sampling the lane every {0.5 * spacing:g} m would take {n} points (at most "
                       f"{MAX_LANE_POINTS})", element="laneSection", road=ref.road, lane=ref.lane,
                       line=road.lanes.sections[ref.section].line)
-    # refine where chords are long or turn fast, but never below MIN_STEP of s: a jump in the
-    # reference line (a gap between geometries) stays a jump however finely it is sampled
+    # refine where chords are long or turn fast: the whole lane evenly while that takes at most
+    # UNIFORM_MAX times the points (every sample map), else only the intervals that need it (a kink
+    # or a jump in the reference line, which no sampling resolves), never below MIN_STEP of s
     n_max = min(MAX_LANE_POINTS, max(n, math.ceil((s1 - s0) / MIN_STEP) + 1))
-    previous = math.inf
-    for _ in range(3):
-        s = np.linspace(s0, s1, n)
+    s = np.linspace(s0, s1, n)
+    uniform = True
+    for k in range(3):
         t, w = road.lanes.centre_t(ref.section, ref.lane, s)
         x, y, h = road.plan_view.evaluate(s)
         pts = np.column_stack([x - t * np.sin(h), y + t * np.cos(h)])
         d = np.diff(pts, axis=0)
         chord = np.hypot(d[:, 0], d[:, 1])
-        turn = np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0])))) if len(d) > 1 else np.zeros(1)
-        factor = max(chord.max() / spacing, turn.max(initial=0.0) / max_turn)
-        if factor <= 1.0 or n >= n_max or not math.isfinite(factor):
+        turn = np.abs(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
+        need = chord / spacing  # per interval; a vertex's turn counts for the intervals either side
+        need[:-1] = np.maximum(need[:-1], turn / max_turn)
+        need[1:] = np.maximum(need[1:], turn / max_turn)
+        need = np.nan_to_num(need, nan=np.inf)
+        factor = float(need.max())
+        if factor <= 1.0 or len(s) >= n_max or k == 2:
             break
-        if factor > 2.0 and factor > 0.5 * previous:  # a kink: finer sampling does not resolve it
+        if uniform and factor <= UNIFORM_MAX:
+            s = np.linspace(s0, s1, min(n_max, math.ceil((len(s) - 1) * factor * 1.1) + 1))
+            continue
+        uniform = False
+        ds = np.diff(s)
+        pieces = np.where(need > 1.0, np.ceil(np.minimum(need, 64.0) * 1.1), 1.0)
+        pieces = np.maximum(1.0, np.minimum(pieces, np.floor(ds / MIN_STEP))).astype(int)
+        if pieces.sum() == len(ds) or pieces.sum() + 1 > n_max:
             break
-        previous = factor
-        n = min(n_max, math.ceil((n - 1) * factor * 1.1) + 1)
+        start = np.repeat(np.arange(len(ds)), pieces)
+        j = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        s = np.append(s[start] + ds[start] * j / pieces[start], s1)
     arc = float(chord.sum())
     if not arc <= MAX_LANE_LENGTH:
         raise m.error(f"the lane centre runs {arc:.4g} m (at most {MAX_LANE_LENGTH:g}) over {s1 - s0:.4g} m of "
