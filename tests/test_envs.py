@@ -92,9 +92,26 @@ def test_overrides_apply_and_reset_options():
 
 
 def test_human_render_mode_runs_headless(monkeypatch):
+    """With SDL's dummy driver highway-env builds the on-screen viewer but draws nothing: the
+    episode must run and be the very episode of an env that does not render."""
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    env = gym.make("HMPCSharedControl-v0", render_mode="human")
-    obs, info = env.reset(seed=0)
-    for _ in range(3):
-        obs, *_, info = env.step(info["human_action"])
+
+    def run(render_mode):
+        env = gym.make("HMPCSharedControl-v0", render_mode=render_mode)
+        obs, info = env.reset(seed=0)
+        seen = [obs]
+        for _ in range(3):
+            obs, *_, info = env.step(info["human_action"])
+            seen.append(obs)
+        return env, np.array(seen)
+
+    env, rendered = run("human")
+    viewer = env.unwrapped.viewer
+    assert viewer is not None and not viewer.offscreen  # the human mode's window, not offscreen arrays
+    assert env.render() is None  # human mode returns no frame
+    assert env.unwrapped.time == pytest.approx(3 / env.unwrapped.scenario.policy_frequency)
     env.close()
+    plain, unrendered = run(None)
+    assert plain.unwrapped.viewer is None
+    np.testing.assert_array_equal(rendered, unrendered)
+    plain.close()

@@ -237,10 +237,14 @@ def test_shifted_previous_plan_is_the_first_fallback(planner: MPCC, monkeypatch:
 
 def test_warm_start_needs_fewer_iterations(planner: MPCC) -> None:
     path = arc_path(radius=40.0, straight=5.0, angle=np.pi / 2, b_left=LANE, b_right=-LANE, v_ref=8.0)
-    cold = planner.solve(EgoState(v=6.0), path, (), HumanInput())
-    warm = planner.solve(EgoState(v=float(cold.z[1, 2]), delta=float(cold.z[1, 4])), path, (), HumanInput())
-    assert cold.ok and warm.ok
-    assert warm.iterations <= cold.iterations
+    first = planner.solve(EgoState(v=6.0), path, (), HumanInput())
+    nxt = EgoState(v=float(first.z[1, 2]), delta=float(first.z[1, 4]))
+    warm = planner.solve(nxt, path, (), HumanInput())
+    planner.reset()  # the same problem from a cold start
+    cold = planner.solve(nxt, path, (), HumanInput())
+    assert first.ok and warm.ok and cold.ok
+    # measured: 2 warm against 3 cold; with warm starting doing nothing they would be equal
+    assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
 
 
 def test_command_maps_the_first_input() -> None:

@@ -120,3 +120,10 @@ def test_a_tiny_heading_loads_quickly(tmp_path):
     t = time.perf_counter()
     load_xodr(write(tmp_path, document(road("3", 100, geometry("<line/>", 100, hdg=1e-300))))).to_network()
     assert time.perf_counter() - t < 1.0
+
+
+def test_road_types_at_the_same_s_with_and_without_a_speed(tmp_path):
+    types = ('<type s="0" type="town"><speed max="50" unit="km/h"/></type>'
+             '<type s="0" type="town"><speed unit="km/h"/></type>')  # found by the fuzzer: a TypeError sorting
+    m = load_xodr(write(tmp_path, document(road("1", 100, LINE, types=types))))
+    assert len(m.road("1").speeds) == 2

@@ -163,8 +163,9 @@ class _Reader:
         if link is not None:
             pred = self.road_link(link.find("predecessor"), rid)
             succ = self.road_link(link.find("successor"), rid)
-        speeds = tuple(sorted((self.num(t, "s", 0.0, rid), self.speed(t.find("speed"), rid))
-                              for t in el.findall("type") if t.find("speed") is not None))
+        speeds = tuple(sorted(((self.num(t, "s", 0.0, rid), self.speed(t.find("speed"), rid))
+                               for t in el.findall("type") if t.find("speed") is not None),
+                              key=lambda rec: rec[0]))  # by s alone: a speed may be None
         plan_view = self.plan_view(el, rid, length)
         lanes = self.lanes(el, rid, length)
         return Road(rid, length, None if junction == "-1" else junction, rule, pred, succ, plan_view, lanes,
