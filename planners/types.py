@@ -147,12 +147,6 @@ class LaneView:
     lanes_to_route: np.ndarray | None = None  # (n,) int: lane changes still needed to be in the lane
     # the route wants (0: in it; None: the route takes any lane)
 
-    @property
-    def arc_length(self) -> np.ndarray:
-        """Arc length along this lane's own centre line, from its first sample."""
-        d = np.hypot(np.diff(self.x), np.diff(self.y))
-        return np.concatenate(([0.0], np.cumsum(d)))
-
 
 @dataclass(frozen=True)
 class RoadView:

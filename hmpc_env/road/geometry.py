@@ -25,9 +25,6 @@ class ReferenceLine:
         n = np.column_stack([-np.sin(self.heading), np.cos(self.heading)])
         return np.column_stack([self.x, self.y]) + np.asarray(lateral_left)[..., None] * n
 
-    def end_pose(self) -> tuple[float, float, float]:
-        return float(self.x[-1]), float(self.y[-1]), float(self.heading[-1])
-
 
 def reference_line(segments: list[tuple], start=(0.0, 0.0, 0.0), step: float = 0.5) -> ReferenceLine:
     """Integrate a curvature profile into a reference line.
