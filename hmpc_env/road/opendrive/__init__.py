@@ -19,6 +19,12 @@ attribute, else the paint), lane and road-type speeds with units, lane/road/junc
 (inferred from geometry where missing), turn kinds, right- and left-hand traffic. Not read:
 elevation and superelevation (positions are 2-D), ``<border>`` lanes (rejected), direct
 junctions (``linkedRoad``), signals and objects.
+
+Numbers are checked at parse time against plausible ranges (``parser.MAX_*``: lengths and s up
+to 100 km, |lane id| up to 100, widths up to 100 m, curvature up to 10 1/m, ...), and lane
+sampling is capped (``network.MAX_LANE_POINTS``), so a broken or hostile file gives an
+:class:`OpenDriveError` naming the file and the element (road, lane, geometry index, line) instead
+of a hang, a huge allocation or another exception type (``tests/opendrive/test_fuzz.py``).
 """
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.road.opendrive.links import JunctionLane, LaneRef, classify_turn

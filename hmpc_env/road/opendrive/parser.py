@@ -21,11 +21,12 @@ MAX_LENGTH = 1e5  # m: road length, s, sOffset and geometry length (100 km)
 MAX_COORD = 1e8  # m: |x|, |y| of a geometry
 MAX_HEADING = 1e4  # rad
 MAX_CURVATURE = 10.0  # 1/m: a 10 cm radius
-MAX_COEF = 1e7  # |poly3 / paramPoly3 coefficient|
+MAX_COEF = 1e7  # |any other number|: poly3, paramPoly3, width and laneOffset coefficients, ...
 MAX_LANE_ID = 100  # |lane id|: lanes per side
 MAX_WIDTH = 100.0  # m: a lane's width anywhere in its section
 MAX_OFFSET = 1e3  # m: |laneOffset| anywhere on the road
-_RANGES = {"length": (0.0, MAX_LENGTH), "s": (0.0, MAX_LENGTH), "sOffset": (0.0, MAX_LENGTH),
+_S_TOL = 1e-6  # m: an s written as -1e-12 by a map tool's rounding is 0
+_RANGES = {"length": (0.0, MAX_LENGTH), "s": (-_S_TOL, MAX_LENGTH), "sOffset": (-_S_TOL, MAX_LENGTH),
            "x": (-MAX_COORD, MAX_COORD), "y": (-MAX_COORD, MAX_COORD), "hdg": (-MAX_HEADING, MAX_HEADING),
            "curvature": (-MAX_CURVATURE, MAX_CURVATURE), "curvStart": (-MAX_CURVATURE, MAX_CURVATURE),
            "curvEnd": (-MAX_CURVATURE, MAX_CURVATURE)}
