@@ -35,13 +35,10 @@ from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, Validat
 from pydantic_core import PydanticCustomError
 
 from hmpc_env.adapter import AdapterConfig
+from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
 from scenarios import scenario_names, scenario_path
-
-
-class ConfigError(ValueError):
-    """A scenario file or a config override is wrong; the message names where and which key."""
 
 
 def option(default, doc: str, *, min=None, max=None, choices=None):

@@ -12,7 +12,7 @@ from math import radians
 
 import numpy as np
 
-from planners import poly
+from planners.poly import evaluate as poly_evaluate
 
 
 @dataclass(frozen=True)
@@ -149,12 +149,6 @@ class LaneView:
     lanes_to_route: np.ndarray | None = None  # (n,) int: lane changes still needed to be in the lane
     # the route wants (0: in it; None: the route takes any lane)
 
-    @property
-    def arc_length(self) -> np.ndarray:
-        """Arc length along this lane's own centre line, from its first sample."""
-        d = np.hypot(np.diff(self.x), np.diff(self.y))
-        return np.concatenate(([0.0], np.cumsum(d)))
-
 
 @dataclass(frozen=True)
 class RoadView:
@@ -225,11 +219,11 @@ class ReferencePath:
 
     def evaluate(self, s: np.ndarray | float) -> np.ndarray:
         """All five functions at s: array of shape (5,) + shape(s) (:func:`planners.poly.evaluate`)."""
-        return poly.evaluate(self.breaks, self.coeffs, s)
+        return poly_evaluate(self.breaks, self.coeffs, s)
 
     def derivative(self, s: np.ndarray | float) -> np.ndarray:
         """d/ds of the five functions at s."""
-        return poly.evaluate(self.breaks, self.coeffs, s, derivative=True)
+        return poly_evaluate(self.breaks, self.coeffs, s, derivative=True)
 
 
 class PlanLevel(str, Enum):

@@ -19,6 +19,7 @@ from hmpc_env.config import (
     load_scenario,
     readme_table,
 )
+from hmpc_env.policy import policy_for
 from planners.hierarchical import PlannerConfig
 from scenarios import scenario_names
 
@@ -101,7 +102,6 @@ def test_file_errors_name_the_path(tmp_path):
 
 
 def test_adapter_and_reward_sections_reach_the_env_and_the_policy():
-    from planners import HMPCPolicy
 
     env = gym.make("HMPCSharedControl-v0", config={"adapter": {"yield_margin": 2}, "reward": {"progress": 0.0},
                                                     "planner": {"beta42": 3}})
@@ -110,7 +110,7 @@ def test_adapter_and_reward_sections_reach_the_env_and_the_policy():
     env.reset(seed=0)
     *_, reward, _, _, _ = env.step([0.0, 0.0])[:2], *env.step([0.0, 0.0])[1:]
     assert reward == 0.0  # progress weighted 0, no collision, on the road
-    policy = HMPCPolicy.from_env(env)
+    policy = policy_for(env)
     assert policy.planner.config.lower.weights.beta42 == 3.0
     assert policy.resets[0].__self__.config.yield_margin == 2.0
 

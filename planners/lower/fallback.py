@@ -13,11 +13,10 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from planners.lower import terms
 from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.lower.problem import reference_point
 from planners.lower.solvers import BufferedFunction
-from planners.lower.terms import circle_layout
+from planners.lower.terms import boundary_terms, circle_layout, collision_terms, contouring, corner_terms, path_rows
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -43,21 +42,21 @@ def shift_trajectory(
 
 
 def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, corners: bool = True) -> np.ndarray:
-    """Eq. (14) (and the body corners, :func:`planners.lower.terms.corner_terms`) on the whole
+    """Eq. (14) (and the body corners, :func:`planners.lower.corner_terms`) on the whole
     path, numpy: the smallest safe distance to the boundaries, per node."""
-    rows = terms.path_rows(path)
-    c = terms.contouring(z, rows, vehicle)
-    margin = np.minimum(*terms.boundary_terms(c))
-    return np.minimum(margin, np.min(terms.corner_terms(z, rows, c, vehicle), axis=0)) if corners else margin
+    rows = path_rows(path)
+    c = contouring(z, rows, vehicle)
+    margin = np.minimum(*boundary_terms(c))
+    return np.minimum(margin, np.min(corner_terms(z, rows, c, vehicle), axis=0)) if corners else margin
 
 
 def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:
-    """Eq. (16) at nodes 1..m (:func:`planners.lower.terms.collision_terms`): min over active
+    """Eq. (16) at nodes 1..m (:func:`planners.lower.collision_terms`): min over active
     obstacles and circles."""
     offsets, r = circle_layout(vehicle, n_circles)
     out = np.full(len(z) - 1, np.inf)
     for i in np.flatnonzero(active):
-        out = np.minimum(out, np.min(terms.collision_terms(z[1:], obstacle_data[i].T, offsets, r), axis=0))
+        out = np.minimum(out, np.min(collision_terms(z[1:], obstacle_data[i].T, offsets, r), axis=0))
     return out
 
 

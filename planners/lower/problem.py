@@ -22,9 +22,18 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.lower import terms
 from planners.lower.model import NX, rk4_step, yaw_rate
-from planners.lower.terms import BODY_CORNERS, circle_layout, collision_terms
+from planners.lower.terms import (
+    BODY_CORNERS,
+    boundary_terms,
+    circle_layout,
+    collision_terms,
+    contouring,
+    corner_lags,
+    corner_terms,
+    path_rows,
+    window_rows,
+)
 from planners.types import ObstacleTrack, ReferencePath, VehicleParams
 
 NU = 3  # [delta_dot, v_dot, sigma]: one slack per stage for (14) and (16)
@@ -245,7 +254,7 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
 
 
 def _rows(ref, shape: ProblemShape):
-    return terms.window_rows(ref, shape.window, shape.order)
+    return window_rows(ref, shape.window, shape.order)
 
 
 @dataclass(frozen=True)
@@ -348,7 +357,7 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     reg = np.sqrt(shape.regularisation)
 
     def tracking(zz, rr):
-        c = terms.contouring(zz, _rows(rr, shape), veh, shape.abs_smoothing)
+        c = contouring(zz, _rows(rr, shape), veh, shape.abs_smoothing)
         return [
             r_ec * c["e_c"],  # J_r, eq. (7)
             r_yaw * yaw_rate(zz[2], zz[4], veh),  # J_c's yaw-rate term, eq. (9)
@@ -368,14 +377,14 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     r = ca.vertcat(*res)
     z_next = rk4_step(z, u[:2], dt, veh)  # (17d)
     rows_n = _rows(ref_n, shape)
-    c = terms.contouring(z_next, rows_n, veh, shape.abs_smoothing)
+    c = contouring(z_next, rows_n, veh, shape.abs_smoothing)
     con = [z_next[2] * yaw_rate(z_next[2], z_next[4], veh)]  # (17e)
     mb = shape.boundary_margin
-    con += [t + sig for t in terms.boundary_terms(c, mb)]  # (14)
+    con += [t + sig for t in boundary_terms(c, mb)]  # (14)
     for i in range(shape.n_obstacles):  # (16)
         con += [t + sig for t in collision_terms(z_next, obs[i * OBS_FIELDS : (i + 1) * OBS_FIELDS], offsets, radius)]
     if shape.body_corners:  # after (16): constraint_bounds indexes the obstacle block from the front
-        con += [t - mb + sig for t in terms.corner_terms(z_next, rows_n, c, veh)]
+        con += [t - mb + sig for t in corner_terms(z_next, rows_n, c, veh)]
     ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
     stage = ca.Function(
@@ -457,19 +466,19 @@ def gauss_newton_hessian(ocp: OCP) -> ca.Function:
 
 
 def reference_point(path: ReferencePath, z: np.ndarray) -> dict:
-    """:func:`planners.lower.terms.contouring` on the whole path, numpy (checks and fallbacks):
+    """:func:`planners.lower.contouring` on the whole path, numpy (checks and fallbacks):
     per node s - e_l, e'_c and the rows of the path there."""
-    c = terms.contouring(z, terms.path_rows(path))
+    c = contouring(z, path_rows(path))
     return {"s_c": c["s_c"], "e_c": c["e_c"], "Phi": c["Phi_c"], "B_l": c["B_l"], "B_r": c["B_r"]}
 
 
 def windows_cover(path: ReferencePath, z: np.ndarray, cover: np.ndarray, vehicle: VehicleParams | None = None) -> bool:
     """True when every node's s_k and s_k - e_l (and, given ``vehicle``, each body corner's own
     reference point of :func:`corner_terms`) lie where its window equals the path."""
-    c = terms.contouring(z, terms.path_rows(path))
+    c = contouring(z, path_rows(path))
     lo, hi = cover[:, 0] - 1e-6, cover[:, 1] + 1e-6
     s = z[:, 5]
     points = [s, c["s_c"]]
-    if vehicle is not None:  # s - e_l of each corner, as terms.corner_terms uses it
-        points += [s - e_l for _, _, e_l in terms.corner_lags(z, c, vehicle)]
+    if vehicle is not None:  # s - e_l of each corner, as corner_terms uses it
+        points += [s - e_l for _, _, e_l in corner_lags(z, c, vehicle)]
     return bool(all(np.all((q >= lo) & (q <= hi)) for q in points))

@@ -14,8 +14,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from planners import poly
 from planners.geometry import corner_point
+from planners.poly import symbolic as poly_symbolic
 from planners.types import ReferencePath, VehicleParams
 
 Rows = Callable[[Any, Sequence[int]], list]
@@ -42,7 +42,7 @@ def path_rows(path: ReferencePath) -> Rows:
 def window_rows(ref: Any, pieces: int, order: int) -> Rows:
     """One node's window of the path in the OCP: ``ref`` is its parameter block (breaks, then
     coefficients; see :func:`planners.lower.problem.select_windows`)."""
-    return lambda s, which: poly.symbolic(s, ref, pieces, order, which)
+    return lambda s, which: poly_symbolic(s, ref, pieces, order, which)
 
 
 def contouring(z: Any, rows: Rows, vehicle: VehicleParams | None = None, abs_smoothing: float = 0.0) -> dict:

@@ -20,7 +20,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.interpolate import BSpline
 
-from planners import poly
+from planners.poly import symbolic as poly_symbolic
 
 
 @lru_cache(maxsize=32)
@@ -134,4 +134,4 @@ def casadi_evaluate(s, params, pieces: int, order: int, rows: tuple[int, ...] = 
     :func:`planners.poly.symbolic` on :func:`path_parameters` (numeric or a symbolic parameter
     of length :func:`path_parameter_size`), so a solver built once takes each cycle's path as
     data. Returns one expression per requested row (0..4: X, Y, Phi, B_l, B_r)."""
-    return poly.symbolic(s, params, pieces, order, rows)
+    return poly_symbolic(s, params, pieces, order, rows)
