@@ -11,7 +11,7 @@ import pytest
 from planners.lower.envelope import EnvelopeConfig, Limits, speed_envelope
 from planners.lower.fallback import braking_plan
 from planners.lower.model import yaw_rate
-from planners.lower.mpcc import MPCC, MPCCConfig
+from planners.lower.mpcc import MPCC
 from planners.lower.paths import arc_path, straight_path
 from planners.lower.problem import N_WEIGHTS
 from planners.lower.solvers import SolveResult
@@ -21,19 +21,6 @@ from tests.mpcc_checks import assert_plan_feasible
 VEH = VehicleParams()
 DTS = Horizon().dts
 LANE = 2.5
-
-
-@pytest.fixture(scope="module")
-def mpcc() -> MPCC:
-    m = MPCC(MPCCConfig(budget_ms=1000.0))
-    m.prepare()
-    return m
-
-
-@pytest.fixture()
-def planner(mpcc: MPCC) -> MPCC:
-    mpcc.reset()
-    return mpcc
 
 
 def _fail_when(planner: MPCC, monkeypatch, predicate) -> None:

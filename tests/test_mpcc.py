@@ -22,19 +22,6 @@ DTS = Horizon().dts
 LANE = 2.5  # half of a 5 m lane (Scenario III)
 
 
-@pytest.fixture(scope="module")
-def mpcc() -> MPCC:
-    m = MPCC(MPCCConfig(budget_ms=1000.0))  # no budget: these tests check what each level solves
-    m.prepare()
-    return m
-
-
-@pytest.fixture()
-def planner(mpcc: MPCC) -> MPCC:
-    mpcc.reset()
-    return mpcc
-
-
 def static_car(x: float, y: float = 0.0) -> ObstacleTrack:
     st = np.zeros((len(DTS) + 1, 4))
     st[:, 0], st[:, 1] = x, y
