@@ -1,4 +1,6 @@
 """The hierarchical MPC planner: numpy + casadi only (never gymnasium or highway_env)."""
+from typing import Any
+
 from planners.types import (
     CycleTimings,
     EgoState,
@@ -15,7 +17,7 @@ from planners.types import (
 )
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     """The planner itself is imported on first use (it pulls in casadi)."""
     if name in ("HierarchicalPlanner", "PlannerConfig", "CycleResult"):
         from planners import hierarchical

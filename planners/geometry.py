@@ -14,8 +14,10 @@ edges run along the outermost lanes reachable through permitted changes).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from planners.types import RoadView
 
@@ -140,16 +142,23 @@ class RoadGeometry:
     def n_lanes(self) -> int:
         return len(self.lo)
 
-    def arc_at_station(self, lane: np.ndarray, station: np.ndarray) -> np.ndarray:
+    @overload
+    def arc_at_station(self, lane: int, station: float) -> np.float64: ...
+    @overload
+    def arc_at_station(self, lane: np.ndarray, station: np.ndarray) -> np.ndarray: ...
+
+    def arc_at_station(self, lane: ArrayLike, station: ArrayLike) -> np.ndarray | np.float64:
         """Global arc of the centre point of ``lane`` at reference-line ``station`` (clamped to
-        the lane's stations)."""
+        the lane's stations); a numpy scalar for a scalar lane and station."""
         lane = np.asarray(lane)
         st = np.minimum(np.maximum(station, self.st_lo[lane]), self.st_hi[lane])
-        return np.interp(st + lane * LANE_OFFSET, self.skey, self.arc)
+        arc: np.ndarray | np.float64 = np.interp(st + lane * LANE_OFFSET, self.skey, self.arc)
+        return arc
 
     def at(self, values: np.ndarray, arc: np.ndarray) -> np.ndarray:
         """Interpolate a per-sample array (e.g. ``self.width``) at global arcs."""
-        return np.interp(arc, self.arc, values)
+        out: np.ndarray = np.interp(arc, self.arc, values)
+        return out
 
     def project(self, lane: np.ndarray, px: np.ndarray, py: np.ndarray, arc_guess: np.ndarray,
                 iters: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -184,8 +193,9 @@ class RoadGeometry:
         """Whether projected points lie in the driving area as seen from ``lane``."""
         lo, hi = self.lo[lane], self.hi[lane]
         ac = np.minimum(np.maximum(arc, lo), hi)
-        return (arc >= lo) & (arc <= hi) & (lat <= self.at(self.left_edge, ac)) & (
+        ok: np.ndarray = (arc >= lo) & (arc <= hi) & (lat <= self.at(self.left_edge, ac)) & (
             lat >= self.at(self.right_edge, ac))
+        return ok
 
     def segment_neighbours(self, stations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Left and right (L, len(stations) - 1) arrays: for every lane and stretch
@@ -206,19 +216,25 @@ class RoadGeometry:
         return out[0], out[1]
 
 
-def wrap_angle(a):
-    """Angle(s) into [-pi, pi)."""
+@overload
+def wrap_angle(a: float) -> np.float64: ...
+@overload
+def wrap_angle(a: np.ndarray) -> np.ndarray: ...
+
+
+def wrap_angle(a: ArrayLike) -> np.ndarray | np.float64:
+    """Angle(s) into [-pi, pi) (a numpy scalar for a scalar)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def corner_point(x, y, phi, lon, lat, lib=np):
+def corner_point(x: Any, y: Any, phi: Any, lon: Any, lat: Any, lib: Any = np) -> tuple[Any, Any]:
     """The point (lon forward, lat left) of a body at (x, y, phi) in a right-handed frame;
     ``lib`` is numpy or casadi (the MPCC's corner terms use the same function)."""
     c, s = lib.cos(phi), lib.sin(phi)
     return x + lon * c - lat * s, y + lon * s + lat * c
 
 
-def body_corners(position, heading: float, length: float, width: float) -> np.ndarray:
+def body_corners(position: ArrayLike, heading: float, length: float, width: float) -> np.ndarray:
     """The four corners (front left, front right, rear right, rear left) of a rectangle centred at
     ``position``, shape (4, 2). In highway-env's mirrored frame the same formula holds (the
     mirror maps a rectangle onto a rectangle), with "left" and "right" swapped."""

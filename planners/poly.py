@@ -11,11 +11,13 @@ needed here: the symbolic form only uses the operators of its arguments.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def horner(coeffs: Sequence, u):
+def horner(coeffs: Sequence[Any], u: Any) -> Any:
     """sum_j coeffs[j] u^j by Horner's rule (numpy arrays or CasADi expressions)."""
     acc = coeffs[-1]
     for j in range(len(coeffs) - 2, -1, -1):
@@ -28,7 +30,7 @@ def piece_index(breaks: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, len(breaks) - 2)
 
 
-def evaluate(breaks: np.ndarray, coeffs: np.ndarray, s, derivative: bool = False) -> np.ndarray:
+def evaluate(breaks: np.ndarray, coeffs: np.ndarray, s: ArrayLike, derivative: bool = False) -> np.ndarray:
     """Every row at s (numpy): shape (rows,) + shape(s); d/ds when ``derivative``."""
     s = np.asarray(s, dtype=float)
     p = piece_index(breaks, s)
@@ -38,10 +40,11 @@ def evaluate(breaks: np.ndarray, coeffs: np.ndarray, s, derivative: bool = False
         c = c[..., 1:] * np.arange(1, c.shape[-1])
         if c.shape[-1] == 0:
             return np.zeros((coeffs.shape[0],) + s.shape)
-    return horner([c[..., j] for j in range(c.shape[-1])], u)
+    out: np.ndarray = horner([c[..., j] for j in range(c.shape[-1])], u)
+    return out
 
 
-def symbolic(s, params, pieces: int, order: int, rows: Sequence[int] = (0, 1, 2, 3, 4)) -> list:
+def symbolic(s: Any, params: Any, pieces: int, order: int, rows: Sequence[int] = (0, 1, 2, 3, 4)) -> list[Any]:
     """The rows at ``s`` for CasADi: ``params`` holds the breaks (pieces + 1) then the flat
     (rows, pieces, order + 1) coefficients, numeric or symbolic. Matches :func:`evaluate`
     (end pieces extrapolated); derivatives by CasADi's AD are those of the selected piece."""

@@ -17,7 +17,7 @@ def straight_input(times: np.ndarray, speed: float = 5.0, length: float = 120.0,
                     kappa=np.zeros(n), width=np.full(n, width), speed_limit=np.full(n, 10.0),
                     change_left=np.zeros(n, bool), change_right=np.zeros(n, bool),
                     left=np.full(n, -1), right=np.full(n, -1))
-    obstacles = ()
+    obstacles: tuple[ObstacleTrack, ...] = ()
     if obstacle:
         states = np.tile([40.0, 0.0, 0.0, 0.0], (len(times), 1))
         obstacles = (ObstacleTrack(ident=0, length=4.5, width=1.8, states=states),)

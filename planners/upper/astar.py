@@ -44,7 +44,7 @@ def astar(row: np.ndarray, edges: np.ndarray, cost: np.ndarray, start: int, goal
     src = edges[keep, 0]
     first = np.searchsorted(src, np.arange(len(row) + 1)).tolist()
     dst_l, cost_l, k_l = edges[keep, 1].tolist(), cost[keep].tolist(), keep.tolist()
-    rows = row.tolist()
+    rows: list[float] = row.tolist()
 
     def h(n: int) -> float:
         return c_min * (goal_row - rows[n])

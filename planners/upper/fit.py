@@ -16,6 +16,7 @@ tightest edge over the two pieces touching it: never outside the driving area at
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -52,7 +53,7 @@ def fit_breaks(s0: float, s1: float, pieces: int, first_piece: float) -> np.ndar
 
 
 @lru_cache(maxsize=32)
-def _operator(breaks: tuple[float, ...], order: int, per_piece: int) -> tuple[np.ndarray, ...]:
+def _operator(breaks: tuple[float, ...], order: int, per_piece: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     b = np.asarray(breaks)
     pieces = len(b) - 1
     if pieces < 1 or order < 1:
@@ -129,7 +130,8 @@ def path_parameter_size(pieces: int, order: int, rows: int = 5) -> int:
     return pieces + 1 + rows * pieces * (order + 1)
 
 
-def casadi_evaluate(s, params, pieces: int, order: int, rows: tuple[int, ...] = (0, 1, 2, 3, 4)) -> list:
+def casadi_evaluate(s: Any, params: Any, pieces: int, order: int, rows: tuple[int, ...] = (0, 1, 2, 3, 4)
+                    ) -> list[Any]:
     """The reference path's functions at ``s`` in CasADi (SX, MX or DM), Sec. 3.1.3:
     :func:`planners.poly.symbolic` on :func:`path_parameters` (numeric or a symbolic parameter
     of length :func:`path_parameter_size`), so a solver built once takes each cycle's path as

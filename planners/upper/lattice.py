@@ -112,7 +112,8 @@ def connect_mask(row_lanes: list[list[int]], seg_left: np.ndarray, seg_right: np
             ok_l &= ~inside
             ok_r &= ~inside
     change = ~same & (mode != 0) & (ok_l | ok_r)
-    return (same & (mode != 1)) | change
+    allowed: np.ndarray = (same & (mode != 1)) | change
+    return allowed
 
 
 @dataclass(frozen=True)

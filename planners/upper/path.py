@@ -43,7 +43,8 @@ class DensePath:
         h11 = u * u * (u - 1)
 
         def herm(f: np.ndarray, df: np.ndarray) -> np.ndarray:
-            return h00 * f[i] + h10 * h * df[i] + h01 * f[i + 1] + h11 * h * df[i + 1]
+            out: np.ndarray = h00 * f[i] + h10 * h * df[i] + h01 * f[i + 1] + h11 * h * df[i + 1]
+            return out
 
         c, sn = np.cos(self.heading), np.sin(self.heading)
         return herm(self.x, c), herm(self.y, sn), herm(self.heading, self.kappa)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.geometry import RoadGeometry, wrap_angle
-from planners.types import PathStatus, PlanningInput, ReferencePath, VehicleParams, ego_curvature
+from planners.types import PathStatus, PlanningInput, ReferencePath, RoadView, VehicleParams, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
@@ -115,7 +115,8 @@ class UpperPlan:
 
 def _wrap_to(target: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """target + 2 pi k nearest to ref."""
-    return ref + wrap_angle(target - ref)
+    out: np.ndarray = ref + wrap_angle(target - ref)
+    return out
 
 
 def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
@@ -182,7 +183,7 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     return plan.path
 
 
-def lanes_to_route(road, lanes: np.ndarray, stations: np.ndarray) -> np.ndarray:
+def lanes_to_route(road: RoadView, lanes: np.ndarray, stations: np.ndarray) -> np.ndarray:
     """Lane changes each endpoint still needs to reach the route's lane (LaneView.lanes_to_route)."""
     out = np.zeros(len(lanes))
     for k, view in enumerate(road.lanes):
@@ -206,7 +207,7 @@ def _deepest_reachable(lat: Lattice, cost: np.ndarray) -> int:
 
 
 def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: SpiralBatch,
-              res: SearchResult, geo: RoadGeometry, status: str,
+              res: SearchResult, geo: RoadGeometry, status: PathStatus,
               pts: tuple[np.ndarray, ...] | None = None) -> tuple[ReferencePath, DensePath, np.ndarray]:
     """Dense path from the search result, boundaries, piecewise fit, v_ref (Sec. 3.1.3-3.1.4)."""
     road = inp.road
@@ -237,7 +238,7 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     idx = np.asarray(used if res.status is PathStatus.OK else [], dtype=int)
     dense = compose_path(chosen, stations, geo, int(lat.lane[last]), float(lat.station[last]),
                          lanes, cfg.back_length, s_end, max(cfg.nodes_per_spiral, 3),
-                         samples=tuple(a[idx] for a in pts) if reuse else None)
+                         samples=tuple(a[idx] for a in pts) if reuse and pts is not None else None)
     s0 = -cfg.back_length
     breaks = fit_breaks(s0, s_end, cfg.fit_pieces, cfg.fit_first_piece)
     s = fit_operator(breaks, cfg.fit_order, cfg.fit_per_piece)[0]

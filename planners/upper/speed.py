@@ -19,6 +19,6 @@ def reference_speed(v0: float, endpoint_limits: np.ndarray, stop: bool, dv: floa
     limits = np.asarray(endpoint_limits, dtype=float)
     v_limit = float(np.min(limits)) if limits.size else float("inf")
     v = max(0.0, min(v0 + dv, v_limit))
-    if stop:
+    if stop and stop_in is not None:  # stop_in is given here: the ego stopped above otherwise
         v = min(v, math.sqrt(2.0 * stop_decel * max(stop_in, 0.0)))
     return float(v)

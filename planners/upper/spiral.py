@@ -102,7 +102,8 @@ class SpiralBatch:
 
     @property
     def ok(self) -> np.ndarray:
-        return self.status == SpiralStatus.OK
+        ok: np.ndarray = self.status == SpiralStatus.OK
+        return ok
 
     def kappa_poly(self) -> np.ndarray:
         """Curvature coefficients in ascending powers of s: (N, 4)."""
