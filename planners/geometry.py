@@ -32,7 +32,7 @@ def _edges(skey: np.ndarray, lane: np.ndarray, width: np.ndarray, code: np.ndarr
     change is permitted, else -1) is j, w_j / 2 + lane j's own edge at the same station. A
     fixed-point iteration: after k rounds chains of k permitted changes are complete.
     """
-    half = width / 2.0
+    half: np.ndarray = width / 2.0
     has = code >= 0
     if not has.any():
         return half
@@ -40,7 +40,7 @@ def _edges(skey: np.ndarray, lane: np.ndarray, width: np.ndarray, code: np.ndarr
     station = skey[has] - lane[has] * LANE_OFFSET
     key = np.clip(station, st_lo[j], st_hi[j]) + j * LANE_OFFSET
     wj = np.interp(key, skey, width)
-    edge = half.copy()
+    edge: np.ndarray = half.copy()
     for _ in range(len(st_lo)):
         new = half.copy()
         new[has] = half[has] + wj / 2.0 + np.interp(key, skey, edge)

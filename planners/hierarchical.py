@@ -43,7 +43,7 @@ class PlannerConfig:
     # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]
     budget_ms: float = field(default=35.0, metadata={"min": 5.0, "max": 1000.0})
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
         if not 0.0 <= self.blend_lambda <= 1.0:
@@ -111,6 +111,8 @@ def project_origin(path: ReferencePath, samples: int = 400) -> tuple[float, floa
 class HierarchicalPlanner:
     """Upper level, then lower level, with per-stage timings (Sec. 3, Fig. 4)."""
 
+    _upper_error: str | None  # the upper level's error in this cycle, set in plan()
+
     def __init__(self, config: PlannerConfig | None = None):
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
@@ -131,12 +133,13 @@ class HierarchicalPlanner:
     def reset(self) -> None:
         self.mpcc.reset()
         self._path: ReferencePath | None = None
-        self._pose = None
+        self._pose: tuple[float, float, float] | None = None
         self._cycle = 0
 
     def _previous_here(self, inp: PlanningInput) -> tuple[ReferencePath, float]:
         """The last reference path in the current ego frame, re-based so the ego is at s = 0,
         and the ego's distance from it."""
+        assert self._path is not None  # callers check it
         x0, y0, p0 = self._pose or (0.0, 0.0, 0.0)
         x1, y1, p1 = inp.world_pose or (0.0, 0.0, 0.0)
         c, s = math.cos(p0), math.sin(p0)
@@ -144,7 +147,7 @@ class HierarchicalPlanner:
         s0, offset = project_origin(path)
         return shift_path(path, s0), offset
 
-    def _reference(self, inp: PlanningInput, stages: dict) -> tuple[ReferencePath, bool]:
+    def _reference(self, inp: PlanningInput, stages: dict[str, float]) -> tuple[ReferencePath, bool]:
         """The reference path in the current ego frame (ego at s = 0), and whether it is new."""
         cfg = self.config
         reuse = (self._path is not None and self._pose is not None and inp.world_pose is not None

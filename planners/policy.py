@@ -8,8 +8,10 @@ road ahead, the other vehicles' predictions) comes from an ``observe`` callable 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from planners.hierarchical import CycleResult, HierarchicalPlanner, PlannerConfig
 from planners.types import PlanningInput
@@ -24,7 +26,7 @@ class HMPCPolicy:
     """
 
     def __init__(self, observe: Callable[[np.ndarray | None], PlanningInput], config: PlannerConfig | None = None,
-                 low=None, high=None):
+                 low: ArrayLike | None = None, high: ArrayLike | None = None) -> None:
         self.observe = observe
         self.planner = HierarchicalPlanner(config)
         self.low = None if low is None else np.asarray(low, dtype=np.float32)
@@ -39,8 +41,8 @@ class HMPCPolicy:
             reset()
         self.last = None
 
-    def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True,
-                human_action=None) -> tuple[np.ndarray, None]:
+    def predict(self, observation: Any = None, state: Any = None, episode_start: ArrayLike | None = None,
+                deterministic: bool = True, human_action: np.ndarray | None = None) -> tuple[np.ndarray, None]:
         """The command for the current step. ``human_action`` is the human's proposal
         (``info["human_action"]``); without it the human is taken to give no input."""
         if episode_start is not None and np.any(episode_start):

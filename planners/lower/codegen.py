@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 
 
-def cache_dir(override: str | os.PathLike | None = None) -> Path:
+def cache_dir(override: str | os.PathLike[str] | None = None) -> Path:
     """Where compiled solvers live: ``override``, else $HMPC_CACHE_DIR, else ~/.cache/hmpc."""
     if override is not None:
         return Path(override)
@@ -42,7 +42,7 @@ def compiled_library(
     name: str,
     functions: Sequence[ca.Function],
     flags: Sequence[str] = ("-O1",),
-    directory: str | os.PathLike | None = None,
+    directory: str | os.PathLike[str] | None = None,
     compiler: str | None = None,
 ) -> Path | None:
     """Path of a shared library exporting ``functions`` (built on first use), or None.

@@ -91,14 +91,16 @@ def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeCon
         lo_end = float(station[0])
         window = cfg.road_window
 
-        def phi(q):
-            return np.interp(q, station, heading)
+        def phi(q: np.ndarray) -> np.ndarray:
+            heading_q: np.ndarray = np.interp(q, station, heading)
+            return heading_q
     else:
         lo_end = float(path.breaks[0])
         window = cfg.curvature_window
 
-        def phi(q):  # the path's heading, held beyond its end (no extrapolated turn)
-            return path.evaluate(np.minimum(q, path.breaks[-1]))[2]
+        def phi(q: np.ndarray) -> np.ndarray:  # the path's heading, held beyond its end (no extrapolated turn)
+            heading_q: np.ndarray = path.evaluate(np.minimum(q, path.breaks[-1]))[2]
+            return heading_q
     half = 0.5 * window
     lo = np.maximum(s - half, lo_end)
     kappa = np.abs(phi(s + half) - phi(lo)) / (s + half - lo)
@@ -118,7 +120,8 @@ def _window_min(grid: np.ndarray, values: np.ndarray, lo: np.ndarray, width: flo
     i0 = np.clip(np.floor(lo / ds).astype(int), 0, len(grid) - 1)
     n = int(np.ceil(width / ds)) + 1
     idx = np.clip(i0[:, None] + np.arange(n)[None, :], 0, len(grid) - 1)
-    return values[idx].min(axis=1)
+    out: np.ndarray = values[idx].min(axis=1)
+    return out
 
 
 def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, limits: Limits,

@@ -47,7 +47,8 @@ def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, 
     rows = path_rows(path)
     c = contouring(z, rows, vehicle)
     margin = np.minimum(*boundary_terms(c))
-    return np.minimum(margin, np.min(corner_terms(z, rows, c, vehicle), axis=0)) if corners else margin
+    out: np.ndarray = np.minimum(margin, np.min(corner_terms(z, rows, c, vehicle), axis=0)) if corners else margin
+    return out
 
 
 def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:
@@ -129,7 +130,8 @@ def braking_plan(
             return np.inf
 
     # in this order: at decel within (17e), without the curvature limit, then both at full braking
-    best, best_bad = None, np.inf
+    best: tuple[np.ndarray, np.ndarray] | None = None
+    best_bad = np.inf
     for d, lat in ((decel, vehicle.lat_max), (decel, None), (full, vehicle.lat_max), (full, None)):
         if d != decel and d <= decel:
             continue
@@ -139,6 +141,7 @@ def braking_plan(
             return plan
         if bad < best_bad:
             best, best_bad = plan, bad
+    assert best is not None  # the first pass of the loop always runs
     return best
 
 

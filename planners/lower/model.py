@@ -50,8 +50,8 @@ def bicycle_rhs(z: Any, u: Any, params: VehicleParams) -> Any:
     )
 
 
-def rk4_step(z: Any, u: Any, dt: float, params: VehicleParams) -> Any:
-    """z_{k+1} = f(z_k, u_k) of eqs. (2)-(3): one classic RK4 step, u held over dt."""
+def rk4_step(z: Any, u: Any, dt: Any, params: VehicleParams) -> Any:
+    """z_{k+1} = f(z_k, u_k) of eqs. (2)-(3): one classic RK4 step, u held over dt (a float or symbolic)."""
     k1 = bicycle_rhs(z, u, params)
     k2 = bicycle_rhs(z + dt / 2 * k1, u, params)
     k3 = bicycle_rhs(z + dt / 2 * k2, u, params)

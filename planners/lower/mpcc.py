@@ -179,6 +179,12 @@ class MPCCConfig:
         )
 
 
+# an initial guess: (z, u, lam_x, lam_g), the duals None for a primal-only guess
+_Guess = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
+# pack_params' weights, tracking and human factors, slack penalties and obstacle data
+_Data = tuple[list[float], np.ndarray, np.ndarray, tuple[float, float], np.ndarray]
+
+
 @dataclass
 class _WarmStart:
     shape: ProblemShape
@@ -198,7 +204,7 @@ class _Attempt:
     ok: bool
     slack: float
     why: str  # why it was rejected ("" when ok)
-    guess: tuple | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
+    guess: _Guess | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
 
 
 class MPCC:
@@ -210,7 +216,7 @@ class MPCC:
         self._warm: _WarmStart | None = None
         self._last: Plan | None = None
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
-        self._bound_memo: dict[tuple, tuple[np.ndarray, ...]] = {}
+        self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -276,7 +282,8 @@ class MPCC:
         return plan
 
     # ---------------------------------------------------------------- internals
-    def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray, nodes: dict | None = None) -> tuple[np.ndarray, ...]:
+    def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray, nodes: dict[str, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """lbw, ubw, lbg, ubg; memoised per shape and activity pattern (only z_0 and the
         per-node bounds of :func:`planners.lower.envelope.state_bounds` change)."""
         key = (ocp.shape, tuple(bool(a) for a in active))
@@ -320,7 +327,7 @@ class MPCC:
             dt = cfg.cycle_dt or cfg.horizon.dts[0]
             _, u = shift_trajectory(times, warm.z, warm.u, dt, times)
             z, u[:, :2] = self._replay(z0, u[:, :2])  # no dynamics gaps
-            if warm.shape != shape or warm.lam_x is None:  # another obstacle bucket, or a fallback plan: primal only
+            if warm.shape != shape or warm.lam_x is None or warm.lam_g is None:  # another obstacle bucket, or a fallback plan: primal only
                 return z, u, None, None
             idx = np.clip(np.searchsorted(times, times[:-1] + dt, side="right") - 1, 0, m - 1)
             per = NX + NU
@@ -370,11 +377,11 @@ class MPCC:
             w = weights if level is PlanLevel.SHARED else weights.automation()
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
             w_t, w_h = stage_factors(dts, w.beta5, w.beta6, cfg.decay_index)
-            data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
+            data: _Data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
             # initial guesses: the shifted last plan for the first level, the failed level's iterate and
             # duals for the automation solve; then (a non-convex problem's second start) the braking plan,
             # which stops before what the first drove through; only the braking plan for the safe stop
-            starts: list[tuple | None] = []
+            starts: list[_Guess | None] = []
             if level is levels[0]:
                 starts.append(warm)
             elif level is PlanLevel.AUTO and failed is not None:
@@ -409,6 +416,7 @@ class MPCC:
                 iters += out.iterations
                 last = out
                 if out.ok:
+                    assert out.z is not None  # an accepted attempt has states
                     _, u = ocp.split(out.res.w)
                     self._warm = _WarmStart(shape, out.z, u, out.res.lam_x, out.res.lam_g)
                     return Plan(times=cfg.horizon.times, z=out.z, u=u[:, :2].copy(), status=level,
@@ -454,7 +462,7 @@ class MPCC:
         return safe and slack <= cfg.slack_tol, slack, z
 
     def _attempt(
-        self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: tuple, guess: tuple, z0: np.ndarray,
+        self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
         obs_data: np.ndarray, active: np.ndarray, limits: Limits, level: PlanLevel, one: bool, deadline: float,
     ) -> _Attempt:
         """Solve from one initial guess; solve again (within the budget) while a node left its
@@ -493,6 +501,7 @@ class MPCC:
             if time.perf_counter() + 1e-3 * self._expected_ms(2) > deadline:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
+        assert zs is not None  # the loop returned on None
         if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
                                                        cfg.body_corners, cfg.n_circles):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
@@ -522,12 +531,12 @@ class MPCC:
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                if obs_data is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
+                if obs_data is not None and active is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
                                                          cfg.body_corners, cfg.n_circles):
                     status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
-        if z is None:
+        if z is None or u is None:  # both or neither
             z, u = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active,
                                 n_circles=cfg.n_circles)
         return Plan(

@@ -73,7 +73,8 @@ def spline_fit(s: np.ndarray, rows: np.ndarray, breaks: np.ndarray, order: int) 
     kkt = np.block([[A.T @ A + 1e-12 * np.eye(P * n), C.T], [C, np.zeros((len(C), len(C)))]])
     rhs = np.vstack([A.T @ rows.T, np.zeros((len(C), rows.shape[0]))])
     sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0][: P * n]
-    return sol.T.reshape(rows.shape[0], P, n)
+    coeffs: np.ndarray = sol.T.reshape(rows.shape[0], P, n)
+    return coeffs
 
 
 def straight_path(

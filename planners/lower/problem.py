@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -25,6 +26,7 @@ import numpy as np
 from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.lower.terms import (
     BODY_CORNERS,
+    Rows,
     boundary_terms,
     circle_layout,
     collision_terms,
@@ -164,7 +166,7 @@ def obstacle_params(
     return data, active
 
 
-def stage_factors(dts: Sequence[float], beta5: float, beta6: float, index: str) -> tuple[np.ndarray, np.ndarray]:
+def stage_factors(dts: Sequence[float] | np.ndarray, beta5: float, beta6: float, index: str) -> tuple[np.ndarray, np.ndarray]:
     """(1 - e^{-beta5 k}) and beta6 e^{-beta5 k} of eq. (12) at the nodes 0..m.
 
     ``index="step"`` uses the node number k (the paper's notation k = t_k); ``"time"`` uses
@@ -253,7 +255,7 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
 # --------------------------------------------------------------------------------------------
 
 
-def _rows(ref, shape: ProblemShape):
+def _rows(ref: Any, shape: ProblemShape) -> Rows:
     return window_rows(ref, shape.window, shape.order)
 
 
@@ -280,7 +282,7 @@ class OCP:
     def nw(self) -> int:
         return self.w.numel()
 
-    def hpipm_dims(self) -> dict:
+    def hpipm_dims(self) -> dict[str, Any]:
         m = self.shape.m
         return {"N": m, "nx": [NX] * (m + 1), "nu": [NU] * m + [0], "ng": [self.n_con] * m + [0]}
 
@@ -356,7 +358,7 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
     rho1, sqrt_rho2 = glob[3], glob[4]
     reg = np.sqrt(shape.regularisation)
 
-    def tracking(zz, rr):
+    def tracking(zz: Any, rr: Any) -> list[Any]:
         c = contouring(zz, _rows(rr, shape), veh, shape.abs_smoothing)
         return [
             r_ec * c["e_c"],  # J_r, eq. (7)
@@ -415,21 +417,26 @@ def build_problem(shape: ProblemShape) -> OCP:
     # obstacle block is (n_obs, m, 5) in C order: reorder to one column per node
     obs_all = ca.reshape(p[lay.obstacles], OBS_FIELDS * m, shape.n_obstacles)
 
-    def obs_at(k):
+    def obs_at(k: int) -> ca.MX:
         return ca.vertcat(*[obs_all[k * OBS_FIELDS : (k + 1) * OBS_FIELDS, i] for i in range(shape.n_obstacles)]) if no else ca.MX(0, 1)
 
-    def zk(k):
+    def zk(k: int) -> ca.MX:
         return w[k * (NX + NU) : k * (NX + NU) + NX]
 
-    def uk(k):
+    def uk(k: int) -> ca.MX:
         return w[k * (NX + NU) + NX : (k + 1) * (NX + NU)]
 
-    f, g, blocks = 0, [], []
-    lbg, ubg = [], []
+    f: Any = 0  # an MX from the first stage on
+    g: list[ca.MX] = []
+    blocks: list[ca.MX] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
     n_con = 3 + shape.n_obstacles * shape.n_circles + (len(BODY_CORNERS) if shape.body_corners else 0)
     for k in range(m):
-        args = [zk(k), uk(k), zk(k + 1), glob, rws[:, k], refs[:, k], refs[:, k + 1], obs_at(k), shape.dts[k]]
-        gap, con, r, l1 = stage(*args)
+        args: list[ca.MX | float] = [zk(k), uk(k), zk(k + 1), glob, rws[:, k], refs[:, k], refs[:, k + 1], obs_at(k),
+                                     shape.dts[k]]
+        # casadi's stubs type a call as one matrix; a function of four outputs returns a tuple of them
+        gap, con, r, l1 = cast("tuple[ca.MX, ca.MX, ca.MX, ca.MX]", stage(*args))
         f = f + ca.sumsqr(r) + l1
         g += [gap, con]
         blocks.append(stage_hess(*args))
@@ -465,7 +472,7 @@ def gauss_newton_hessian(ocp: OCP) -> ca.Function:
     )
 
 
-def reference_point(path: ReferencePath, z: np.ndarray) -> dict:
+def reference_point(path: ReferencePath, z: np.ndarray) -> dict[str, np.ndarray]:
     """:func:`planners.lower.contouring` on the whole path, numpy (checks and fallbacks):
     per node s - e_l, e'_c and the rows of the path there."""
     c = contouring(z, path_rows(path))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -78,7 +78,7 @@ class SolveResult:
     iterations: int
     cost: float
     compiled: bool = False
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class NLPSolver:
@@ -93,7 +93,7 @@ class NLPSolver:
         name = f"mpcc_{options.backend}"
         plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
         solver = ca.nlpsol(name, plugin, nlp, opts)
-        source: dict | str = nlp
+        source: dict[str, Any] | str = nlp
         if options.codegen:
             oracle = ca.Function("nlp", [ocp.w, ocp.p], [ocp.f, ocp.g], ["x", "p"], ["f", "g"])
             names = IPOPT_FUNCTIONS if plugin == "ipopt" else SQP_FUNCTIONS
@@ -115,7 +115,7 @@ class NLPSolver:
             self._one = ca.nlpsol(name + "_one", plugin, source, one)
         self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None)
 
-    def _nlpsol_options(self) -> dict:
+    def _nlpsol_options(self) -> dict[str, Any]:
         o = self.options
         common = {"print_time": False, "error_on_fail": False, "calc_lam_p": False}
         if o.backend == "ipopt":
@@ -178,6 +178,7 @@ class NLPSolver:
         """
         one = one_iteration and self._one is not None
         buffer = self._buffers[1 if one else 0]
+        assert buffer is not None  # the second buffer exists whenever self._one does
         nw, ng = self.ocp.nw, len(lbg)
         args = [w0, p, lbw, ubw, lbg, ubg]
         args += [np.zeros(nw) if lam_x0 is None else lam_x0, np.zeros(ng) if lam_g0 is None else lam_g0]
@@ -222,11 +223,13 @@ class BufferedFunction:
         self._names = fn.name_out()
         self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         for i, o in enumerate(self._out):
-            self._buf.set_res(i, memoryview(o))
+            # casadi's stub wants the size in bytes (optional at run time); numpy's declares the buffer
+            # protocol from Python 3.12 on only
+            self._buf.set_res(i, memoryview(o))  # type: ignore[call-arg,arg-type]
 
-    def __call__(self, args: list[np.ndarray]) -> tuple[dict[str, np.ndarray], dict]:
+    def __call__(self, args: list[np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         held = [np.ascontiguousarray(a, dtype=float).ravel() for a in args]  # alive until the call returns
         for i, a in enumerate(held):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg,arg-type]  # as set_res above
         self._trigger()
         return {n: o.copy() for n, o in zip(self._names, self._out, strict=True)}, self._buf.stats()

@@ -18,15 +18,15 @@ from planners.geometry import corner_point
 from planners.poly import symbolic as poly_symbolic
 from planners.types import ReferencePath, VehicleParams
 
-Rows = Callable[[Any, Sequence[int]], list]
+Rows = Callable[[Any, Sequence[int]], list[Any]]
 BODY_CORNERS = ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))  # (front +/rear -, left +/right -)
 
 
-def _lib(a: Any):
+def _lib(a: Any) -> Any:
     return ca if isinstance(a, (ca.SX, ca.MX, ca.DM)) else np
 
 
-def _state(z: Any) -> tuple:
+def _state(z: Any) -> tuple[Any, ...]:
     """(x, y, v, phi, delta, s) of one symbolic node or of numpy nodes (n, 6)."""
     if isinstance(z, (ca.SX, ca.MX, ca.DM)):
         return tuple(z[i] for i in range(6))
@@ -45,7 +45,7 @@ def window_rows(ref: Any, pieces: int, order: int) -> Rows:
     return lambda s, which: poly_symbolic(s, ref, pieces, order, which)
 
 
-def contouring(z: Any, rows: Rows, vehicle: VehicleParams | None = None, abs_smoothing: float = 0.0) -> dict:
+def contouring(z: Any, rows: Rows, vehicle: VehicleParams | None = None, abs_smoothing: float = 0.0) -> dict[str, Any]:
     """Eqs. (7)-(8) and (13): the lag error e_l, the corrected reference point s_c = s - e_l,
     the contouring error e'_c there, the boundaries B_l, B_r at s_c and the projected half
     width W' (given ``vehicle``). ``abs_smoothing`` > 0 writes |phi - Phi'| as sqrt(d^2 + eps^2) >= |d| (smooth and
@@ -65,12 +65,12 @@ def contouring(z: Any, rows: Rows, vehicle: VehicleParams | None = None, abs_smo
     return out
 
 
-def boundary_terms(c: dict, margin: float = 0.0) -> tuple:
+def boundary_terms(c: dict[str, Any], margin: float = 0.0) -> tuple[Any, Any]:
     """Eq. (14): (e'_c - B_r - W', B_l - W' - e'_c) less ``margin``, both >= 0 inside."""
     return c["e_c"] - c["B_r"] - c["W"] - margin, c["B_l"] - c["W"] - c["e_c"] - margin
 
 
-def corner_lags(z: Any, c: dict, vehicle: VehicleParams) -> list:
+def corner_lags(z: Any, c: dict[str, Any], vehicle: VehicleParams) -> list[tuple[Any, Any, Any]]:
     """Each body corner's own lag error along the path at the centroid's reference point s."""
     lib = _lib(z)
     x, y, _, phi, _, _ = _state(z)
@@ -81,7 +81,7 @@ def corner_lags(z: Any, c: dict, vehicle: VehicleParams) -> list:
     return out
 
 
-def corner_terms(z: Any, rows: Rows, c: dict, vehicle: VehicleParams) -> list:
+def corner_terms(z: Any, rows: Rows, c: dict[str, Any], vehicle: VehicleParams) -> list[Any]:
     """Beyond eq. (14): each body corner's own e'_c (eq. 8 at its own corrected reference point)
     inside B_l (left corners) or B_r (right corners), all >= 0 when inside.
 
@@ -107,7 +107,7 @@ def circle_layout(vehicle: VehicleParams, n: int = 4) -> tuple[np.ndarray, float
     return offsets, float(np.hypot(half, vehicle.width / 2))
 
 
-def collision_terms(z: Any, obstacle: Sequence, offsets: np.ndarray, radius: float) -> list:
+def collision_terms(z: Any, obstacle: Any, offsets: np.ndarray, radius: float) -> list[Any]:
     """Eq. (16) for one obstacle: for each ego circle,
     sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
     Minkowski sum with the ellipse approximated by the enlarged ellipse, as in [27]).

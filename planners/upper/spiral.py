@@ -109,7 +109,8 @@ class SpiralBatch:
         """Curvature coefficients in ascending powers of s: (N, 4)."""
         a = self.p @ _VINV.T  # in t
         sf = np.where(self.sf > 0, self.sf, 1.0)
-        return a / sf[:, None] ** np.arange(4)
+        coeffs: np.ndarray = a / sf[:, None] ** np.arange(4)
+        return coeffs
 
     def subset(self, idx: np.ndarray | slice) -> SpiralBatch:
         return SpiralBatch(self.x0[idx], self.y0[idx], self.theta0[idx], self.p[idx],
