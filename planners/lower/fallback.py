@@ -139,7 +139,7 @@ def braking_plan(
         bad = badness(plan[0])
         if bad <= 0.0:
             return plan
-        if bad < best_bad:
+        if bad < best_bad or best is None:  # the first plan if every check raises (bad = inf): never None
             best, best_bad = plan, bad
     assert best is not None  # the first pass of the loop always runs
     return best
