@@ -486,14 +486,18 @@ def _stage_functions(shape: ProblemShape) -> tuple[ca.Function, ca.Function, ca.
         con += [t - mb + sig for t in corner_terms(z_next, ref_n, c, shape)]
     ins = [z, u, zn, glob, rw, ref, ref_n, obs, dt]
     names = ["z", "u", "zn", "glob", "rw", "ref", "ref_n", "obs", "dt"]
+    # Only w = (z, u) is differentiated: derivatives w.r.t. the parameters would be dead code in the
+    # generated C (a third of it; sqpmethod never asks for them, calc_lam_p is off in solvers.py)
+    diff = {"is_diff_in": [True, True, True] + [False] * (len(ins) - 3)}
     stage = ca.Function(
-        "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * sig], names, ["gap", "con", "r", "l1"]
+        "mpcc_stage", ins, [z_next - zn, ca.vertcat(*con), r, rho1 * sig], names, ["gap", "con", "r", "l1"], diff
     )
     zu = ca.vertcat(z, u)
     jac = ca.jacobian(r, zu)
     stage_hess = ca.Function("mpcc_stage_hess", ins, [2 * ca.mtimes(jac.T, jac)], names, ["hess"])
     rt = ca.vertcat(*tracking(z, ref)) if shape.terminal_cost else ca.SX.zeros(1)
-    term = ca.Function("mpcc_term", [z, glob, rw, ref], [rt], ["z", "glob", "rw", "ref"], ["r"])
+    term = ca.Function("mpcc_term", [z, glob, rw, ref], [rt], ["z", "glob", "rw", "ref"], ["r"],
+                       {"is_diff_in": [True, False, False, False]})
     jt = ca.jacobian(rt, z)
     term_hess = ca.Function("mpcc_term_hess", [z, glob, rw, ref], [2 * ca.mtimes(jt.T, jt)], ["z", "glob", "rw", "ref"], ["hess"])
     return stage, stage_hess, term, term_hess
