@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp_
+import time
+import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -165,7 +167,39 @@ def test_cache_dir_honours_the_environment(monkeypatch: pytest.MonkeyPatch, tmp_
     monkeypatch.setenv("HMPC_CACHE_DIR", str(tmp_path))
     assert codegen.cache_dir() == tmp_path
     monkeypatch.delenv("HMPC_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert codegen.cache_dir() == tmp_path / "xdg" / "hmpc"
+    monkeypatch.delenv("XDG_CACHE_HOME")
     assert codegen.cache_dir() == Path.home() / ".cache" / "hmpc"
+
+
+def test_a_missing_compiler_is_reported_once(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setattr(codegen, "_warned", set())
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        libs = [codegen.compiled_library("tiny", [_tiny(k)], directory=tmp_path) for k in (3, 4)]
+    assert libs == [None, None]
+    messages = [str(w.message) for w in record]
+    assert len(messages) == 1 and "CC='/nonexistent/cc' is not an executable" in messages[0], messages
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_first_build_is_quick_and_reported_and_the_optimised_one_follows(tmp_path: Path, capfd) -> None:
+    if codegen.find_compiler() is None:
+        pytest.skip("no C compiler")
+    futures = [codegen.start_library(f"tiny{k}", [_tiny(k)], ("-O1",), tmp_path, quick_flags=("-O0",)) for k in (5, 6)]
+    quick = [f.result() for f in futures]  # both built concurrently on the pool
+    assert all(q is not None and q.exists() for q in quick)
+    err = capfd.readouterr().err
+    assert err.count("building solvers") == 1 and "2 libraries ... done in" in err and str(tmp_path) in err
+    assert float(ca.external("tiny", str(quick[0]))(2.0)) == 11.0
+    deadline = time.time() + 60  # the optimised builds run detached and niced
+    while len(list(tmp_path.glob("*.so"))) < 4 and time.time() < deadline:
+        time.sleep(0.2)
+    again = codegen.start_library("tiny5", [_tiny(5)], ("-O1",), tmp_path, quick_flags=("-O0",)).result()
+    assert again != quick[0] and again.exists() and float(ca.external("tiny", str(again))(2.0)) == 11.0
+    assert not list(tmp_path.glob("*.building")) and not list(tmp_path.glob("*.c")) and not list(tmp_path.glob("*.tmp"))
 
 
 def test_obstacle_slots(monkeypatch: pytest.MonkeyPatch) -> None:

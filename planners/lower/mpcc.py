@@ -235,7 +235,9 @@ class MPCC:
         from planners.lower.paths import straight_path
 
         sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)})
-        solvers = [self.solver(order, n) for n in sizes]
+        solvers = [self.solver(order, n) for n in sizes]  # their libraries build in parallel
+        for s in solvers:
+            s.wait()  # before any solve: the SQP time estimate must not count a build
         path = straight_path(120.0, 2.0, -2.0, v_ref=8.0, order=order)
         far = np.tile([60.0, -30.0, 0.0, 0.0], (self.config.horizon.m + 1, 1))
         for n in sizes:

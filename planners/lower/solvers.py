@@ -10,7 +10,7 @@
 * ``"ipopt"``: interior point with the exact Hessian, primal-dual warm start: slower, robust.
 
 Each backend's NLP functions are generated as C and compiled once (:mod:`codegen`); without
-a compiler they run in CasADi's virtual machine.  :meth:`NLPSolver.solve` never raises.
+a compiler they run in CasADi's virtual machine (one warning says so).  :meth:`NLPSolver.solve` never raises.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from planners.lower.codegen import compiled_library
+from planners.lower.codegen import start_library
 from planners.lower.problem import OCP, gauss_newton_hessian
 
 BACKENDS = ("sqp", "rti", "ipopt")
@@ -57,6 +57,10 @@ class SolverOptions:
     codegen: bool = True  # generated C, compiled once and cached on disk
     cache_dir: str | None = None  # default $HMPC_CACHE_DIR or ~/.cache/hmpc
     compile_flags: tuple[str, ...] = ("-O1",)
+    # A library not yet cached is first built with these (gcc -O0: ~1 s instead of ~3 s of CPU per library,
+    # cycles ~10-20 % slower) and the compile_flags one in a detached niced process, used from the next
+    # run on. None: build with compile_flags at once.
+    quick_flags: tuple[str, ...] | None = ("-O0",)
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -81,37 +85,61 @@ class SolveResult:
 
 
 class NLPSolver:
-    """One CasADi nlpsol for one OCP and one backend."""
+    """One CasADi nlpsol for one OCP and one backend.
+
+    With ``codegen`` the constructor only starts the library's build (:func:`codegen.start_library`,
+    on a thread pool): construct several solvers, then :meth:`wait` for them, and their libraries
+    compile in parallel. :meth:`solve` and :attr:`compiled` wait when still building."""
 
     def __init__(self, ocp: OCP, options: SolverOptions) -> None:
         self.ocp = ocp
         self.options = options
-        self.compiled = False
+        self._compiled = False
+        self._pending = None
         nlp = {"x": ocp.w, "p": ocp.p, "f": ocp.f, "g": ocp.g}
-        opts = self._nlpsol_options()
-        name = f"mpcc_{options.backend}"
-        plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
-        solver = ca.nlpsol(name, plugin, nlp, opts)
-        source: dict | str = nlp
+        self._opts = self._nlpsol_options()
+        self._name = f"mpcc_{options.backend}"
+        self._plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
+        solver = ca.nlpsol(self._name, self._plugin, nlp, self._opts)
         if options.codegen:
             oracle = ca.Function("nlp", [ocp.w, ocp.p], [ocp.f, ocp.g], ["x", "p"], ["f", "g"])
-            names = IPOPT_FUNCTIONS if plugin == "ipopt" else SQP_FUNCTIONS
+            names = IPOPT_FUNCTIONS if self._plugin == "ipopt" else SQP_FUNCTIONS
             funcs = [oracle] + [solver.get_function(n) for n in names]
-            if plugin == "sqpmethod":
+            if self._plugin == "sqpmethod":
                 funcs.append(gauss_newton_hessian(ocp))
-            lib = compiled_library(f"mpcc_{plugin}", funcs, options.compile_flags, options.cache_dir)
+            self._pending = (start_library(f"mpcc_{self._plugin}", funcs, options.compile_flags, options.cache_dir,
+                                           quick_flags=options.quick_flags), nlp, solver)
+        else:
+            self._finish(nlp, solver)
+
+    def wait(self) -> NLPSolver:
+        """Load the compiled library once its build is done (or keep the virtual machine's)."""
+        if self._pending is not None:
+            future, nlp, solver = self._pending
+            self._pending = None
+            lib = future.result()
+            source: dict | str = nlp
             if lib is not None:
-                opts.pop("hess_lag", None)  # the library exports its own nlp_hess_l
+                self._opts.pop("hess_lag", None)  # the library exports its own nlp_hess_l
                 source = str(lib)
-                solver = ca.nlpsol(name, plugin, source, opts)
-                self.compiled = True
+                solver = ca.nlpsol(self._name, self._plugin, source, self._opts)
+                self._compiled = True
+            self._finish(source, solver)
+        return self
+
+    @property
+    def compiled(self) -> bool:
+        self.wait()
+        return self._compiled
+
+    def _finish(self, source: dict | str, solver: ca.Function) -> None:
         self._solver = solver
         self._one = None
-        if options.backend == "rti":
-            one = {**opts, "max_iter": 1}
-            if not options.rti_line_search:
+        if self.options.backend == "rti":
+            one = {**self._opts, "max_iter": 1}
+            if not self.options.rti_line_search:
                 one["max_iter_ls"] = 0  # the full step (see SolverOptions.rti_line_search)
-            self._one = ca.nlpsol(name + "_one", plugin, source, one)
+            self._one = ca.nlpsol(self._name + "_one", self._plugin, source, one)
         self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None)
 
     def _nlpsol_options(self) -> dict:
@@ -175,6 +203,7 @@ class NLPSolver:
         ``one_iteration`` (backend "rti" only) takes a single SQP step and reports success
         whenever the result is finite: the caller checks the resulting plan itself.
         """
+        self.wait()
         one = one_iteration and self._one is not None
         buffer = self._buffers[1 if one else 0]
         nw, ng = self.ocp.nw, len(lbg)
