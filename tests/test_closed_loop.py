@@ -95,10 +95,6 @@ def test_auto_mode_ignores_the_human_and_blend_mixes():
 
 
 def test_map_lane_changes_follow_the_route_on_e6mini():
-    from hmpc_env.road.opendrive.samples import map_folders
-
-    if not map_folders():
-        pytest.skip("shared sample maps not found (set HMPC_MAPS_DIR)")
     env, ep = _run("map-e6mini", seed=61)
     _assert_safe(ep)
     base = env.unwrapped

@@ -24,14 +24,14 @@ def resolve_map(name: str) -> Path:
     path = find_map(name)
     if path is None:
         raise ConfigError(f"key 'map' = {name!r}: no such file (looked in the working directory and "
-                          f"{', '.join(map(str, map_folders())) or '$HMPC_MAPS_DIR, <repo>/../shared/maps (absent)'})")
+                          f"{', '.join(map(str, map_folders()))})")
     return path
 
 
 @dataclass(frozen=True)
 class MapConfig(ScenarioConfig):
     map: str = option("multi_intersections.xodr", "OpenDRIVE map: a path, or a file name in $HMPC_MAPS_DIR or "
-                      "<repo>/../shared/maps")
+                      "among the maps shipped with hmpc")
     start_road: str = option("196", "road id of the ego's start")
     start_lane: int = option(-1, "lane id of the ego's start (OpenDRIVE's signed id)", min=-50, max=50)
     start_s: float = option(60.0, "reference-line s of the ego's start [m]", min=0.0, max=1e6)

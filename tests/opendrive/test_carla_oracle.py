@@ -1,6 +1,6 @@
 """Every sample map against carla.Map: lane centres (p99 <= 1 cm at 1 m), widths, flags, links."""
 import pytest
-from xodr_samples import maps_dir, sample_maps
+from xodr_samples import sample_map, sample_maps
 
 carla = pytest.importorskip("carla")
 
@@ -8,7 +8,6 @@ from hmpc_env.road.opendrive import load_xodr
 from hmpc_env.road.opendrive.carla_oracle import compare_with_carla, driving_successor_pairs
 
 MAPS = sample_maps()
-pytestmark = pytest.mark.skipif(not MAPS, reason="shared sample maps not found (set HMPC_MAPS_DIR)")
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +27,9 @@ def test_lane_centres_widths_and_flags_agree_with_carla(comparisons, path):
 
 @pytest.mark.parametrize("name", ["Town01.xodr", "multi_intersections.xodr"])
 def test_lane_graph_matches_carla_topology(comparisons, name):
-    if not (maps_dir() / name).exists():
-        pytest.skip(f"{name} absent")
-    assert driving_successor_pairs(load_xodr(maps_dir() / name)) == comparisons[name].topology
+    if sample_map(name) is None:
+        pytest.skip(f"{name} absent (set HMPC_MAPS_DIR)")
+    assert driving_successor_pairs(load_xodr(sample_map(name))) == comparisons[name].topology
 
 
 def test_lane_graph_contains_carla_links_except_tapered_lanes(comparisons):

@@ -1,18 +1,15 @@
-"""HMPCMap-v0 on the shared sample maps (skipped when they are absent)."""
+"""HMPCMap-v0 on the sample maps shipped in the package."""
 import gymnasium as gym
 import numpy as np
 import pytest
-from xodr_samples import maps_dir
 
 import hmpc_env  # noqa: F401  (registers the envs)
 from hmpc_env.config import ConfigError
 
-pytestmark = pytest.mark.skipif(maps_dir() is None, reason="shared sample maps not found (set HMPC_MAPS_DIR)")
-
 
 @pytest.fixture(autouse=True)
-def _maps_env(monkeypatch):
-    monkeypatch.setenv("HMPC_MAPS_DIR", str(maps_dir()))
+def _no_maps_dir(monkeypatch):
+    monkeypatch.delenv("HMPC_MAPS_DIR", raising=False)  # the scenarios' maps ship with hmpc
 
 
 def test_left_turn_on_multi_intersections_arrives_turning_left():

@@ -1,20 +1,20 @@
-"""The shared sample maps load fast, route, and convert to a LaneNetwork (no carla needed)."""
+"""The sample maps (packaged, and $HMPC_MAPS_DIR's) load fast, route, and convert to a LaneNetwork
+(no carla needed)."""
 import time
 
 import numpy as np
 import pytest
-from xodr_samples import maps_dir, sample_maps
+from xodr_samples import sample_map, sample_maps
 
 from hmpc_env.road.opendrive import load_xodr
 
 MAPS = sample_maps()
-pytestmark = pytest.mark.skipif(not MAPS, reason="shared sample maps not found (set HMPC_MAPS_DIR)")
 
 
 def test_town01_loads_within_two_seconds():
-    path = maps_dir() / "Town01.xodr"
-    if not path.exists():
-        pytest.skip("Town01 absent")
+    path = sample_map("Town01.xodr")
+    if path is None:
+        pytest.skip("Town01 absent (set HMPC_MAPS_DIR)")
     t = time.perf_counter()
     m = load_xodr(path)
     assert time.perf_counter() - t <= 2.0
@@ -22,9 +22,7 @@ def test_town01_loads_within_two_seconds():
 
 
 def test_left_turn_route_on_multi_intersections():
-    path = maps_dir() / "multi_intersections.xodr"
-    if not path.exists():
-        pytest.skip("multi_intersections absent")
+    path = sample_map("multi_intersections.xodr")  # shipped with the package
     m = load_xodr(path)
     route = m.route_turns(("196", -1, 5.0), ["left"])
     assert route.turns(m) == ("left",)

@@ -1,22 +1,32 @@
-"""Small .xodr documents written by the tests themselves, and where the shared sample maps are."""
+"""Small .xodr documents written by the tests themselves, and the sample maps: those shipped in
+the package, and extra ones from $HMPC_MAPS_DIR when it is set."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
-from hmpc_env.road.opendrive.samples import map_folders
+from hmpc_env.road.opendrive.samples import packaged_maps
 
 
 def maps_dir() -> Path | None:
-    """$HMPC_MAPS_DIR, else <repo>/../shared/maps, else /work/shared/maps (None when absent)."""
-    for folder in map_folders() + [Path("/work/shared/maps")]:
-        if folder.is_dir() and any(folder.glob("*.xodr")):
-            return folder
+    """$HMPC_MAPS_DIR when it is set and holds .xodr files, else None (tests of extra maps skip)."""
+    folder = os.environ.get("HMPC_MAPS_DIR")
+    if folder and Path(folder).is_dir() and any(Path(folder).glob("*.xodr")):
+        return Path(folder)
     return None
 
 
 def sample_maps() -> list[Path]:
+    """The packaged maps, then those of $HMPC_MAPS_DIR of other names."""
+    shipped = packaged_maps()
     d = maps_dir()
-    return sorted(d.glob("*.xodr")) if d else []
+    names = {p.name for p in shipped}
+    return shipped + (sorted(p for p in d.glob("*.xodr") if p.name not in names) if d else [])
+
+
+def sample_map(name: str) -> Path | None:
+    """The sample map of that file name (:func:`sample_maps`), None when absent."""
+    return next((p for p in sample_maps() if p.name == name), None)
 
 
 def lane(lid: int, width: str = '<width sOffset="0" a="4" b="0" c="0" d="0"/>', kind: str = "driving",

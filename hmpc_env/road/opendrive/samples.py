@@ -1,16 +1,22 @@
-"""Where sample maps live: ``$HMPC_MAPS_DIR``, else ``<repo>/../shared/maps`` (never in the repo)."""
+"""Where maps are found: a path, else a file name in ``$HMPC_MAPS_DIR``, else in the maps shipped
+inside the package (:data:`PACKAGED`, the ones the scenarios use; licences in its NOTICE.md)."""
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[3]
+PACKAGED = Path(__file__).resolve().parent / "maps"
 
 
 def map_folders() -> list[Path]:
-    """Existing folders to look for maps in, in order."""
-    folders = [os.environ.get("HMPC_MAPS_DIR"), REPO.parent / "shared" / "maps"]
+    """Existing folders to look for maps in, in order: $HMPC_MAPS_DIR, then the packaged maps."""
+    folders = [os.environ.get("HMPC_MAPS_DIR"), PACKAGED]
     return [Path(f) for f in folders if f and Path(f).is_dir()]
+
+
+def packaged_maps() -> list[Path]:
+    """The .xodr files shipped inside the package."""
+    return sorted(PACKAGED.glob("*.xodr"))
 
 
 def find_map(name: str | Path) -> Path | None:
