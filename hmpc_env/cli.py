@@ -83,6 +83,41 @@ def _make_env(scenario: str, overrides: dict, render: bool):
     return gym.make(env_id, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
 
 
+def resolve_scenario(name: str) -> str:
+    """A scenario name (``left-turn``), a YAML path, or a gym id (``HMPCLeftTurn-v0``: the env's
+    default scenario) as the scenario name or path to load; ConfigError with the close names
+    otherwise."""
+    import difflib
+
+    from hmpc_env.envs import ENVS, env_class
+    from scenarios import scenario_names
+
+    names = scenario_names()
+    if name in names or Path(name).suffix in (".yaml", ".yml"):
+        return name
+    ids = {i.lower(): i for i in ENVS}
+    if name.lower() in ids:
+        return env_class(ids[name.lower()]).SCENARIO
+    lowered = {n.lower(): n for n in names}
+    if name.lower() in lowered:
+        return lowered[name.lower()]
+    pool = {**lowered, **ids}
+    close = [pool[c] for c in difflib.get_close_matches(name.lower(), list(pool), n=3, cutoff=0.5)]
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    raise ConfigError(f"unknown scenario {name!r}{hint} (scenarios: {', '.join(names)}; gym ids: {', '.join(ENVS)}; "
+                      f"or a .yaml path)")
+
+
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("hmpc")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def _merge(base: dict, extra: dict) -> dict:
     out = dict(base)
     for key, value in extra.items():
@@ -128,6 +163,13 @@ def cmd_eval(args) -> int:
     from hmpc_env.controllers import make_controller
     from hmpc_env.runner import run_episode, summary_over
 
+    if args.video:  # before the episode runs, not after
+        from hmpc_env.video import video_problem
+
+        problem = video_problem(args.video)
+        if problem:
+            raise ConfigError(f"--video {problem}")
+    args.scenario = resolve_scenario(args.scenario)
     overrides = parse_sets(args.set)
     if args.human:
         overrides["human"] = args.human
@@ -193,9 +235,10 @@ def cmd_list(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hmpc", description="Hierarchical MPC shared control on highway-env.")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     ev = sub.add_parser("eval", help="run closed-loop episodes of a scenario and report their metrics")
-    ev.add_argument("scenario", help="a scenario name (see `hmpc list`) or a YAML path")
+    ev.add_argument("scenario", help="a scenario name (see `hmpc list`), its gym id (HMPCLeftTurn-v0) or a YAML path")
     ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
     ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
     ev.add_argument("--episodes", type=_positive, default=1)
@@ -204,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a scenario key (planner.KEY for planner settings)")
     ev.add_argument("--json", help="write per-episode metrics and the summary to this file")
     ev.add_argument("--plot", help="write the figures into this folder")
-    ev.add_argument("--video", help="write a GIF or MP4 of the first episode")
+    ev.add_argument("--video", help="write a GIF or MP4 of the first episode (needs the video extra)")
     ev.set_defaults(func=cmd_eval)
     st = sub.add_parser("stress", help="closed-loop episodes with randomly drawn dangerous humans and settings",
                         description="Draws per episode a human driver, the ego's speed, traffic and the scenario's "

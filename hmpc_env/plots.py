@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.cm import ScalarMappable
 from matplotlib.collections import PolyCollection
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
 
 from planners.geometry import body_corners
 from planners.types import PlanLevel
@@ -42,27 +43,32 @@ def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
     ys = np.concatenate([ego[:, 2]] + [np.array(t)[:, 2] for t in episode.others.values()])
     pad = 15.0
     span_x, span_y = np.ptp(xs) + 2 * pad, np.ptp(ys) + 2 * pad
-    fig, ax = plt.subplots(figsize=(11, float(np.clip(11 * span_y / span_x, 3.5, 11))))
+    fig = Figure(figsize=(11, float(np.clip(11 * span_y / span_x, 3.5, 11))))
+    ax = fig.subplots()
     ax.add_collection(PolyCollection(_lane_polygons(net, net.lane_indices), facecolor="0.88", edgecolor="none"))
     ax.add_collection(PolyCollection(_lane_polygons(net, sorted(base.area.lanes)), facecolor="#bfe3f5",
                                      edgecolor="none", label="driving area"))
     every = max(int(round(0.2 * base.scenario.policy_frequency)), 1)
     vmax = max(float(ego[:, 4].max()), 1.0)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     p = base.params
     for row in ego[::every]:
         corners = body_corners(row[1:3], row[3], p.length, p.width)
-        ax.add_patch(plt.Polygon(corners, closed=True, facecolor=cmap(row[4] / vmax), edgecolor="k", lw=0.3, alpha=0.8))
+        ax.add_patch(Polygon(corners, closed=True, facecolor=cmap(row[4] / vmax), edgecolor="k", lw=0.3, alpha=0.8))
     for track in episode.others.values():
         tr = np.array(track)
         for j, row in enumerate(tr[::every * 2]):
             corners = body_corners(row[1:3], row[3], p.length, p.width)
             alpha = 0.25 + 0.6 * (1 - j / max(len(tr[::every * 2]) - 1, 1))
-            ax.add_patch(plt.Polygon(corners, closed=True, facecolor="tab:green", edgecolor="none", alpha=alpha * 0.6))
+            ax.add_patch(Polygon(corners, closed=True, facecolor="tab:green", edgecolor="none", alpha=alpha * 0.6))
     for plan in episode.plans[:: max(len(episode.plans) // 12, 1)]:
         if "reference" in plan:
             ax.plot(*plan["reference"].T, color="tab:orange", lw=0.8, alpha=0.6)
-    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, vmax))
+    start, end = ego[0, 1:3], ego[-1, 1:3]
+    ax.plot(*start, marker="o", ms=9, color="white", mec="k", mew=1.5, ls="none", zorder=5, label="start")
+    ax.plot(*end, marker="X", ms=10, color="tab:red", mec="k", mew=1.0, ls="none", zorder=5, label="end")
+    ax.legend(loc="best", fontsize=8)
+    sm = ScalarMappable(cmap=cmap, norm=Normalize(0, vmax))
     fig.colorbar(sm, ax=ax, label="ego speed [m/s]", shrink=0.8, pad=0.01)
     ax.set_xlim(xs.min() - pad, xs.max() + pad)
     ax.set_ylim(ys.min() - pad, ys.max() + pad)
@@ -82,8 +88,9 @@ def plot_steering(env, episode, path: str | Path) -> Path:
     human = np.degrees([s["human_steer"] for s in episode.steps])
     levels = _levels(episode)
     shown = any(lv is not None for lv in levels)
-    fig, axes = plt.subplots(2 if shown else 1, 1, figsize=(8, 4.5 if shown else 3.5), sharex=True, squeeze=False,
-                             gridspec_kw={"height_ratios": [4, 1]} if shown else None)
+    fig = Figure(figsize=(8, 4.5 if shown else 3.5))
+    axes = fig.subplots(2 if shown else 1, 1, sharex=True, squeeze=False,
+                        gridspec_kw={"height_ratios": [4, 1]} if shown else None)
     ax = axes[0, 0]
     ax.plot(t, np.concatenate(([human[0]], human[:-1])), label="human input", color="tab:red", ls="--")
     ax.plot(ego[:, 0], np.degrees(ego[:, 5]), label="applied (ego delta)", color="tab:blue")
@@ -107,7 +114,8 @@ def plot_steering(env, episode, path: str | Path) -> Path:
 
 def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path, dt: float = 0.1) -> Path | None:
     """Fig. 12: cycle time per step, per scenario, with the paper's 60 ms mean and 120 ms max."""
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig = Figure(figsize=(8, 3.5))
+    ax = fig.subplots()
     drawn = False
     for name, episodes in episodes_by_name.items():
         for ep in episodes[:1]:
@@ -123,7 +131,6 @@ def plot_cycle_times(episodes_by_name: dict[str, list], path: str | Path, dt: fl
                                    label=f"{name}: {level.value}")
                 drawn = True
     if not drawn:
-        plt.close(fig)
         return None
     ax.axhline(60, color="0.5", ls=":", label="paper mean (60 ms)")
     ax.axhline(120, color="0.3", ls="--", label="paper max (120 ms)")
@@ -140,5 +147,4 @@ def _save(fig, path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path

@@ -118,9 +118,6 @@ class HMPCEnv(AbstractEnv):
         self.overlay = None  # callable(surface) drawn over each rendered frame
         self.route_targets: dict = {}  # (from, to) -> lane index the route wants on that edge
         self._human_action = np.zeros(2)
-        if render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
-            # highway-env draws nothing under the dummy driver; the offscreen driver renders
-            os.environ["SDL_VIDEODRIVER"] = "offscreen"
         super().__init__(config=config, render_mode=render_mode)
 
     # ---- configuration -------------------------------------------------------------------
@@ -226,7 +223,20 @@ class HMPCEnv(AbstractEnv):
 
     def render(self):
         """highway-env's rendering, with ``self.overlay(surface)`` (e.g. the planner's paths) on top."""
-        frame = super().render()
+        if self.viewer is None and self.render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
+            # highway-env draws nothing under the dummy driver and needs no window: pygame's display
+            # starts with the offscreen driver, and the process's environment is left as it was
+            saved = os.environ.get("SDL_VIDEODRIVER")
+            os.environ["SDL_VIDEODRIVER"] = "offscreen"
+            try:
+                frame = super().render()
+            finally:
+                if saved is None:
+                    os.environ.pop("SDL_VIDEODRIVER", None)
+                else:
+                    os.environ["SDL_VIDEODRIVER"] = saved
+        else:
+            frame = super().render()
         overlay = getattr(self, "overlay", None)
         if overlay is None or self.viewer is None or not self.viewer.enabled:
             return frame
