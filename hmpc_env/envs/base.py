@@ -192,8 +192,34 @@ class HMPCEnv(AbstractEnv):
     def _update_route_position(self) -> None:
         self.route_position = self.tracker.update(self.vehicle.position, self.vehicle.heading)
 
+    def check_action(self, action) -> np.ndarray:
+        """``action`` as a float array of the action space's shape; TypeError for anything but
+        real numbers (a dict, a string, complex numbers, None), ValueError for a wrong shape or
+        a NaN / infinite entry, each naming the action space. Values outside the box are clipped
+        by the actuator, not rejected."""
+        space = self.action_space
+        name = self.spec.id if self.spec is not None else type(self).__name__
+        box = "Box([{}], [{}])".format(*(", ".join(f"{v:.3g}" for v in b) for b in (space.low, space.high)))
+        want = (f"{name}: an action is {space.shape[0]} real numbers, (acceleration [m/s^2], steering angle "
+                f"[rad, positive left]), in the action space {box}")
+        if isinstance(action, (str, bytes, dict)):
+            raise TypeError(f"{want}; got a {type(action).__name__}: {action!r}")
+        try:
+            arr = np.asarray(action)
+        except (ValueError, TypeError) as err:  # ragged sequences
+            raise ValueError(f"{want}; got {action!r} ({err})") from None
+        if arr.dtype.kind not in "iuf":
+            kind = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes", "O": "objects"}.get(arr.dtype.kind, arr.dtype)
+            raise TypeError(f"{want}; got {kind}: {action!r}")
+        if arr.shape != space.shape:
+            raise ValueError(f"{want}; got shape {arr.shape}: {action!r}")
+        arr = arr.astype(float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{want}; got a non-finite entry: {action!r}")
+        return arr
+
     def step(self, action):
-        action = np.asarray(action, dtype=float).reshape(-1)
+        action = self.check_action(action)
         # the intervention is measured against what the actuators could do of the human's
         # command: a drifting driver's angle grows past 36 deg, which no controller follows
         human_now = np.clip(self._human_action, self.action_space.low, self.action_space.high)
