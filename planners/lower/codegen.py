@@ -97,7 +97,9 @@ def _executor() -> ThreadPoolExecutor:
     global _pool
     with _state_lock:
         if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)), thread_name_prefix="hmpc-cc")
+            # one more gcc than cores: the builds differ in size, and two on two cores left one core idle
+            # while the largest finished alone (3.5 s instead of 2.6 s for the three libraries here)
+            _pool = ThreadPoolExecutor(max_workers=min(8, (os.cpu_count() or 1) + 1), thread_name_prefix="hmpc-cc")
         return _pool
 
 
