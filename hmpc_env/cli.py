@@ -268,8 +268,28 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _plain_warnings() -> None:
+    """hmpc's own warnings (``hmpc: ...``, e.g. no C compiler) as plain stderr lines, without
+    the file and source line of the code that raised them."""
+    import warnings
+
+    shown = warnings.showwarning
+    if getattr(shown, "hmpc_plain", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if str(message).startswith("hmpc: "):
+            print(f"{message} [{category.__name__}]", file=file or sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    show.hmpc_plain = True
+    warnings.showwarning = show
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    _plain_warnings()
     try:
         return args.func(args)
     except (ConfigError, ValueError) as err:  # bad input: a message, not a traceback
