@@ -214,6 +214,7 @@ def start_library(
         _no_compiler()
         return _done(None)
     root = cache_dir(directory)
+    tmp = None
     try:
         root.mkdir(parents=True, exist_ok=True)
         tmp = tempfile.mkdtemp(dir=root, prefix=f".{name}-")
@@ -224,6 +225,8 @@ def start_library(
         gen.generate(tmp + os.sep)
         source = src.read_bytes()
     except (OSError, RuntimeError) as exc:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         warnings.warn(f"hmpc: could not generate {name} in {root} ({exc}); using the pure-CasADi solver",
                       RuntimeWarning, stacklevel=2)
         return _done(None)
