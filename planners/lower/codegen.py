@@ -213,6 +213,8 @@ def start_library(
     if cc is None:
         _no_compiler()
         return _done(None)
+    if quick_flags is not None and tuple(quick_flags) == tuple(flags):
+        quick_flags = None
     root = cache_dir(directory)
     tmp = None
     try:
