@@ -20,8 +20,8 @@ from hmpc_env.road.opendrive.samples import map_folders
 
 
 def default_maps_dir() -> Path:
-    folders = map_folders() + [Path("/work/shared/maps")]
-    for folder in folders:
+    """$HMPC_MAPS_DIR, else the maps shipped with hmpc (not Town01: pass --maps for it)."""
+    for folder in map_folders():
         if folder.is_dir():
             return folder
     raise SystemExit("no maps folder: pass --maps or set HMPC_MAPS_DIR")

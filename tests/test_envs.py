@@ -8,9 +8,8 @@ from gymnasium.utils.env_checker import check_env
 
 import hmpc_env
 from hmpc_env.config import ConfigError
-from hmpc_env.road.opendrive.samples import map_folders
 
-IDS = [i for i in hmpc_env.ENVS if i != "HMPCMap-v0" or map_folders()]  # the map env needs ../shared/maps
+IDS = list(hmpc_env.ENVS)  # HMPCMap-v0's maps ship with the package
 
 
 @pytest.mark.parametrize("env_id", IDS)
