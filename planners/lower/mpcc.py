@@ -242,7 +242,9 @@ class MPCC:
         from planners.lower.paths import straight_path
 
         sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)})
-        solvers = [self.solver(order, n) for n in sizes]
+        solvers = [self.solver(order, n) for n in sizes]  # their libraries build in parallel
+        for s in solvers:
+            s.wait()  # before any solve: the SQP time estimate must not count a build
         path = straight_path(120.0, 2.0, -2.0, v_ref=8.0, order=order)
         far = np.tile([60.0, -30.0, 0.0, 0.0], (self.config.horizon.m + 1, 1))
         for n in sizes:
@@ -356,7 +358,7 @@ class MPCC:
         order = int(np.asarray(path.coeffs).shape[2]) - 1
         chosen = self._select_obstacles(obstacles)
         t_build = time.perf_counter()
-        solver = self.solver(max(order, 1), len(chosen))  # built on first use: not part of the budget
+        solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
         deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
         ocp, shape = solver.ocp, solver.ocp.shape
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
