@@ -16,104 +16,13 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-import yaml
-
 from hmpc_env.config import ConfigError
+from hmpc_env.report import finite as _finite
+from hmpc_env.report import fmt as _format
+from hmpc_env.report import print_table
 from hmpc_env.road.opendrive.errors import OpenDriveError
-
-TABLE_KEYS = ("seed", "collided", "offroad", "arrived", "min_boundary_margin_m", "min_clearance_m",
-              "mean_speed_mps", "max_lat_acc_mps2", "intervention_steer_mean_deg", "intervention_steer_max_deg",
-              "intervention_accel_mean", "intervention_accel_max", "cycle_ms_p50", "cycle_ms_p99", "fallbacks",
-              "fallback_share")
-SHORT = {"min_boundary_margin_m": "margin_m", "min_clearance_m": "clear_m", "mean_speed_mps": "v_mean",
-         "max_lat_acc_mps2": "lat_acc", "intervention_steer_mean_deg": "d_steer_mean",
-         "intervention_steer_max_deg": "d_steer_max", "intervention_accel_mean": "d_acc_mean",
-         "intervention_accel_max": "d_acc_max", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
-         "fallback_share": "fb_share"}
-
-
-def parse_sets(items: list[str]) -> dict:
-    """``key=value`` pairs (values read as YAML); ``planner.key=value`` goes to the planner section."""
-    return parse_sets_labelled(items)[0]
-
-
-def parse_sets_labelled(items: list[str]) -> tuple[dict, dict]:
-    """The nested overrides of ``--set`` items and, per key path, the item that set it (so an
-    error names the item, not the scenario file)."""
-    out: dict = {}
-    labels: dict = {}
-    for item in items:
-        if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected key=value")
-        key, raw = item.split("=", 1)
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            value = raw
-        *parents, leaf = key.split(".")
-        if not all(parents) or not leaf:
-            raise ConfigError(f"--set {item}: empty key in {key!r}")
-        node = out
-        for k, part in enumerate(parents):  # planner.lower.n_obstacles=6 -> {"planner": {"lower": {...}}}
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {item}: '{'.'.join(parents[:k + 1])}' is both a value and a section")
-        if isinstance(node.get(leaf), dict):
-            raise ConfigError(f"--set {item}: '{key}' is both a value and a section")
-        node[leaf] = value
-        labels[tuple(key.split("."))] = f"--set {item}"
-    return out, labels
-
-
-def _finite(obj):
-    """JSON has no inf / nan: write them as null."""
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _finite(obj.item())
-    return obj
-
-
-def _make_env(scenario: str, overrides: dict, render: bool, labels: dict | None = None):
-    """The env of a scenario with ``overrides`` on top; the file and then the overrides are
-    validated first, so an error names the file or the ``--set`` item (``labels``)."""
-    import gymnasium as gym
-
-    import hmpc_env  # noqa: F401  (registers the envs)
-    from hmpc_env.config import load_scenario
-
-    config = load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
-    return gym.make(config.env, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
-
-
-def resolve_scenario(name: str) -> str:
-    """A scenario name (``left-turn``), a YAML path, or a gym id (``HMPCLeftTurn-v0``: the env's
-    default scenario) as the scenario name or path to load; ConfigError with the close names
-    otherwise."""
-    import difflib
-
-    from hmpc_env.envs import ENVS, env_class
-    from scenarios import scenario_names
-
-    names = scenario_names()
-    if name in names or Path(name).suffix in (".yaml", ".yml"):
-        return name
-    ids = {i.lower(): i for i in ENVS}
-    if name.lower() in ids:
-        return env_class(ids[name.lower()]).SCENARIO
-    lowered = {n.lower(): n for n in names}
-    if name.lower() in lowered:
-        return lowered[name.lower()]
-    pool = {**lowered, **ids}
-    close = [pool[c] for c in difflib.get_close_matches(name.lower(), list(pool), n=3, cutoff=0.5)]
-    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-    raise ConfigError(f"unknown scenario {name!r}{hint} (scenarios: {', '.join(names)}; gym ids: {', '.join(ENVS)}; "
-                      f"or a .yaml path)")
+from hmpc_env.scenario_args import make_env as _make_env
+from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
 
 
 def version() -> str:
@@ -133,29 +42,6 @@ def _positive(text: str) -> int:
     return n
 
 
-def _format(value) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else "-"
-    if isinstance(value, float):
-        return f"{value:.2f}" if np.isfinite(value) else "nan" if value != value else "inf"
-    return str(value)
-
-
-def print_table(rows: list[dict], file=None, keys=TABLE_KEYS, short=SHORT, left=()) -> None:
-    """The columns of ``keys`` that some row has, headed by their ``short`` names; the ``left``
-    columns are left-aligned."""
-    file = file or sys.stdout
-    keys = [k for k in keys if any(k in r for r in rows)]
-    heads = [short.get(k, k) for k in keys]
-    cells = [[_format(r.get(k, "")) for k in keys] for r in rows]
-    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
-
-    def line(values):
-        return "  ".join(v.ljust(w) if k in left else v.rjust(w) for k, v, w in zip(keys, values, widths))
-
-    print(line(heads), file=file)
-    for c in cells:
-        print(line(c), file=file)
 
 
 def cmd_eval(args) -> int:
@@ -307,3 +193,7 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = ["_finite", "_make_env", "build_parser", "main", "parse_sets", "parse_sets_labelled", "print_table",
+           "resolve_scenario"]  # the helpers live in hmpc_env.scenario_args and hmpc_env.report

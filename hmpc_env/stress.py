@@ -117,8 +117,8 @@ _CACHE: dict = {}  # (scenario, controller, planner section) -> (env, controller
 
 def _env_and_controller(scenario: str, controller: str, fixed: dict):
     """The worker's env and controller for a scenario, built once and reused across episodes."""
-    from hmpc_env.cli import _make_env
     from hmpc_env.controllers import make_controller
+    from hmpc_env.scenario_args import make_env as _make_env
 
     key = (scenario, controller, repr(fixed.get("planner")))
     if key not in _CACHE:
@@ -307,7 +307,7 @@ STRESS_SHORT = {"episodes": "eps", "collisions": "coll", "unavoidable": "unavoid
 
 
 def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
-    from hmpc_env.cli import print_table
+    from hmpc_env.report import print_table
 
     file = file or sys.stdout
     flat = [{**{k: v for k, v in r.items() if k != "levels"}, **{f"level_{k}": n for k, n in r["levels"].items()}}
@@ -325,9 +325,10 @@ def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
 def cmd_stress(args) -> int:
     import json
 
-    from hmpc_env.cli import _finite, parse_sets_labelled
     from hmpc_env.config import ConfigError, load_scenario
     from hmpc_env.humans import HUMANS
+    from hmpc_env.report import finite as _finite
+    from hmpc_env.scenario_args import parse_sets_labelled
     from scenarios import scenario_names
 
     scenarios = args.scenarios or list(scenario_names())

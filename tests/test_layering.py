@@ -15,9 +15,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planners", "hmpc_env", "scenarios")
-# the shared helpers of hmpc_env.cli (parse_sets, print_table, _make_env, ...) are being rewritten on the
-# CLI branch; when they move to a module of their own, hmpc_env.stress stops importing hmpc_env.cli
-ALLOWED_EDGES = {("hmpc_env.stress", "hmpc_env.cli")}
+# import edges allowed despite a cycle (none: the CLI's shared helpers live in hmpc_env.scenario_args and
+# hmpc_env.report, so hmpc_env.stress no longer imports hmpc_env.cli)
+ALLOWED_EDGES: set[tuple[str, str]] = set()
 FORBIDDEN_IN_PLANNERS = ("gymnasium", "highway_env", "hmpc_env", "pygame", "matplotlib", "pydantic", "yaml")
 
 
