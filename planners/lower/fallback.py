@@ -77,33 +77,33 @@ def plan_is_safe(
     )
 
 
-def _brake_rollout(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float,
-                   lookahead: float, lat_limit: float | None) -> tuple[np.ndarray, np.ndarray]:
-    m = len(dts)
-    z = np.empty((m + 1, 6))
-    u = np.zeros((m, 2))
-    z[0] = z0
+def _brake_rollouts(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams,
+                    decel: np.ndarray, lookahead: float, lat_limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """B braking rollouts at once, one per (decel, lat_limit) pair (lat_limit inf: no curvature
+    limit): states (B, m + 1, 6), inputs (B, m, 2)."""
+    m, nb = len(dts), len(decel)
+    z = np.empty((nb, m + 1, 6))
+    u = np.zeros((nb, m, 2))
+    z[:, 0] = z0
     for k, dt in enumerate(dts):
-        zk = z[k]
+        zk = z[:, k]
         try:
-            s_c = float(reference_point(path, zk[None, :])["s_c"][0])
-            ld = max(3.0, lookahead * zk[2])
+            s_c = reference_point(path, zk)["s_c"]
+            ld = np.maximum(3.0, lookahead * zk[:, 2])
             tx, ty = path.evaluate(s_c + ld)[:2]
-            alpha = np.arctan2(ty - zk[1], tx - zk[0]) - zk[3]
+            alpha = np.arctan2(ty - zk[:, 1], tx - zk[:, 0]) - zk[:, 3]
             target = np.arctan2(2 * vehicle.wheelbase * np.sin(alpha), ld)
-            limit = vehicle.steer_max
-            if lat_limit is not None and zk[2] > 0.1:  # (17e): v^2 tan(delta) / L <= lat_max
-                limit = min(limit, float(np.arctan(lat_limit * vehicle.wheelbase / zk[2] ** 2)))
-            target = float(np.clip(target, -limit, limit))
-            ddelta = np.clip((target - zk[4]) / dt, -vehicle.steer_rate_max, vehicle.steer_rate_max)
-            if not np.isfinite(ddelta):
-                ddelta = 0.0
+            v2 = np.maximum(zk[:, 2] ** 2, 1e-2)  # (17e): v^2 tan(delta) / L <= lat_max, below 0.1 m/s no limit
+            limit = np.minimum(vehicle.steer_max, np.arctan(lat_limit * vehicle.wheelbase / v2))
+            target = np.clip(target, -limit, limit)
+            ddelta = np.clip((target - zk[:, 4]) / dt, -vehicle.steer_rate_max, vehicle.steer_rate_max)
+            ddelta = np.where(np.isfinite(ddelta), ddelta, 0.0)
         except Exception:  # noqa: BLE001 - a broken path must not stop the brake
-            ddelta = 0.0
-        acc = -min(decel, zk[2] / dt)  # reach v = 0 exactly, never reverse
-        u[k] = (ddelta, acc)
-        z[k + 1] = rk4_step(zk, u[k], dt, vehicle)
-        z[k + 1, 2] = max(z[k + 1, 2], 0.0)
+            ddelta = np.zeros(nb)
+        u[:, k, 0] = ddelta
+        u[:, k, 1] = -np.minimum(decel, zk[:, 2] / dt)  # reach v = 0 exactly, never reverse
+        z[:, k + 1] = rk4_step(zk, u[:, k], dt, vehicle)
+        z[:, k + 1, 2] = np.maximum(z[:, k + 1, 2], 0.0)
     return z, u
 
 
@@ -115,34 +115,27 @@ def braking_plan(
     with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
     limited to lat_max / v^2 of (17e); the limit is dropped, and then the deceleration raised to
     the ego's full braking, only while the plan would collide or leave the road; the least bad
-    plan of the four is returned.  Never raises."""
+    plan of the four (rolled out together) is returned.  Never raises."""
     z0 = np.nan_to_num(np.asarray(z0, dtype=float))
     z0[2] = max(z0[2], 0.0)
-    full = -vehicle.accel_min
-
-    def badness(z: np.ndarray) -> float:
-        try:
-            bad = max(0.0, -float(np.min(boundary_margin(z[1:], path, vehicle, True))))
-            if obstacle_data is not None and active is not None and np.any(active):
-                bad += max(0.0, -float(np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles)))) * 10.0
-            return bad
-        except Exception:  # noqa: BLE001
-            return np.inf
-
+    full = max(-vehicle.accel_min, decel)
     # in this order: at decel within (17e), without the curvature limit, then both at full braking
-    best: tuple[np.ndarray, np.ndarray] | None = None
-    best_bad = np.inf
-    for d, lat in ((decel, vehicle.lat_max), (decel, None), (full, vehicle.lat_max), (full, None)):
-        if d != decel and d <= decel:
-            continue
-        plan = _brake_rollout(z0, path, dts, vehicle, d, lookahead, lat)
-        bad = badness(plan[0])
-        if bad <= 0.0:
-            return plan
-        if bad < best_bad or best is None:  # the first plan if every check raises (bad = inf): never None
-            best, best_bad = plan, bad
-    assert best is not None  # the first pass of the loop always runs
-    return best
+    decels = np.array([decel, decel, full, full])
+    lats = np.array([vehicle.lat_max, np.inf, vehicle.lat_max, np.inf])
+    z, u = _brake_rollouts(z0, path, np.asarray(dts, dtype=float), vehicle, decels, lookahead, lats)
+    nb, n = z.shape[0], z.shape[1]
+    try:
+        flat = z.reshape(nb * n, 6)
+        bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
+        if obstacle_data is not None and active is not None and np.any(active):
+            coll = np.array([np.min(collision_margin(z[b], obstacle_data, active, vehicle, n_circles)) for b in range(nb)])
+            bad = bad + 10.0 * np.maximum(0.0, -coll)
+        bad = np.where(np.isfinite(bad), bad, np.inf)
+    except Exception:  # noqa: BLE001 - the checks must not stop the brake
+        bad = np.full(nb, np.inf)
+    ok = np.flatnonzero(bad <= 0.0)
+    best = int(ok[0]) if ok.size else int(np.argmin(bad))  # argmin of all-inf is the first plan
+    return z[best], u[best]
 
 
 class Replay:

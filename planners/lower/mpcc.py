@@ -373,6 +373,7 @@ class MPCC:
             levels.append(PlanLevel.SAFE_STOP)
         warm = self._guess(shape, z0, path)
         brake_guess = None
+        brake_plan: tuple[np.ndarray, np.ndarray] | None = None
         iters, failed, last = 0, None, None
         self.trace = []
         for level in levels:
@@ -400,6 +401,7 @@ class MPCC:
                     if brake_guess is None:
                         zb, ub = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data,
                                               active=active, n_circles=cfg.n_circles)
+                        brake_plan = (zb, ub)
                         brake_guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
                     guess = brake_guess
                 kind = "rti" if one else ("warm" if first else ("brake" if guess is brake_guess else "failed"))
@@ -428,7 +430,8 @@ class MPCC:
                     failed = out.guess
         why = "over budget" if last is None else f"{last.res.status}; rejected: {last.why}"
         plan = self._fallback(ego, path, obs_data, active, t0, why, iters,
-                              math.nan if last is None else last.slack, math.nan if last is None else last.res.cost)
+                              math.nan if last is None else last.slack, math.nan if last is None else last.res.cost,
+                              brake_plan)
         # the next cycle starts from the fallback plan (primal only): a cold start would drive
         # into what the failed solve could not avoid and fail again
         self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
@@ -522,8 +525,10 @@ class MPCC:
         iters: int,
         max_slack: float,
         cost: float,
+        brake: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Plan:
-        """Shifted previous plan if it is still safe in numpy, else braking along the path."""
+        """Shifted previous plan if it is still safe in numpy, else braking along the path
+        (``brake``: the braking plan of this cycle, when the chain already made it)."""
         cfg = self.config
         times, dts = cfg.horizon.times, np.asarray(cfg.horizon.dts)
         z0 = np.nan_to_num(clip_initial_state(ego.as_array(), cfg.vehicle))
@@ -539,8 +544,8 @@ class MPCC:
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
         if z is None or u is None:  # both or neither
-            z, u = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active,
-                                n_circles=cfg.n_circles)
+            z, u = brake if brake is not None else braking_plan(
+                z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
         return Plan(
             times=times,
             z=z,
