@@ -41,7 +41,7 @@ class PlannerConfig:
     # held (the env's policy period) [s]; None: dts[0]
     reuse_max_offset: float = 1.0  # a kept reference path must pass within this of the ego [m]
     # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]
-    budget_ms: float = field(default=35.0, metadata={"min": 5.0, "max": 1000.0})
+    budget_ms: float = field(default=20.0, metadata={"min": 5.0, "max": 1000.0})
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

@@ -106,7 +106,7 @@ class MPCCConfig:
     # the fallback chain (PlanLevel): shared -> auto -> safe stop -> shifted plan -> braking plan
     fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
     fallback_safe_stop: bool = True  # then a solve that stops within the driving area
-    budget_ms: float = 30.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    budget_ms: float = 18.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
@@ -394,7 +394,9 @@ class MPCC:
             for guess in starts:
                 first = level is levels[0] and guess is warm
                 one = first and cfg.solver.backend == "rti" and self._warm is not None  # warm: one SQP step
-                n_exp = 1 if one else (3 if guess is not None and guess[2] is not None else cfg.solver.max_iter)
+                short = level is not levels[0]  # a fallback level's solve is short (SolverOptions.fallback_max_iter)
+                n_exp = 1 if one else (cfg.solver.fallback_max_iter if short else
+                                       3 if guess is not None and guess[2] is not None else cfg.solver.max_iter)
                 if not first and time.perf_counter() + 1e-3 * self._expected_ms(n_exp) > deadline:
                     continue  # over budget: hand over to the next level
                 if guess is None:
@@ -406,11 +408,14 @@ class MPCC:
                     guess = brake_guess
                 kind = "rti" if one else ("warm" if first else ("brake" if guess is brake_guess else "failed"))
                 t_a = time.perf_counter()
-                out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline)
+                out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
+                                    short)
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
+                # a rejected real-time iteration is converged from at the same level; from one rejected
+                # for slack (a basin that needs it) that takes a full solve, from an unsafe replay ~3 iterations
+                rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
                 if one and not out.ok and out.guess is not None and \
-                        time.perf_counter() + 1e-3 * self._expected_ms(3) <= deadline:
-                    # a rejected real-time iteration: converge from it at the same level
+                        time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline:
                     iters += out.iterations
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
@@ -469,6 +474,7 @@ class MPCC:
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
         obs_data: np.ndarray, active: np.ndarray, limits: Limits, level: PlanLevel, one: bool, deadline: float,
+        short: bool = False,
     ) -> _Attempt:
         """Solve from one initial guess; solve again (within the budget) while a node left its
         reference window or the plan left the speed envelope taken at the guess's distances."""
@@ -487,7 +493,7 @@ class MPCC:
             windows, cover = select_windows(path, z[:, 5], shape.window, shape.order)
             p = pack_params(shape, path, (human.accel, human.steer), *data, windows)
             t_start = time.perf_counter()
-            res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one)
+            res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one, short=short)
             self._record_ms(1e3 * (time.perf_counter() - t_start), res.iterations)
             iters += res.iterations
             ok, slack, zs = self._verdict(ocp, res, z0, path, obs_data, active, one)

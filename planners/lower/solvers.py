@@ -53,6 +53,9 @@ class SolverOptions:
     # command, and the applied steering reversed every step (38 times in 4 s over 1 deg).
     # True restores the line search.
     rti_line_search: bool = False
+    # SQP iterations of a fallback level's solve (automation, safe stop; MPCC's chain): a short
+    # solve that fails hands over to the next level within the cycle's budget instead of spending it
+    fallback_max_iter: int = 4
     ipopt_tol: float = 1e-4
     ipopt_max_iter: int = 100
     codegen: bool = True  # generated C, compiled once and cached on disk
@@ -66,6 +69,8 @@ class SolverOptions:
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise ValueError(f"SolverOptions.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.fallback_max_iter < 1:
+            raise ValueError(f"SolverOptions.fallback_max_iter must be >= 1, got {self.fallback_max_iter}")
         if self.max_iter < 1:
             raise ValueError(f"SolverOptions.max_iter must be >= 1, got {self.max_iter}")
         if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
@@ -141,7 +146,12 @@ class NLPSolver:
             if not self.options.rti_line_search:
                 one["max_iter_ls"] = 0  # the full step (see SolverOptions.rti_line_search)
             self._one = ca.nlpsol(self._name + "_one", self._plugin, source, one)
-        self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None)
+        self._short = None
+        if self._plugin == "sqpmethod" and self.options.fallback_max_iter < self.options.max_iter:
+            self._short = ca.nlpsol(self._name + "_short", self._plugin, source,
+                                    {**self._opts, "max_iter": self.options.fallback_max_iter})
+        self._buffers = (BufferedFunction(solver), BufferedFunction(self._one) if self._one is not None else None,
+                         BufferedFunction(self._short) if self._short is not None else None)
 
     def _nlpsol_options(self) -> dict[str, Any]:
         o = self.options
@@ -198,15 +208,17 @@ class NLPSolver:
         lam_x0: np.ndarray | None = None,
         lam_g0: np.ndarray | None = None,
         one_iteration: bool = False,
+        short: bool = False,
     ) -> SolveResult:
         """Run the backend once; numerical failure is reported, not raised.
 
         ``one_iteration`` (backend "rti" only) takes a single SQP step and reports success
-        whenever the result is finite: the caller checks the resulting plan itself.
+        whenever the result is finite: the caller checks the resulting plan itself. ``short``
+        (SQP backends) stops after ``fallback_max_iter`` iterations.
         """
         self.wait()
         one = one_iteration and self._one is not None
-        buffer = self._buffers[1 if one else 0]
+        buffer = self._buffers[1] if one else (self._buffers[2] if short and self._buffers[2] is not None else self._buffers[0])
         assert buffer is not None  # the second buffer exists whenever self._one does
         nw, ng = self.ocp.nw, len(lbg)
         args = [w0, p, lbw, ubw, lbg, ubg]
