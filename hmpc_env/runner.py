@@ -1,6 +1,8 @@
 """Closed-loop episodes: a controller drives an env, every step is recorded, metrics summarised."""
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,8 +48,28 @@ def _record(env, ep: Episode) -> None:
         ep.others.setdefault(id(v), []).append((base.time, float(vx), float(vy), float(vh)))
 
 
+@contextmanager
+def frozen_heap():
+    """Python's full (generation 2) garbage collections scan every object and paused a control
+    cycle by up to 86 ms here. Collect once before the episode and freeze what exists (the env,
+    the planner, its solvers, earlier episodes) so that the episode's collections scan only
+    what it makes; unfreeze after, so that old episodes can still be freed. A real-time loop
+    of one's own can do the same (``gc.collect(); gc.freeze()`` after the first reset)."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def run_episode(env, controller, seed: int, frames: list | None = None, max_steps: int | None = None) -> Episode:
     """Run one episode; ``frames`` (a list) collects rendered rgb frames when given."""
+    with frozen_heap():
+        return _run_episode(env, controller, seed, frames, max_steps)
+
+
+def _run_episode(env, controller, seed: int, frames: list | None, max_steps: int | None) -> Episode:
     obs, info = env.reset(seed=seed)
     controller.reset(env)
     ep = Episode(seed=seed)
