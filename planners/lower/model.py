@@ -23,7 +23,12 @@ def _symbolic(a: Any) -> bool:
 
 
 def _stack(items: Sequence[Any], symbolic: bool) -> Any:
-    return ca.vertcat(*items) if symbolic else np.stack(np.broadcast_arrays(*items), axis=-1)
+    if symbolic:
+        return ca.vertcat(*items)
+    try:  # the common case, all of one shape: no broadcast (this runs 4 times per RK4 step)
+        return np.stack(items, axis=-1)
+    except ValueError:
+        return np.stack(np.broadcast_arrays(*items), axis=-1)
 
 
 def yaw_rate(v: Any, delta: Any, params: VehicleParams) -> Any:
