@@ -555,16 +555,12 @@ class MPCC:
             z, u = brake if brake is not None else braking_plan(
                 z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
             if shifted is not None and obs_data is not None:
-                # the braking plan would still collide or leave the road: a lane change under way may
-                # clear a parked car that a brake along the path hits. The least bad of the braking
-                # plan, the shifted plan, and the shifted plan's steering with full braking serves
-                # (another than the braking plan only when strictly better)
-                full = np.column_stack([shifted[1][:, 0], np.full(len(shifted[1]), cfg.vehicle.accel_min)])
-                swerve = self._replay(z0, full)
-                cands = [(PlanLevel.BRAKE, z, u), (PlanLevel.SHIFTED, *shifted), (PlanLevel.BRAKE, *swerve)]
-                bad = plan_badness(np.stack([c[1] for c in cands]), path, cfg.vehicle, obs_data, active, cfg.n_circles)
-                if bad[0] > 0.0:
-                    status, z, u = cands[int(np.argmin(bad))]
+                # neither is clean: the braking plan would still collide or leave the road. The least
+                # bad of the two serves (a lane change under way may clear a parked car that a
+                # straight brake hits); the shifted plan only when it is strictly better
+                bad = plan_badness(np.stack([z, shifted[0]]), path, cfg.vehicle, obs_data, active, cfg.n_circles)
+                if bad[0] > 0.0 and bad[1] < bad[0]:
+                    status, z, u = PlanLevel.SHIFTED, shifted[0], shifted[1]
         return Plan(
             times=times,
             z=z,
