@@ -107,23 +107,6 @@ def _brake_rollouts(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicl
     return z, u
 
 
-def plan_badness(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, obstacle_data: np.ndarray | None,
-                 active: np.ndarray | None, n_circles: int = 4) -> np.ndarray:
-    """How far plans (B, m + 1, 6) leave the road (m) plus ten times how deep they enter an
-    obstacle's ellipse, on nodes 1..m: 0 for a plan that does neither, inf where a check fails."""
-    z = np.asarray(z, dtype=float)
-    nb, n = z.shape[0], z.shape[1]
-    try:
-        flat = z.reshape(nb * n, 6)
-        bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
-        if obstacle_data is not None and active is not None and np.any(active):
-            coll = np.array([np.min(collision_margin(z[b], obstacle_data, active, vehicle, n_circles)) for b in range(nb)])
-            bad = bad + 10.0 * np.maximum(0.0, -coll)
-        return np.where(np.isfinite(bad), bad, np.inf)
-    except Exception:  # noqa: BLE001 - the checks must not stop the brake
-        return np.full(nb, np.inf)
-
-
 def braking_plan(
     z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float, lookahead: float = 1.0,
     obstacle_data: np.ndarray | None = None, active: np.ndarray | None = None, n_circles: int = 4,
@@ -140,7 +123,16 @@ def braking_plan(
     decels = np.array([decel, decel, full, full])
     lats = np.array([vehicle.lat_max, np.inf, vehicle.lat_max, np.inf])
     z, u = _brake_rollouts(z0, path, np.asarray(dts, dtype=float), vehicle, decels, lookahead, lats)
-    bad = plan_badness(z, path, vehicle, obstacle_data, active, n_circles)
+    nb, n = z.shape[0], z.shape[1]
+    try:
+        flat = z.reshape(nb * n, 6)
+        bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
+        if obstacle_data is not None and active is not None and np.any(active):
+            coll = np.array([np.min(collision_margin(z[b], obstacle_data, active, vehicle, n_circles)) for b in range(nb)])
+            bad = bad + 10.0 * np.maximum(0.0, -coll)
+        bad = np.where(np.isfinite(bad), bad, np.inf)
+    except Exception:  # noqa: BLE001 - the checks must not stop the brake
+        bad = np.full(nb, np.inf)
     ok = np.flatnonzero(bad <= 0.0)
     best = int(ok[0]) if ok.size else int(np.argmin(bad))  # argmin of all-inf is the first plan
     return z[best], u[best]

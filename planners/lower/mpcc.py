@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, state_bounds
-from planners.lower.fallback import Replay, braking_plan, plan_badness, plan_is_safe, shift_trajectory
+from planners.lower.fallback import Replay, braking_plan, plan_is_safe, shift_trajectory
 from planners.lower.model import NX
 from planners.lower.problem import (
     NU,
@@ -539,13 +539,11 @@ class MPCC:
         times, dts = cfg.horizon.times, np.asarray(cfg.horizon.dts)
         z0 = np.nan_to_num(clip_initial_state(ego.as_array(), cfg.vehicle))
         status, z, u = PlanLevel.BRAKE, None, None
-        shifted = None
         last = self._last
         if last is not None and last.z.shape == (len(times), NX) and np.all(np.isfinite(last.u)):
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                shifted = (zs, us)
                 if obs_data is not None and active is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
                                                          cfg.body_corners, cfg.n_circles):
                     status, z, u = PlanLevel.SHIFTED, zs, us
@@ -554,13 +552,6 @@ class MPCC:
         if z is None or u is None:  # both or neither
             z, u = brake if brake is not None else braking_plan(
                 z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
-            if shifted is not None and obs_data is not None:
-                # neither is clean: the braking plan would still collide or leave the road. The least
-                # bad of the two serves (a lane change under way may clear a parked car that a
-                # straight brake hits); the shifted plan only when it is strictly better
-                bad = plan_badness(np.stack([z, shifted[0]]), path, cfg.vehicle, obs_data, active, cfg.n_circles)
-                if bad[0] > 0.0 and bad[1] < bad[0]:
-                    status, z, u = PlanLevel.SHIFTED, shifted[0], shifted[1]
         return Plan(
             times=times,
             z=z,
