@@ -116,7 +116,7 @@ class LeftTurnLoop:
 
     def step(self, accel: float, steer: float) -> tuple[CycleInput, bool]:
         """Advance one 0.1 s cycle under the vehicle command (acceleration, steering angle),
-        the env's action (DESIGN.md): the steering actuator moves delta towards the commanded
+        the env's action (docs/design.md): the steering actuator moves delta towards the commanded
         angle no faster than the rate bound, so a plan's ``command()`` reproduces its u_0."""
         dt = self.horizon.dts[0]
         rate = float(np.clip((steer - self.ego[4]) / dt, -self.vehicle.steer_rate_max, self.vehicle.steer_rate_max))

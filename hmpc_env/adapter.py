@@ -1,4 +1,4 @@
-"""Builds the planner's plain input from an hmpc env (DESIGN.md, "One control cycle").
+"""Builds the planner's plain input from an hmpc env (docs/design.md, "One control cycle").
 
 The ego state goes into the ego vehicle axis system (Sec. 2.1.1); the lanes ahead along the
 route become :class:`planners.types.LaneView` samples with their metadata; every other vehicle

@@ -1,4 +1,4 @@
-"""The one place where frames are converted (DESIGN.md, "Frames and units").
+"""The one place where frames are converted (docs/design.md, "Frames and units").
 
 Three frames appear in hmpc:
 

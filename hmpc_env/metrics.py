@@ -1,4 +1,4 @@
-"""The metrics of DESIGN.md ("Metrics: one definition everywhere"): per step and per episode."""
+"""The metrics of docs/design.md ("Metrics: one definition everywhere"): per step and per episode."""
 from __future__ import annotations
 
 from collections import Counter

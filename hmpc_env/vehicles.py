@@ -4,7 +4,7 @@ The ego integrates eq. (1) with RK4 (eqs. 2-3) in the map frame and shows highwa
 mirrored pose. Its command is ``(acceleration, steering angle)``, the same kind of input a
 human gives (u^h of eq. 11); a steering actuator moves delta towards the commanded angle at a
 constant rate over one policy step, never faster than the steering-rate bound, so the
-planner's first input delta_dot_0 maps onto a command exactly (DESIGN.md).
+planner's first input delta_dot_0 maps onto a command exactly (docs/design.md).
 """
 from __future__ import annotations
 

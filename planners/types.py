@@ -1,4 +1,4 @@
-"""Plain data passed into and out of the planner (DESIGN.md, "The one rule of the layout").
+"""Plain data passed into and out of the planner (docs/design.md, "Layout and the one rule").
 
 Everything here is in the paper's ego vehicle axis system (ISO 8855, Sec. 2.1.1): the
 origin at the ego's centroid at t_0, x forward, y left, angles counter-clockwise, SI units.
@@ -167,7 +167,7 @@ class RoadView:
 
 @dataclass(frozen=True)
 class PlanningInput:
-    """Everything one planning cycle needs (DESIGN.md, "One control cycle")."""
+    """Everything one planning cycle needs (docs/design.md, "One control cycle")."""
 
     ego: EgoState
     road: RoadView

@@ -1,4 +1,4 @@
-"""The one frame conversion module, checked on a left turn (DESIGN.md, "Frames and units")."""
+"""The one frame conversion module, checked on a left turn (docs/design.md, "Frames and units")."""
 import gymnasium as gym
 import numpy as np
 

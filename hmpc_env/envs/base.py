@@ -18,7 +18,7 @@ of the ego (offsets to the route lane's centre, positive left), then for each of
 **Episode end**: terminated on collision, off-road (any body corner outside the driving area)
 or arrival (within ``arrive_margin`` of the route's end); truncated at ``duration``.
 
-**info**: the per-step metrics of DESIGN.md (``collided``, ``offroad``, ``arrived``,
+**info**: the per-step metrics of docs/design.md (``collided``, ``offroad``, ``arrived``,
 ``boundary_margin_m``, ``clearance_m``, ``speed_mps``, ``lat_acc_mps2``, ...), the command
 actually applied (``applied_action``), the human's proposal for the next step
 (``human_action``) and the difference between the applied command and the human's proposal

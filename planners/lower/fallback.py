@@ -1,4 +1,4 @@
-"""What the lower level does when the MPCC fails (DESIGN.md, "Measured facts").
+"""What the lower level does when the MPCC fails (docs/design.md, "Numerics worth knowing").
 
 A solve fails when the solver does not converge, returns non-finite numbers, or needs slack
 above a small threshold on the boundary or collision constraints (L1 slack keeps the problem
@@ -63,17 +63,17 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
 
 def plan_is_safe(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
-    corners: bool = True, n_circles: int = 4, lat_tol: float | None = None,
+    corners: bool = True, n_circles: int = 4,
 ) -> bool:
     """Boundaries (14) (with the body corners unless ``corners`` is False), rollover (17e) and
-    ellipses (16) hold within tol on nodes 1..m (``lat_tol``: another tolerance on (17e))."""
+    ellipses (16) hold within tol on nodes 1..m."""
     if not np.all(np.isfinite(z)):
         return False
     lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
     return bool(
         np.min(boundary_margin(z[1:], path, vehicle, corners)) >= -tol
         and np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles), initial=np.inf) >= -tol
-        and np.max(lat) <= vehicle.lat_max + (tol if lat_tol is None else lat_tol)
+        and np.max(lat) <= vehicle.lat_max + tol
     )
 
 

@@ -76,7 +76,7 @@ class MPCCConfig:
     vehicle: VehicleParams = field(default_factory=VehicleParams)  # Sec. 4.1.3
     horizon: Horizon = field(default_factory=Horizon)  # Sec. 4.1.1: 10 x 0.1 s + 20 x 0.2 s
     weights: MPCCWeights = field(default_factory=MPCCWeights)  # Table 2
-    # Eq. (17a) prints e^{+beta5 k} on J_h, eq. (12) e^{-beta5 k}; we read eq. (12) (DESIGN.md).
+    # Eq. (17a) prints e^{+beta5 k} on J_h, eq. (12) e^{-beta5 k}; we read eq. (12) (docs/design.md).
     # "step": k is the node number; "time": k = t_k / dts[0] (faster decay on the 0.2 s tail).
     decay_index: Literal["step", "time"] = "step"
     terminal_cost: bool = True  # J_r + J_s + yaw-rate term also on z_m (the sum of (17a) stops at m - 1)

@@ -39,7 +39,7 @@ class SolverOptions:
     tol_du: float = 0.1  # sqpmethod dual tolerance; over the Scenario II loop the first command stays within
     # 1e-4 m/s^2 and 5e-5 rad of a tol_du = 1e-5 solve, with 2.5 instead of 3-4 Gauss-Newton iterations
     accept_pr: float = 1e-3  # an SQP iterate that hit max_iter is accepted below this infeasibility
-    qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (DESIGN.md)
+    qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (docs/design.md)
     qp_mode: Literal["speed_abs", "speed", "balance", "robust"] = "robust"  # hpipm mode
     qp_iter_max: int = 50
     qp_tol: float | None = 1e-5  # hpipm res_g/b/d/m_max (None: the mode's tighter defaults): inexact QPs in the SQP;
