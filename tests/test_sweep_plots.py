@@ -1,0 +1,102 @@
+"""hmpc plot-sweep on a small real sweep folder: 2 x 2 grid of planner.beta41 / planner.beta5 x 2
+seeds of shared-control, episodes run by hmpc_env.runner.run_episode and written in the sweep
+folder layout (sweep.json, rows/ as Parquet, rows.csv)."""
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv
+import pyarrow.parquet
+import pytest
+
+from hmpc_env.cli import main
+from hmpc_env.config import ConfigError
+from hmpc_env.sweep.plots import pareto_front, plot_sweep, read_sweep
+
+GRID = {"planner.beta41": (0.5, 4.0), "planner.beta5": (0.1, 1.0)}
+SEEDS = (0, 1)
+
+
+def _write_rows(folder, rows: list[dict]) -> None:
+    table = pa.Table.from_pylist(rows)
+    (folder / "rows").mkdir(parents=True)
+    pyarrow.parquet.write_table(table, folder / "rows" / "part-0.parquet")
+    pyarrow.csv.write_csv(table, folder / "rows.csv")
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    from hmpc_env.controllers import make_controller
+    from hmpc_env.runner import run_episode
+    from hmpc_env.scenario_args import make_env
+
+    folder = tmp_path_factory.mktemp("sweep")
+    keys = list(GRID)
+    spec = {"swept": keys, "scenarios": ["shared-control"], "humans": ["step-steer"], "controller": "hmpc"}
+    (folder / "sweep.json").write_text(json.dumps(spec))
+    rows = []
+    for point, values in enumerate(itertools.product(*GRID.values())):
+        planner = {k.split(".")[1]: v for k, v in zip(keys, values, strict=True)}
+        overrides = {"duration": 1.5, "step_time": 0.3, "planner": planner}
+        env = make_env("shared-control", overrides, render=False)
+        controller = make_controller("hmpc", env)
+        label = ",".join(f"{k.split('.')[1]}={v:g}" for k, v in zip(keys, values, strict=True))
+        for seed in SEEDS:
+            ep = run_episode(env, controller, seed)
+            metrics = {k: v for k, v in ep.metrics.items() if isinstance(v, (bool, int, float))}
+            rows.append({"task_id": f"{point}-{seed}", "point": point, "point_label": label,
+                         "scenario": "shared-control", "human": "step-steer", "controller": "hmpc", "seed": seed,
+                         "version": "test", "error": None, "elapsed_s": 0.0,
+                         **dict(zip(keys, values, strict=True)), "config": json.dumps(overrides), **metrics})
+        env.close()
+    rows.append({**rows[0], "task_id": "0-9", "seed": 9, "error": "RuntimeError: worker died",
+                 **{k: None for k in metrics}})  # an errored row: null metrics, ignored by the plots
+    _write_rows(folder, rows)
+    return folder
+
+
+def _is_image(path) -> bool:
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    return img.ndim == 3 and img.shape[0] > 100 and float(np.std(img[..., :3])) > 0.01  # not blank
+
+
+def test_plot_sweep_writes_three_non_blank_figures(sweep_dir, tmp_path):
+    sweep = read_sweep(sweep_dir)
+    assert sweep.n == len(SEEDS) * 4 and sweep.errors == 1  # the errored row is left out
+    paths = plot_sweep(sweep_dir, metric="intervention_steer_mean_deg", out=tmp_path / "figs")
+    assert [p.name for p in paths] == ["metric_intervention_steer_mean_deg.png", "intervention_vs_margin.png",
+                                       "cycle_time.png"]
+    assert all(_is_image(p) for p in paths)
+
+
+def test_cli_plot_sweep_and_its_errors(sweep_dir, tmp_path, capsys):
+    assert main(["plot-sweep", str(sweep_dir), "--metric", "jerk_rms", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "metric_jerk_rms.png").is_file()
+    assert main(["plot-sweep", str(sweep_dir), "--metric", "bogus"]) == 2
+    err = capsys.readouterr().err
+    assert "hmpc: error: --metric 'bogus'" in err and "jerk_rms" in err  # the columns are listed
+    assert main(["plot-sweep", str(tmp_path)]) == 2
+    assert "not a sweep folder" in capsys.readouterr().err
+
+
+def test_no_finished_row_is_a_clear_error(tmp_path):
+    (tmp_path / "sweep.json").write_text(json.dumps({"swept": ["planner.beta41"]}))
+    _write_rows(tmp_path, [{"point": 0, "point_label": "beta41=1", "scenario": "s", "human": "h", "seed": 0,
+                            "planner.beta41": 1.0, "error": "boom", "jerk_rms": None}])
+    with pytest.raises(ConfigError, match="no row has finished"):
+        plot_sweep(tmp_path)
+
+
+def test_pareto_front_on_a_hand_made_table():
+    # (intervention, margin): less intervention and more margin are better
+    x = np.array([1.0, 2.0, 3.0, 2.5, 1.0, 4.0, np.nan])
+    y = np.array([0.5, 1.0, 2.0, 0.9, 0.4, 2.0, 9.0])
+    # 0: best intervention; 1, 2: each buys margin; 3 is beaten by 1, 4 by 0 (same x, less y),
+    # 5 by 2 (same y, more x); a nan point is never on the front
+    assert pareto_front(x, y).tolist() == [True, True, True, False, False, False, False]
+    assert pareto_front([1.0, 1.0], [2.0, 2.0]).tolist() == [True, True]  # equal points dominate neither
