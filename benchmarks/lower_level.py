@@ -106,8 +106,8 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
     if cache and Path(cache).is_file():
         with open(cache, "rb") as f:
             saved = pickle.load(f)
-        if saved["key"] == key:
-            return saved["config"], saved["episodes"]
+        if saved["key"] == key:  # Input as plain tuples: the pickle loads whether this file is __main__ or not
+            return saved["config"], {name: [Input(*t) for t in rows] for name, rows in saved["episodes"].items()}
     episodes, config = {}, None
     for name in scenarios:
         config, episodes[name] = record(name, cycles, seed)
@@ -115,7 +115,9 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
     if cache:
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
         with open(cache, "wb") as f:
-            pickle.dump({"key": key, "config": config, "episodes": episodes}, f)
+            plain = {name: [(i.ego, i.path, i.obstacles, i.human, i.weights, i.limits) for i in rows]
+                     for name, rows in episodes.items()}
+            pickle.dump({"key": key, "config": config, "episodes": plain}, f)
     return config, episodes
 
 

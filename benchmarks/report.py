@@ -127,7 +127,8 @@ def run(bench: Benchmark, out: Path, quick: bool) -> Outcome:
     print(f"benchmarks: {bench.name} ...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     try:
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=bench.timeout_s)
+        proc = subprocess.run(cmd, check=False, cwd=ROOT, env=env, capture_output=True, text=True,
+                              timeout=bench.timeout_s)
     except subprocess.TimeoutExpired as exc:
         text = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else exc.stdout or ""
         return Outcome(bench, cmd, time.perf_counter() - t0, None, text, "",
