@@ -18,7 +18,8 @@
    ``-O1`` as the backends (:mod:`planners.lower.codegen`, which is what nlpsol's ``jit`` option
    does, but cached on disk), so compile time is not in its cycles either.
 3. **Report** per backend the median, p90, p99 and max of the cycle's solve time, the ratio of the
-   baseline's median to it, and the agreement with the baseline's converged solution on the
+   baseline's median to it, the same for the median CPU time of the process (``time.process_time``:
+   on a machine other jobs load, wall time includes waiting for a core and CPU time does not), and the agreement with the baseline's converged solution on the
    cycles both solved at the first level: the first command's difference and the relative
    cost difference (so speed is not bought with a wrong answer).
 
@@ -102,7 +103,7 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
              ) -> tuple[MPCCConfig, dict[str, list[Input]]]:
     """The inputs of each scenario's episode, recorded now or read from ``cache`` (a pickle this
     function wrote for the same scenarios, cycles and seed: replays on exactly the same inputs)."""
-    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed}
+    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 2}
     if cache and Path(cache).is_file():
         with open(cache, "rb") as f:
             saved = pickle.load(f)
@@ -178,9 +179,9 @@ class PlainIpopt:
     def reset(self) -> None:
         self.helper.reset()
 
-    def solve(self, inp: Input) -> tuple[dict, float]:
-        """(result, wall ms of the cycle: data, solves and checks)."""
-        t0 = time.perf_counter()
+    def solve(self, inp: Input) -> tuple[dict, float, float]:
+        """(result, wall ms and CPU ms of the cycle: data, solves and checks)."""
+        t0, c0 = time.perf_counter(), time.process_time()
         cfg = self.config
         w_ = self.helper._weights(inp.weights)
         limits = inp.limits or Limits()
@@ -216,13 +217,13 @@ class PlainIpopt:
             if covered and inside:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
-        ms = 1e3 * (time.perf_counter() - t0)
+        ms, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.process_time() - c0)
         z, u = ocp.split(res.w)
         ok = res.success and float(np.max(u[:, 2])) <= cfg.slack_tol
         self.helper._warm = _WarmStart(shape, z, u, res.lam_x, res.lam_g) if res.success else None
         command = Plan(times=times, z=z, u=u[:, :2]).command(cfg.cycle_dt) if ok else None
         return {"ok": ok, "status": res.status, "iterations": res.iterations, "solves": solves, "cost": res.cost,
-                "command": command}, ms
+                "command": command}, ms, cpu
 
 
 def replay_backend(config: MPCCConfig, backend: str, episodes: dict[str, list[Input]]) -> tuple[dict, float]:
@@ -237,9 +238,11 @@ def replay_backend(config: MPCCConfig, backend: str, episodes: dict[str, list[In
         mpcc.reset()
         rows = []
         for inp in inputs:
+            c0 = time.process_time()
             plan = mpcc.solve(inp.ego, inp.path, inp.obstacles, inp.human, inp.weights, inp.limits, BUDGET_MS)
+            cpu = 1e3 * (time.process_time() - c0)
             first = PlanLevel.AUTO if mpcc._weights(inp.weights).human_free else PlanLevel.SHARED
-            rows.append({"ms": plan.solve_ms, "level": str(PlanLevel(plan.status)), "first": PlanLevel(plan.status) is first,
+            rows.append({"ms": plan.solve_ms, "cpu_ms": cpu, "level": str(PlanLevel(plan.status)), "first": PlanLevel(plan.status) is first,
                          "iterations": plan.iterations, "cost": plan.cost, "command": plan.command(cfg.cycle_dt)})
         out[name] = rows
     return out, build_s
@@ -253,8 +256,8 @@ def replay_baseline(config: MPCCConfig, episodes: dict[str, list[Input]]) -> tup
         base.reset()
         rows = []
         for inp in inputs:
-            res, ms = base.solve(inp)
-            rows.append({**res, "ms": ms})
+            res, ms, cpu = base.solve(inp)
+            rows.append({**res, "ms": ms, "cpu_ms": cpu})
         out[name] = rows
     return out, build_s
 
@@ -289,11 +292,14 @@ def summarise(per_backend: dict[str, dict], base_name: str) -> dict:
     """The table: per backend, pooled over the scenarios, with per-scenario medians."""
     base_rows = per_backend[base_name]
     base_median = stats([r["ms"] for rows in base_rows.values() for r in rows])["median"]
+    base_cpu = float(np.median([r["cpu_ms"] for rows in base_rows.values() for r in rows]))
     table = {}
     for name, by_scenario in per_backend.items():
         rows = [r for rs in by_scenario.values() for r in rs]
         st = stats([r["ms"] for r in rows])
-        entry = {**st, "ratio_to_baseline": base_median / st["median"],
+        cpu = float(np.median([r["cpu_ms"] for r in rows]))
+        entry = {**st, "ratio_to_baseline": base_median / st["median"], "cpu_median": cpu,
+                 "cpu_ratio_to_baseline": base_cpu / cpu,
                  "per_scenario_median": {s: float(np.median([r["ms"] for r in rs])) for s, rs in by_scenario.items()},
                  "iterations_mean": float(np.mean([r["iterations"] for r in rows]))}
         if "level" in rows[0]:
@@ -311,7 +317,8 @@ def summarise(per_backend: dict[str, dict], base_name: str) -> dict:
 
 def markdown(table: dict) -> str:
     """The result as a Markdown table (the report includes it)."""
-    head = ("| backend | cycles | median ms | p90 | p99 | max | baseline median / this | first-level cycles | "
+    head = ("| backend | cycles | median ms | p90 | p99 | max | baseline median / this | CPU median ms | "
+            "baseline / this (CPU) | first-level cycles | "
             "vs baseline: d_accel m/s^2 (median / max) | d_steer deg (median / max) | cost rel. diff (median) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, r in table.items():
@@ -323,7 +330,7 @@ def markdown(table: dict) -> str:
             agree = "(the reference) | | " if "solved" in r else "- | - | -"
         first = f"{r['solved']} solved" if "solved" in r else str(a.get("cycles", 0))
         lines.append(f"| {name} | {r['n']} | {r['median']:.2f} | {r['p90']:.2f} | {r['p99']:.2f} | {r['max']:.2f} | "
-                     f"{r['ratio_to_baseline']:.1f}x | {first} | {agree} |")
+                     f"{r['ratio_to_baseline']:.1f}x | {r['cpu_median']:.2f} | {r['cpu_ratio_to_baseline']:.1f}x | {first} | {agree} |")
     return "\n".join(lines)
 
 

@@ -23,11 +23,11 @@ def test_a_missing_script_is_reported_not_run(tmp_path):
 
 
 def _rows(ms, cost=10.0, first=True, command=(0.5, 0.01)):
-    return [{"ms": t, "level": "shared", "first": first, "iterations": 1, "cost": cost, "command": command} for t in ms]
+    return [{"ms": t, "cpu_ms": t, "level": "shared", "first": first, "iterations": 1, "cost": cost, "command": command} for t in ms]
 
 
 def test_ratio_and_agreement_against_the_baseline():
-    base = [{"ms": t, "ok": True, "iterations": 10, "cost": 10.0, "command": (0.5, 0.01)} for t in (24, 25, 26, 30)]
+    base = [{"ms": t, "cpu_ms": t, "ok": True, "iterations": 10, "cost": 10.0, "command": (0.5, 0.01)} for t in (24, 25, 26, 30)]
     table = summarise({BASELINE: {"s": base}, "rti": {"s": _rows([2.4, 2.5, 2.6, 9.0], cost=10.5)},
                        "sqp": {"s": _rows([4.0] * 4, first=False)}}, BASELINE)
     assert table["rti"]["ratio_to_baseline"] == pytest.approx(25.5 / 2.55)  # medians
