@@ -50,7 +50,8 @@ BENCHMARKS = (
               quick=("--repeat", "1")),
     Benchmark("cold_start", "time to the first planning cycle in a fresh process on an empty solver cache",
               args=("--runs", "2"), quick=("--runs", "1")),
-    Benchmark("sweep_throughput", "sweep episodes per minute on 1 and 2 workers (the sweep engine's script)"),
+    Benchmark("sweep_throughput", "sweep episodes per minute on 1 and 2 workers and on Ray (the sweep engine's script)",
+              quick=("--episodes", "1", "--no-ray", "--set", "duration=3")),
 )
 
 

@@ -100,3 +100,14 @@ def test_pareto_front_on_a_hand_made_table():
     # 5 by 2 (same y, more x); a nan point is never on the front
     assert pareto_front(x, y).tolist() == [True, True, True, False, False, False, False]
     assert pareto_front([1.0, 1.0], [2.0, 2.0]).tolist() == [True, True]  # equal points dominate neither
+
+
+def test_a_key_swept_over_names_is_plotted_by_name(tmp_path):
+    (tmp_path / "sweep.json").write_text(json.dumps({"swept": ["planner.lower.solver.backend", "planner.beta41"]}))
+    rows = [{"point": i, "point_label": f"p{i}", "scenario": "s", "human": "drift", "seed": 0, "error": None,
+             "planner.lower.solver.backend": name, "planner.beta41": b, "jerk_rms": 1.0 + i, "intervention_steer_mean_deg": 2.0 - i / 4,
+             "min_clearance_m": 0.5 + i / 8, "min_boundary_margin_m": 1.0, "collided": i == 3}
+            for i, (name, b) in enumerate(itertools.product(("rti", "sqp"), (0.5, 2.0)))]
+    _write_rows(tmp_path, rows)
+    paths = plot_sweep(tmp_path, metric="jerk_rms")
+    assert len(paths) == 2 and all(_is_image(p) for p in paths)  # no cycle-time columns: no third figure

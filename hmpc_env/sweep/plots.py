@@ -160,7 +160,10 @@ def safety_margin(columns: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _levels(values: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    """Per row, the index of its value's level, and the levels' labels (binned when many)."""
+    """Per row, the index of its value's level, and the levels' labels (binned when many numbers)."""
+    if values.dtype.kind not in "fiub":  # a key swept over names (string column): one level per name
+        names = sorted({str(x) for x in values})
+        return np.array([names.index(str(x)) for x in values], dtype=int), names
     v = values.astype(float)
     uniq = np.unique(v[np.isfinite(v)])
     if uniq.size <= MAX_LEVELS:
