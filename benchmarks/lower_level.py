@@ -3,8 +3,9 @@
     python benchmarks/lower_level.py [--scenarios left-turn overtake] [--cycles N] [--json PATH] [--plot PATH]
 
 1. **Record**: a closed-loop episode of each scenario (the real env, the default planner,
-   ``hmpc_env.controllers.make_controller("hmpc")``) records every planning input the lower
-   level gets: ego state, reference path, obstacle tracks, human input, weights and limits.
+   ``hmpc_env.controllers.make_controller("hmpc")``, with a 1 s budget so that the episode does
+   not depend on the machine's load) records every planning input the lower level gets: ego
+   state, reference path, obstacle tracks, human input, weights and limits.
 2. **Replay** the inputs, in order, into each of this project's backends (:class:`MPCC` with
    ``rti``, ``sqp``, ``ipopt``: the full cycle of eq. (17) with its warm start and fallback
    chain, timed by ``Plan.solve_ms``) and into the **plain baseline** :class:`PlainIpopt`: what
@@ -63,6 +64,9 @@ from planners.types import EgoState, HumanInput, ObstacleTrack, Plan, PlanLevel,
 BACKENDS = ("rti", "sqp", "ipopt")
 BASELINE = "plain nlpsol+ipopt"
 BUDGET_MS = 1000.0
+# the recorded episode runs without a wall-clock budget: on a loaded machine the 20 ms budget skips
+# solves, the fallbacks drive another trajectory, and the recorded inputs would depend on the load
+RECORD_OVERRIDES = {"planner": {"budget_ms": BUDGET_MS, "lower": {"budget_ms": BUDGET_MS}}}
 
 
 @dataclass(frozen=True)
@@ -83,7 +87,7 @@ def record(scenario: str, cycles: int | None, seed: int = 0) -> tuple[MPCCConfig
     from hmpc_env.runner import run_episode
     from hmpc_env.scenario_args import make_env
 
-    env = make_env(scenario, {}, render=False)
+    env = make_env(scenario, RECORD_OVERRIDES, render=False)
     controller = make_controller("hmpc", env)
     mpcc: MPCC = controller.policy.planner.mpcc
     inputs: list[Input] = []
@@ -103,7 +107,7 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
              ) -> tuple[MPCCConfig, dict[str, list[Input]]]:
     """The inputs of each scenario's episode, recorded now or read from ``cache`` (a pickle this
     function wrote for the same scenarios, cycles and seed: replays on exactly the same inputs)."""
-    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 2}
+    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 3}
     if cache and Path(cache).is_file():
         with open(cache, "rb") as f:
             saved = pickle.load(f)
