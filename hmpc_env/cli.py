@@ -24,6 +24,8 @@ from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
 
+CONTROLLERS = ("hmpc", "auto", "human", "blend", "filter")
+
 
 def version() -> str:
     from importlib.metadata import PackageNotFoundError
@@ -130,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     ev = sub.add_parser("eval", help="run closed-loop episodes of a scenario and report their metrics")
     ev.add_argument("scenario", help="a scenario name (see `hmpc list`), its gym id (HMPCLeftTurn-v0) or a YAML path")
-    ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    ev.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
     ev.add_argument("--episodes", type=_positive, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
@@ -149,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--episodes", type=_positive, default=6, help="episodes per scenario")
     st.add_argument("--seed", type=int, default=0, help="seeds the drawn settings; episode k runs env seed S+k")
     st.add_argument("--workers", type=_positive, default=1, help="processes running episodes in parallel")
-    st.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    st.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a key for every episode and scenario, over the drawn ones (e.g. duration=10)")
     st.add_argument("--json", help="write the table, the failures and every episode's settings and metrics")

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 from hmpc_env.runner import HumanController
 
-PLANNER_MODES = ("hmpc", "auto", "blend")
+PLANNER_MODES = ("hmpc", "auto", "blend", "filter")
 
 
 def make_controller(name: str, env):
-    """``human`` passes the human's input through; ``hmpc``, ``auto`` and ``blend`` run the planner."""
+    """``human`` passes the human's input through; ``hmpc``, ``auto``, ``blend`` and ``filter`` run the
+    planner in that mode (planners.hierarchical.PlannerConfig.mode)."""
     if name == "human":
         return HumanController()
     if name in PLANNER_MODES:

@@ -19,7 +19,7 @@ from planners.lower.solvers import SolverOptions
 from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
 from planners.upper.planner import UpperConfig, plan_reference
 
-Mode = Literal["hmpc", "auto", "human", "blend"]
+Mode = Literal["hmpc", "auto", "human", "blend", "filter"]
 MODES = get_args(Mode)
 
 
@@ -27,15 +27,23 @@ MODES = get_args(Mode)
 class PlannerConfig:
     """The whole planner. ``mode``: ``hmpc`` shared control with Table 2's weights; ``auto``
     full automation (beta41 = beta42 = 0, Sec. 3.2.1); ``human`` the human's input unchanged;
-    ``blend`` the linear blend u = lambda u_h + (1 - lambda) u_auto of refs. [22-26]."""
+    ``blend`` the linear blend u = lambda u_h + (1 - lambda) u_auto of refs. [22-26]; ``filter``
+    a minimal-intervention safety filter (Wabersich and Zeilinger's predictive safety filter on
+    this MPCC): eq. (17) with every constraint and J_h as its only cost, concentrated on the
+    first nodes by ``filter_decay`` (the beta5 of eq. (12)); when that solve fails, the chain's
+    automation level uses Table 2's weights without J_h."""
 
     upper: UpperConfig = field(default_factory=UpperConfig)
     # one SQP step per cycle (real-time iteration, rescued by the full SQP when the step is
     # rejected): over Scenario II in the env 2.7 ms median against the full SQP's 4.3 ms, with the
     # same outcome (benchmarks/lower_level.py); `lower: {solver: {backend: sqp}}` to converge fully
     lower: MPCCConfig = field(default_factory=lambda: MPCCConfig(solver=SolverOptions(backend="rti")))
-    mode: Mode = "hmpc"  # hmpc: shared control; auto: beta41 = beta42 = 0; human: pass through; blend: linear blend
+    mode: Mode = "hmpc"  # hmpc: shared control; auto: beta41 = beta42 = 0; human: pass through; blend: linear
+    # blend; filter: a minimal-intervention safety filter (only J_h as cost, all constraints)
     blend_lambda: float = field(default=0.5, metadata={"min": 0.0, "max": 1.0})  # lambda of mode blend
+    # beta5 of J_h in mode filter: the human's command weighs e^{-filter_decay k} at node k, so the
+    # filter keeps the first commands and leaves the rest of the horizon free to find a safe continuation
+    filter_decay: float = field(default=1.0, metadata={"min": 0.0, "max": 10.0})
     replan_period: int = field(default=1, metadata={"min": 1})  # upper-level runs every N cycles
     command_dt: float | None = field(default=None, metadata={"min": 0.0, "max": 1.0})  # how long the command is
     # held (the env's policy period) [s]; None: dts[0]
@@ -46,6 +54,8 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
+        if not isinstance(self.filter_decay, (int, float)) or not 0.0 <= self.filter_decay <= 10.0:
+            raise ValueError(f"PlannerConfig.filter_decay must be in [0, 10], got {self.filter_decay!r}")
         if not 0.0 <= self.blend_lambda <= 1.0:
             raise ValueError(f"PlannerConfig.blend_lambda must be in [0, 1], got {self.blend_lambda!r}")
         if not isinstance(self.replan_period, int) or self.replan_period < 1:
@@ -117,7 +127,11 @@ class HierarchicalPlanner:
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
         self.mpcc.prepare(self.config.upper.fit_order)  # build / load the solvers now, not in the first cycle
-        self._auto_weights = self.config.lower.weights.automation()
+        w = self.config.lower.weights
+        self._auto_weights = w.automation()
+        # mode filter: J_h alone (the tracking, comfort and speed terms of (7), (9), (10) off)
+        self._filter_weights = dataclasses.replace(w, beta1=0.0, beta21=0.0, beta22=0.0, beta23=0.0, beta3=0.0,
+                                                   beta5=self.config.filter_decay)
         self.warm_up()
 
     def warm_up(self) -> None:
@@ -188,10 +202,11 @@ class HierarchicalPlanner:
             return CycleResult(None, None, brake, PlanLevel.BRAKE, CycleTimings(ms, 0.0, ms), replanned=False,
                                fallback=True, upper_error=f"{type(exc).__name__}: {exc}")
         t1 = time.perf_counter()
-        weights = self._auto_weights if cfg.mode in ("auto", "blend") else None
+        weights = {"auto": self._auto_weights, "blend": self._auto_weights, "filter": self._filter_weights}.get(cfg.mode)
         left = cfg.budget_ms - 1e3 * (t1 - t0)
         plan = self.mpcc.solve(inp.ego, path, inp.obstacles, inp.human, weights=weights, limits=road_limits(inp.road),
-                               budget_ms=max(left, 2.0))
+                               budget_ms=max(left, 2.0),
+                               auto_weights=self._auto_weights if cfg.mode == "filter" else None)
         t2 = time.perf_counter()
         accel, steer = plan.command(cfg.command_dt)
         if cfg.mode == "blend":
@@ -201,7 +216,7 @@ class HierarchicalPlanner:
         self._cycle += 1
         timings = CycleTimings(upper_ms=1e3 * (t1 - t0), lower_ms=1e3 * (t2 - t1), total_ms=1e3 * (t2 - t0),
                                stages=stages)
-        first = PlanLevel.SHARED if cfg.mode == "hmpc" else PlanLevel.AUTO
+        first = PlanLevel.SHARED if cfg.mode in ("hmpc", "filter") else PlanLevel.AUTO
         return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned,
                            fallback=plan.status is not first, upper_error=self._upper_error)
 

@@ -62,7 +62,7 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("duration=.nan", r"key 'duration' must be a number, not NaN"),
     ("ego_speed=99", r"key 'ego_speed' = 99 is above its maximum 16\.67"),
     ("human=nobody", r"--set human=nobody: key 'human' = 'nobody' is not a driver"),
-    ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human' or 'blend'"),
+    ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human', 'blend' or 'filter'"),
 ])
 def test_set_errors_name_the_item_and_the_key(item, message):
     with pytest.raises(ConfigError, match=message):

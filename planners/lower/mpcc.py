@@ -264,19 +264,21 @@ class MPCC:
         weights: MPCCWeights | Mapping[str, float] | None = None,
         limits: Limits | None = None,
         budget_ms: float | None = None,
+        auto_weights: MPCCWeights | None = None,
     ) -> Plan:
         """One cycle of eq. (17) in the ego frame, through the fallback chain of
         :class:`planners.types.PlanLevel`: the shared-control solve (or the automation solve when
         ``weights`` have no human term), the automation solve warm-started from the failed one, a
         safe-stop solve, the previous plan shifted, a braking plan. Each level is tried only when
         the one before fails, and no SQP solve starts that would end past ``budget_ms`` (default
-        ``config.budget_ms``). Never raises."""
+        ``config.budget_ms``). ``auto_weights``: the automation level's weights (default:
+        ``weights`` without J_h). Never raises."""
         t0 = time.perf_counter()
         human = human or HumanInput()
         limits = limits or Limits()
         budget = self.config.budget_ms if budget_ms is None else budget_ms
         try:
-            plan = self._chain(ego, path, obstacles, human, self._weights(weights), limits, t0, budget)
+            plan = self._chain(ego, path, obstacles, human, self._weights(weights), limits, t0, budget, auto_weights)
         except Exception as exc:  # noqa: BLE001 - the planner must always return a command
             self._warm = None
             plan = self._fallback(ego, path, None, None, t0, f"error: {type(exc).__name__}: {exc}", 0, math.nan, math.nan)
@@ -353,6 +355,7 @@ class MPCC:
         limits: Limits,
         t0: float,
         budget_ms: float,
+        auto_weights: MPCCWeights | None = None,
     ) -> Plan:
         cfg = self.config
         order = int(np.asarray(path.coeffs).shape[2]) - 1
@@ -377,7 +380,7 @@ class MPCC:
         iters, failed, last = 0, None, None
         self.trace = []
         for level in levels:
-            w = weights if level is PlanLevel.SHARED else weights.automation()
+            w = weights if level is PlanLevel.SHARED else (auto_weights or weights.automation())
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
             w_t, w_h = stage_factors(dts, w.beta5, w.beta6, cfg.decay_index)
             data: _Data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
