@@ -417,8 +417,11 @@ class MPCC:
                 # a rejected real-time iteration is converged from at the same level; from one rejected
                 # for slack (a basin that needs it) that takes a full solve, from an unsafe replay ~3 iterations
                 rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
+                # in a streak of fallbacks the rescue runs even past the budget: skipped for time cycle
+                # after cycle (CPU load), the shifted plan would serve until the car crawls
+                streak = self._last is not None and not self._last.status.solved
                 if one and not out.ok and out.guess is not None and \
-                        time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline:
+                        (streak or time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline):
                     iters += out.iterations
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
