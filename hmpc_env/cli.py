@@ -23,6 +23,7 @@ from hmpc_env.report import print_table
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
+from hmpc_env.sweep import cli as sweep_cli
 
 
 def version() -> str:
@@ -159,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print every key (of SCENARIO, with its values) with type, default, range and meaning")
     ls.add_argument("--markdown", action="store_true", help="with --keys: as a Markdown table (the README's)")
     ls.set_defaults(func=cmd_list)
+    sweep_cli.register(sub)
     return ap
 
 

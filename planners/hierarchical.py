@@ -14,7 +14,7 @@ from typing import Literal, get_args
 import numpy as np
 
 from planners.lower.envelope import Limits
-from planners.lower.mpcc import MPCC, MPCCConfig
+from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
 from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
 from planners.upper.planner import UpperConfig, plan_reference
@@ -130,6 +130,18 @@ class HierarchicalPlanner:
             self.plan(straight_input(self.config.lower.horizon.times, obstacle=obstacle))
         self.reset()
 
+    def retune(self, config: PlannerConfig) -> bool:
+        """Take ``config`` without rebuilding anything when it differs from the current one only
+        in what the built solvers take as parameters (Table 2's weights, eqs. (7)-(12)) or what
+        is read per cycle (mode, blend_lambda, the budgets); True if taken. Otherwise nothing
+        changes and the caller builds a new planner (a sweep over the betas never does)."""
+        if _solver_part(config) != _solver_part(self.config):
+            return False
+        self.config = config
+        self.mpcc.config = config.lower
+        self._auto_weights = config.lower.weights.automation()
+        return True
+
     def reset(self) -> None:
         self.mpcc.reset()
         self._path: ReferencePath | None = None
@@ -204,6 +216,13 @@ class HierarchicalPlanner:
         first = PlanLevel.SHARED if cfg.mode == "hmpc" else PlanLevel.AUTO
         return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned,
                            fallback=plan.status is not first, upper_error=self._upper_error)
+
+
+def _solver_part(config: PlannerConfig) -> PlannerConfig:
+    """``config`` with the fields :meth:`HierarchicalPlanner.retune` may change set to their defaults."""
+    lower = dataclasses.replace(config.lower, weights=MPCCWeights(), budget_ms=MPCCConfig.budget_ms, budget="wall")
+    return dataclasses.replace(config, mode="hmpc", blend_lambda=PlannerConfig.blend_lambda,
+                               budget_ms=PlannerConfig.budget_ms, lower=lower)
 
 
 def road_limits(road: RoadView) -> Limits:

@@ -107,10 +107,16 @@ class MPCCConfig:
     fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
     fallback_safe_stop: bool = True  # then a solve that stops within the driving area
     budget_ms: float = 18.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    # wall: budget_ms (and PlannerConfig.budget_ms) bound a solve, so which level serves depends on the
+    # machine's load; iterations: no wall-clock check, only the iteration caps (solver.max_iter,
+    # solver.fallback_max_iter, max_window_resolves): the same inputs give the same plan on any machine (sweeps)
+    budget: Literal["wall", "iterations"] = "wall"
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:
+        if self.budget not in ("wall", "iterations"):
+            raise ValueError(f"MPCCConfig.budget must be 'wall' or 'iterations', got {self.budget!r}")
         if self.decay_index not in ("step", "time"):
             raise ValueError(f"MPCCConfig.decay_index must be 'step' or 'time', got {self.decay_index!r}")
         positive = ("slack_l1", "slack_l2", "slack_tol", "safety_tol", "brake_decel", "ellipse_growth", "ellipse_rate")
@@ -270,7 +276,8 @@ class MPCC:
         ``weights`` have no human term), the automation solve warm-started from the failed one, a
         safe-stop solve, the previous plan shifted, a braking plan. Each level is tried only when
         the one before fails, and no SQP solve starts that would end past ``budget_ms`` (default
-        ``config.budget_ms``). Never raises."""
+        ``config.budget_ms``; with ``config.budget == "iterations"`` only the iteration caps
+        bound the solves). Never raises."""
         t0 = time.perf_counter()
         human = human or HumanInput()
         limits = limits or Limits()
@@ -360,6 +367,8 @@ class MPCC:
         t_build = time.perf_counter()
         solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
         deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
+        if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
+            deadline = math.inf
         ocp, shape = solver.ocp, solver.ocp.shape
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
         obs_data, active = obstacle_params(

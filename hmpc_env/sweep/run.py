@@ -1,0 +1,33 @@
+"""Running tasks into a store: skip the finished ones (resume), a rich progress bar with ETA,
+every row stored as it arrives (flushed in batches), and on Ctrl-C or an error the finished
+rows written before the driver stops."""
+from __future__ import annotations
+
+import sys
+
+
+def run_tasks(tasks: list[dict], backend, store, progress: bool = True, label: str = "sweep") -> list[dict]:
+    """Run the tasks ``store`` has not finished on ``backend``; the rows of this call, in
+    arrival order. Raises KeyboardInterrupt after keeping the finished rows on Ctrl-C."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    todo = [t for t in tasks if t["task_id"] not in store.done]
+    rows: list[dict] = []
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("episodes"),
+               TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn())
+    with Progress(*columns, disable=not progress, transient=False) as bar:
+        done = len(tasks) - len(todo)
+        job = bar.add_task(label, total=len(tasks), completed=done)
+        try:
+            for row in backend.run(todo):
+                store.add(row)
+                rows.append(row)
+                bar.advance(job)
+        finally:
+            store.flush()
+    return rows
+
+
+def interrupted_message(store, total: int) -> None:
+    print(f"hmpc: interrupted: {len(store.done)} of {total} episodes are in {store.out}; "
+          f"run the same command again to resume", file=sys.stderr)
