@@ -24,16 +24,13 @@ from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
 from hmpc_env.sweep import cli as sweep_cli
+from hmpc_env.sweep import tune as tune_cli
 
 
 def version() -> str:
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
+    from hmpc_env.provenance import package_version
 
-    try:
-        return dist_version("hmpc")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    return package_version()
 
 
 def _positive(text: str) -> int:
@@ -77,8 +74,10 @@ def cmd_eval(args) -> int:
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
+        from hmpc_env.provenance import provenance
+
         doc = {"scenario": args.scenario, "controller": args.controller, "human": base.scenario.human,
-               "episodes": rows, "summary": summary}
+               **provenance(base.scenario, overrides, args.seed), "episodes": rows, "summary": summary}
         path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
         print(f"wrote {path}")
     if args.plot:
@@ -161,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     ls.add_argument("--markdown", action="store_true", help="with --keys: as a Markdown table (the README's)")
     ls.set_defaults(func=cmd_list)
     sweep_cli.register(sub)
+    tune_cli.register(sub)
     return ap
 
 

@@ -12,9 +12,10 @@ row as it finishes (any order); ``backend.close()`` stops the workers.
 """
 from __future__ import annotations
 
-import os
 import signal
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
 from hmpc_env.errors import ConfigError
 from hmpc_env.sweep.tasks import run_task
@@ -30,7 +31,7 @@ class LocalBackend:
 
     def __init__(self, workers: int = 1):
         self.workers = workers
-        self._pool = None
+        self._pool: ProcessPoolExecutor | None = None
 
     def run(self, tasks: list[dict]) -> Iterator[dict]:
         if self.workers <= 1:
@@ -38,18 +39,19 @@ class LocalBackend:
                 yield run_task(task)
             return
         import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, wait
 
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("forkserver"),
                                              initializer=_ignore_sigint)
+        pool = self._pool
         # at most two tasks in flight per worker: a killed driver loses no more than those
         queue = list(reversed(tasks))
         running: set = set()
         stopping = False
         while queue or running:
             while queue and len(running) < 2 * self.workers:
-                running.add(self._pool.submit(run_task, queue.pop()))
+                running.add(pool.submit(run_task, queue.pop()))
             try:
                 done, running = wait(running, return_when=FIRST_COMPLETED)
             except KeyboardInterrupt:  # Ctrl-C: start nothing new, keep what is running (a second one aborts)
@@ -102,13 +104,10 @@ class RayBackend:
         if self._started:
             if address:
                 ray.init(address=address, log_to_driver=False)
-            else:  # a local Ray with one CPU per worker; the workers see the driver's environment
-                env = {k: os.environ[k] for k in ("PYTHONPATH", "HMPC_CACHE_DIR", "HMPC_MAPS_DIR", "CC")
-                       if k in os.environ}
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                         runtime_env={"env_vars": env} if env else None)
-        actor = ray.remote(num_cpus=1)(_Worker)
-        self.actors = [actor.remote() for _ in range(workers)]
+            else:  # a local Ray with one CPU per worker; its processes inherit this one's environment
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        actor: Any = ray.remote(num_cpus=1)(_Worker)
+        self.actors: list[Any] = [actor.remote() for _ in range(workers)]
 
     def run(self, tasks: list[dict]) -> Iterator[dict]:
         ray = self.ray

@@ -135,8 +135,9 @@ def cmd_sweep(args) -> int:
 
 
 def _plotter():
-    try:
-        from hmpc_env.sweep.plots import plot_sweep
+    import importlib
+
+    try:  # the figures' module (issue 11 item 5)
+        return importlib.import_module("hmpc_env.sweep.plots").plot_sweep
     except ModuleNotFoundError as err:
         raise ConfigError(f"--plot needs hmpc_env.sweep.plots ({err})") from None
-    return plot_sweep

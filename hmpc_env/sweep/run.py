@@ -9,7 +9,14 @@ import sys
 def run_tasks(tasks: list[dict], backend, store, progress: bool = True, label: str = "sweep") -> list[dict]:
     """Run the tasks ``store`` has not finished on ``backend``; the rows of this call, in
     arrival order. Raises KeyboardInterrupt after keeping the finished rows on Ctrl-C."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     todo = [t for t in tasks if t["task_id"] not in store.done]
     rows: list[dict] = []

@@ -158,10 +158,27 @@ def validate(scenarios: list[str], humans: list[str | None], points: list[Point]
         for human in humans:
             for point in points:
                 overrides = task_overrides(fixed, human, point)
-                labels = {**fixed_labels, **point.labels}
+                labels = _with_shortcuts({**fixed_labels, **point.labels})
                 if human is not None:
                     labels[("human",)] = f"--human {human}"
                 load_scenario(scenario, overrides=merge(overrides, {}), labels=labels, source="--set")
+
+
+def _with_shortcuts(labels: dict) -> dict:
+    """Labels also under the path a shortcut key moves to (planner.beta41 -> planner.lower.weights.beta41,
+    :data:`hmpc_env.config.SHORTCUTS`), so a check of the moved key names the spec item."""
+    import dataclasses
+
+    from hmpc_env.config import SHORTCUTS
+    from planners.hierarchical import PlannerConfig
+
+    inner, target = SHORTCUTS[PlannerConfig]
+    names = {f.name for f in dataclasses.fields(target)}
+    out = dict(labels)
+    for path, label in labels.items():
+        if len(path) == 2 and path[0] == "planner" and path[1] in names:
+            out[("planner", *inner) + (path[1],)] = label
+    return out
 
 
 def task_overrides(fixed: dict, human: str | None, point: Point) -> dict:
@@ -186,7 +203,7 @@ def swept_types(points: list[Point]) -> dict[str, str]:
 
 def column_values(point: Point, types: dict[str, str]) -> dict:
     """The point's values as its row's columns (numbers as floats, anything else as YAML text)."""
-    out = {}
+    out: dict[str, float | str] = {}
     for k, v in point.values.items():
         if types[k] == "float64":
             out[k] = float(v)
