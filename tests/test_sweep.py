@@ -86,27 +86,38 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     assert "holds a different sweep" in capsys.readouterr().err
 
 
-def test_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
-    out = tmp_path / "killed"
-    args = ["sweep", *SMALL, "--grid", "planner.beta41=0.5,1,2", "--episodes", "3", "--batch", "1",
-            "--out", str(out)]
+def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subprocess.Popen:
+    """Run ``hmpc ARGS`` in a process; send it ``sig`` once ``rows`` part files exist."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, "-m", "hmpc_env.cli", *args], env=env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while len(list((out / "rows").glob("part-*.parquet"))) < 2 and proc.poll() is None:
-        assert time.monotonic() < deadline, "no rows after 120 s"
+    while len(list((out / "rows").glob("part-*.parquet"))) < rows and proc.poll() is None:
+        assert time.monotonic() < deadline, f"fewer than {rows} rows after 120 s"
         time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.send_signal(sig)
+    proc.wait(timeout=120)
+    return proc
+
+
+def test_interrupted_and_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
+    out = tmp_path / "killed"
+    args = ["sweep", *SMALL, "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "3", "--batch", "1",
+            "--out", str(out)]
+    # Ctrl-C on 2 workers: nothing new starts, the running episodes finish and are kept
+    proc = _start_and_stop([*args, "--workers", "2"], out, 2, signal.SIGINT)
+    assert proc.returncode == 130 and "run the same command again" in proc.stderr.read()
+    first = _rows(out)
+    assert 2 <= len(first) < 12
+    # SIGKILL of the resumed driver after one more row
+    _start_and_stop(args, out, len(first) + 1, signal.SIGKILL)
     before = _rows(out)
-    assert 2 <= len(before) < 9, "the sweep finished before it was killed"
+    assert len(first) < len(before) < 12, "the sweep finished before it was killed"
     assert main(args) == 0  # the same arguments: resume
     after = _rows(out)
-    table = read_rows(out)
-    assert table.num_rows == 9 == len(after)  # every task once: none lost, none repeated
+    assert read_rows(out).num_rows == 12 == len(after)  # every task once: none lost, none repeated
     assert all(after[k] == v for k, v in before.items())  # the rows before the kill are kept as they were
-    assert len((out / "rows.csv").read_text().splitlines()) == 10  # header and every row
+    assert len((out / "rows.csv").read_text().splitlines()) == 13  # header and every row
 
 
 def test_tune_finds_a_feasible_block_that_loads_and_resumes(tmp_path, capsys):

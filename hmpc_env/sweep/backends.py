@@ -1,6 +1,8 @@
 """Where a sweep's tasks run, behind one interface: ``backend.run(tasks)`` yields each task's
 row as it finishes (any order); ``backend.close()`` stops the workers.
 
+``backend.drain()`` yields the rows of the tasks still running (the driver's Ctrl-C).
+
 - :class:`LocalBackend`: a ``ProcessPoolExecutor`` on this machine (``forkserver`` context:
   workers start clean, not as copies of the driver's threads); one worker runs in the driver's
   process. A worker process keeps its envs and planners (:mod:`hmpc_env.sweep.tasks`), so its
@@ -32,9 +34,10 @@ class LocalBackend:
     def __init__(self, workers: int = 1):
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
+        self._running: set = set()
 
     def run(self, tasks: list[dict]) -> Iterator[dict]:
-        if self.workers <= 1:
+        if self.workers <= 1:  # in this process: nothing runs beside the driver
             for task in tasks:
                 yield run_task(task)
             return
@@ -47,22 +50,25 @@ class LocalBackend:
         pool = self._pool
         # at most two tasks in flight per worker: a killed driver loses no more than those
         queue = list(reversed(tasks))
-        running: set = set()
-        stopping = False
+        running = self._running
         while queue or running:
             while queue and len(running) < 2 * self.workers:
                 running.add(pool.submit(run_task, queue.pop()))
-            try:
-                done, running = wait(running, return_when=FIRST_COMPLETED)
-            except KeyboardInterrupt:  # Ctrl-C: start nothing new, keep what is running (a second one aborts)
-                if stopping:
-                    raise
-                stopping, queue = True, []
-                continue
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
             for fut in done:
+                running.discard(fut)
                 yield _result(fut)
-        if stopping:
-            raise KeyboardInterrupt
+
+    def drain(self) -> Iterator[dict]:
+        """The rows of the tasks still running (after Ctrl-C: nothing new starts)."""
+        from concurrent.futures import wait
+
+        running, self._running = self._running, set()
+        for fut in wait(running).done:
+            try:
+                yield fut.result()
+            except Exception:  # noqa: BLE001, S112 - a lost task runs again on resume
+                continue
 
     def close(self) -> None:
         if self._pool is not None:
@@ -106,26 +112,20 @@ class RayBackend:
                 ray.init(address=address, log_to_driver=False)
             else:  # a local Ray with one CPU per worker; its processes inherit this one's environment
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        self._running: dict = {}
         actor: Any = ray.remote(num_cpus=1)(_Worker)
         self.actors: list[Any] = [actor.remote() for _ in range(workers)]
 
     def run(self, tasks: list[dict]) -> Iterator[dict]:
         ray = self.ray
         queue = list(reversed(tasks))
-        running: dict = {}  # object ref -> actor
-        free = list(self.actors)
-        stopping = False
+        running = self._running  # object ref -> actor
+        free = [a for a in self.actors if a not in running.values()]
         while queue or running:
             while queue and free:
                 actor = free.pop()
                 running[actor.run.remote(queue.pop())] = actor
-            try:
-                done, _ = ray.wait(list(running), num_returns=1)
-            except KeyboardInterrupt:
-                if stopping:
-                    raise
-                stopping, queue = True, []
-                continue
+            done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
                 free.append(running.pop(ref))
                 try:
@@ -134,8 +134,15 @@ class RayBackend:
                     raise ConfigError("a Ray worker died; the finished rows are kept: run the same command "
                                       "again to resume") from None
                 yield row
-        if stopping:
-            raise KeyboardInterrupt
+
+    def drain(self) -> Iterator[dict]:
+        """The rows of the tasks still running (after Ctrl-C: nothing new starts)."""
+        running, self._running = self._running, {}
+        for ref in running:
+            try:
+                yield self.ray.get(ref)
+            except Exception:  # noqa: BLE001, S112 - a lost task runs again on resume
+                continue
 
     def close(self) -> None:
         for actor in self.actors:

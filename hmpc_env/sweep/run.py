@@ -30,6 +30,12 @@ def run_tasks(tasks: list[dict], backend, store, progress: bool = True, label: s
                 store.add(row)
                 rows.append(row)
                 bar.advance(job)
+        except KeyboardInterrupt:  # start nothing new; keep what the workers finish (a second Ctrl-C aborts)
+            print("hmpc: stopping: waiting for the running episodes (Ctrl-C again to abort them)", file=sys.stderr)
+            for row in backend.drain():
+                store.add(row)
+                rows.append(row)
+            raise
         finally:
             store.flush()
     return rows
