@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 from datetime import datetime, timezone
+from pathlib import Path
 
 from hmpc_env.errors import ConfigError
 
@@ -129,6 +130,7 @@ def cmd_sweep(args) -> int:
     print(f"wrote {len(rows)} rows to {args.out}/rows (Parquet) and {args.out}/rows.csv")
     if plot_sweep is not None:
         written = plot_sweep(args.out)
+        written = [written] if isinstance(written, (str, Path)) else list(written or [])
         if written:
             print("wrote " + ", ".join(str(w) for w in written))
     return 0
