@@ -4,6 +4,7 @@ from __future__ import annotations
 from hmpc_env.runner import HumanController
 
 PLANNER_MODES = ("hmpc", "auto", "blend", "filter")
+CONTROLLERS = ("hmpc", "auto", "human", "blend", "filter")  # every name make_controller takes
 
 
 def make_controller(name: str, env):
