@@ -16,6 +16,7 @@ import json
 import sys
 from pathlib import Path
 
+from hmpc_env import compare as compare_cli
 from hmpc_env.config import ConfigError
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     ls.set_defaults(func=cmd_list)
     sweep_cli.register(sub)
     tune_cli.register(sub)
+    compare_cli.register(sub)
     return ap
 
 
