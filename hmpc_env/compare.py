@@ -126,7 +126,7 @@ def print_comparison(summary: list[dict], title: str) -> None:
         table.add_column(head, justify="left" if head == "arm" else "right")
     for s in summary:
         table.add_row(s["arm"], str(s["episodes"]), str(s["errors"]),
-                      *(_cell(*s[c], kind) for c, (_, kind) in COLUMNS.items()))
+                      *(_cell(s[c][0], s[c][1], kind) for c, (_, kind) in COLUMNS.items()))
     console.print(table)
 
 
