@@ -3,8 +3,8 @@
     python benchmarks/lower_level.py [--scenarios left-turn overtake] [--cycles N] [--json PATH] [--plot PATH]
 
 1. **Record**: a closed-loop episode of each scenario (the real env, the default planner,
-   ``hmpc_env.controllers.make_controller("hmpc")``, with a 1 s budget so that the episode does
-   not depend on the machine's load) records every planning input the lower level gets: ego
+   ``hmpc_env.controllers.make_controller("hmpc")``, with ``planner.lower.budget=iterations`` so
+   that the episode does not depend on the machine's load) records every planning input the lower level gets: ego
    state, reference path, obstacle tracks, human input, weights and limits.
 2. **Replay** the inputs, in order, into each of this project's backends (:class:`MPCC` with
    ``rti``, ``sqp``, ``ipopt``: the full cycle of eq. (17) with its warm start and fallback
@@ -24,8 +24,9 @@
    cycles both solved at the first level: the first command's difference and the relative
    cost difference (so speed is not bought with a wrong answer).
 
-Every solver gets a 1 s budget here (the planner runs with 18-20 ms), so each does its full
-work and the fallback chain only serves when a solve really fails.  Build times are reported
+Every backend replays with the iteration budget too (``MPCCConfig.budget = "iterations"``; the
+planner runs with 18-20 ms of wall clock), so each does its full work and the fallback chain only
+serves when a solve really fails.  Build times are reported
 apart.  The first solve of each replay (a cold start: no previous solution) is counted.
 """
 from __future__ import annotations
@@ -64,9 +65,9 @@ from planners.types import EgoState, HumanInput, ObstacleTrack, Plan, PlanLevel,
 BACKENDS = ("rti", "sqp", "ipopt")
 BASELINE = "plain nlpsol+ipopt"
 BUDGET_MS = 1000.0
-# the recorded episode runs without a wall-clock budget: on a loaded machine the 20 ms budget skips
-# solves, the fallbacks drive another trajectory, and the recorded inputs would depend on the load
-RECORD_OVERRIDES = {"planner": {"budget_ms": BUDGET_MS, "lower": {"budget_ms": BUDGET_MS}}}
+# the recorded episode runs with the iteration budget (no wall-clock check): on a loaded machine the 20 ms
+# budget skips solves, the fallbacks drive another trajectory, and the recorded inputs would depend on the load
+RECORD_OVERRIDES = {"planner": {"lower": {"budget": "iterations"}}}
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,7 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
              ) -> tuple[MPCCConfig, dict[str, list[Input]]]:
     """The inputs of each scenario's episode, recorded now or read from ``cache`` (a pickle this
     function wrote for the same scenarios, cycles and seed: replays on exactly the same inputs)."""
-    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 3}
+    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 4}
     if cache and Path(cache).is_file():
         with open(cache, "rb") as f:
             saved = pickle.load(f)
@@ -232,7 +233,8 @@ class PlainIpopt:
 
 def replay_backend(config: MPCCConfig, backend: str, episodes: dict[str, list[Input]]) -> tuple[dict, float]:
     """Per scenario, the per-cycle results of one project backend over the recorded inputs."""
-    cfg = replace(config, budget_ms=BUDGET_MS, solver=replace(config.solver, backend=backend, quick_flags=None))
+    cfg = replace(config, budget="iterations", budget_ms=BUDGET_MS,
+                  solver=replace(config.solver, backend=backend, quick_flags=None))
     mpcc = MPCC(cfg)
     t0 = time.perf_counter()
     mpcc.prepare(3)

@@ -16,24 +16,24 @@ import json
 import sys
 from pathlib import Path
 
+from hmpc_env import compare as compare_cli
 from hmpc_env.config import ConfigError
+from hmpc_env.controllers import CONTROLLERS
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
 from hmpc_env.report import print_table
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
+from hmpc_env.sweep import cli as sweep_cli
+from hmpc_env.sweep import tune as tune_cli
 from hmpc_env.sweep.plots import register as register_plot_sweep
 
 
 def version() -> str:
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
+    from hmpc_env.provenance import package_version
 
-    try:
-        return dist_version("hmpc")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    return package_version()
 
 
 def _positive(text: str) -> int:
@@ -77,8 +77,10 @@ def cmd_eval(args) -> int:
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
+        from hmpc_env.provenance import provenance
+
         doc = {"scenario": args.scenario, "controller": args.controller, "human": base.scenario.human,
-               "episodes": rows, "summary": summary}
+               **provenance(base.scenario, overrides, args.seed), "episodes": rows, "summary": summary}
         path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
         print(f"wrote {path}")
     if args.plot:
@@ -131,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     ev = sub.add_parser("eval", help="run closed-loop episodes of a scenario and report their metrics")
     ev.add_argument("scenario", help="a scenario name (see `hmpc list`), its gym id (HMPCLeftTurn-v0) or a YAML path")
-    ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    ev.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
     ev.add_argument("--episodes", type=_positive, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
@@ -150,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--episodes", type=_positive, default=6, help="episodes per scenario")
     st.add_argument("--seed", type=int, default=0, help="seeds the drawn settings; episode k runs env seed S+k")
     st.add_argument("--workers", type=_positive, default=1, help="processes running episodes in parallel")
-    st.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    st.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a key for every episode and scenario, over the drawn ones (e.g. duration=10)")
     st.add_argument("--json", help="write the table, the failures and every episode's settings and metrics")
@@ -160,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print every key (of SCENARIO, with its values) with type, default, range and meaning")
     ls.add_argument("--markdown", action="store_true", help="with --keys: as a Markdown table (the README's)")
     ls.set_defaults(func=cmd_list)
+    sweep_cli.register(sub)
+    tune_cli.register(sub)
+    compare_cli.register(sub)
     register_plot_sweep(sub)
     return ap
 
