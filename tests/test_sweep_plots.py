@@ -1,6 +1,5 @@
-"""hmpc plot-sweep on a small real sweep folder: 2 x 2 grid of planner.beta41 / planner.beta5 x 2
-seeds of shared-control, episodes run by hmpc_env.runner.run_episode and written in the sweep
-folder layout (sweep.json, rows/ as Parquet, rows.csv)."""
+"""hmpc plot-sweep on a small real sweep folder: `hmpc sweep` of a 2 x 2 grid of planner.beta41 /
+planner.beta5 x 2 seeds of a shortened shared-control, plus one errored row (a part of its own)."""
 from __future__ import annotations
 
 import itertools
@@ -9,6 +8,7 @@ import json
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv
+import pyarrow.dataset
 import pyarrow.parquet
 import pytest
 
@@ -16,8 +16,7 @@ from hmpc_env.cli import main
 from hmpc_env.config import ConfigError
 from hmpc_env.sweep.plots import pareto_front, plot_sweep, read_sweep
 
-GRID = {"planner.beta41": (0.5, 4.0), "planner.beta5": (0.1, 1.0)}
-SEEDS = (0, 1)
+SEEDS = 2
 
 
 def _write_rows(folder, rows: list[dict]) -> None:
@@ -29,32 +28,15 @@ def _write_rows(folder, rows: list[dict]) -> None:
 
 @pytest.fixture(scope="module")
 def sweep_dir(tmp_path_factory):
-    from hmpc_env.controllers import make_controller
-    from hmpc_env.runner import run_episode
-    from hmpc_env.scenario_args import make_env
-
-    folder = tmp_path_factory.mktemp("sweep")
-    keys = list(GRID)
-    spec = {"swept": keys, "scenarios": ["shared-control"], "humans": ["step-steer"], "controller": "hmpc"}
-    (folder / "sweep.json").write_text(json.dumps(spec))
-    rows = []
-    for point, values in enumerate(itertools.product(*GRID.values())):
-        planner = {k.split(".")[1]: v for k, v in zip(keys, values, strict=True)}
-        overrides = {"duration": 1.5, "step_time": 0.3, "planner": planner}
-        env = make_env("shared-control", overrides, render=False)
-        controller = make_controller("hmpc", env)
-        label = ",".join(f"{k.split('.')[1]}={v:g}" for k, v in zip(keys, values, strict=True))
-        for seed in SEEDS:
-            ep = run_episode(env, controller, seed)
-            metrics = {k: v for k, v in ep.metrics.items() if isinstance(v, (bool, int, float))}
-            rows.append({"task_id": f"{point}-{seed}", "point": point, "point_label": label,
-                         "scenario": "shared-control", "human": "step-steer", "controller": "hmpc", "seed": seed,
-                         "version": "test", "error": None, "elapsed_s": 0.0,
-                         **dict(zip(keys, values, strict=True)), "config": json.dumps(overrides), **metrics})
-        env.close()
-    rows.append({**rows[0], "task_id": "0-9", "seed": 9, "error": "RuntimeError: worker died",
-                 **{k: None for k in metrics}})  # an errored row: null metrics, ignored by the plots
-    _write_rows(folder, rows)
+    folder = tmp_path_factory.mktemp("sweep") / "sweep"
+    assert main(["sweep", "shared-control", "--grid", "planner.beta41=0.5,4", "--grid", "planner.beta5=0.1,1",
+                 "--episodes", str(SEEDS), "--set", "duration=1.5", "--set", "step_time=0.3", "--out", str(folder)]) == 0
+    table = pyarrow.dataset.dataset(folder / "rows", format="parquet").to_table()
+    row = table.slice(0, 1).to_pylist()[0]
+    metrics = [f.name for f in table.schema if pa.types.is_floating(f.type) or pa.types.is_boolean(f.type)]
+    bad = {**row, **{k: None for k in metrics if not k.startswith("planner.")}, "task_id": "errored", "seed": 99,
+           "error": "RuntimeError: worker died"}  # an errored row: null metrics, left out of the plots
+    pyarrow.parquet.write_table(pa.Table.from_pylist([bad], schema=table.schema), folder / "rows" / "zz-errored.parquet")
     return folder
 
 
@@ -67,7 +49,7 @@ def _is_image(path) -> bool:
 
 def test_plot_sweep_writes_three_non_blank_figures(sweep_dir, tmp_path):
     sweep = read_sweep(sweep_dir)
-    assert sweep.n == len(SEEDS) * 4 and sweep.errors == 1  # the errored row is left out
+    assert sweep.n == SEEDS * 4 and sweep.errors == 1  # the errored row is left out
     paths = plot_sweep(sweep_dir, metric="intervention_steer_mean_deg", out=tmp_path / "figs")
     assert [p.name for p in paths] == ["metric_intervention_steer_mean_deg.png", "intervention_vs_margin.png",
                                        "cycle_time.png"]
