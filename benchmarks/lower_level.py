@@ -80,6 +80,7 @@ class Input:
     human: HumanInput
     weights: MPCCWeights | None
     limits: Limits | None
+    auto_weights: MPCCWeights | None = None  # the automation level's (the planner's filter mode sets them)
 
 
 def record(scenario: str, cycles: int | None, seed: int = 0) -> tuple[MPCCConfig, list[Input]]:
@@ -94,9 +95,9 @@ def record(scenario: str, cycles: int | None, seed: int = 0) -> tuple[MPCCConfig
     inputs: list[Input] = []
     solve = mpcc.solve
 
-    def recording(ego, path, obstacles=(), human=None, weights=None, limits=None, budget_ms=None):
-        inputs.append(Input(ego, path, tuple(obstacles), human or HumanInput(), weights, limits))
-        return solve(ego, path, obstacles, human, weights, limits, budget_ms)
+    def recording(ego, path, obstacles=(), human=None, weights=None, limits=None, budget_ms=None, auto_weights=None):
+        inputs.append(Input(ego, path, tuple(obstacles), human or HumanInput(), weights, limits, auto_weights))
+        return solve(ego, path, obstacles, human, weights, limits, budget_ms, auto_weights)
 
     mpcc.solve = recording  # type: ignore[method-assign]
     run_episode(env, controller, seed, max_steps=cycles)
@@ -108,7 +109,7 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
              ) -> tuple[MPCCConfig, dict[str, list[Input]]]:
     """The inputs of each scenario's episode, recorded now or read from ``cache`` (a pickle this
     function wrote for the same scenarios, cycles and seed: replays on exactly the same inputs)."""
-    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 4}
+    key = {"scenarios": list(scenarios), "cycles": cycles, "seed": seed, "format": 5}
     if cache and Path(cache).is_file():
         with open(cache, "rb") as f:
             saved = pickle.load(f)
@@ -121,7 +122,7 @@ def recorded(scenarios: list[str], cycles: int | None, seed: int, cache: str | N
     if cache:
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
         with open(cache, "wb") as f:
-            plain = {name: [(i.ego, i.path, i.obstacles, i.human, i.weights, i.limits) for i in rows]
+            plain = {name: [(i.ego, i.path, i.obstacles, i.human, i.weights, i.limits, i.auto_weights) for i in rows]
                      for name, rows in episodes.items()}
             pickle.dump({"key": key, "config": config, "episodes": plain}, f)
     return config, episodes
@@ -245,7 +246,8 @@ def replay_backend(config: MPCCConfig, backend: str, episodes: dict[str, list[In
         rows = []
         for inp in inputs:
             c0 = time.process_time()
-            plan = mpcc.solve(inp.ego, inp.path, inp.obstacles, inp.human, inp.weights, inp.limits, BUDGET_MS)
+            plan = mpcc.solve(inp.ego, inp.path, inp.obstacles, inp.human, inp.weights, inp.limits, BUDGET_MS,
+                              inp.auto_weights)
             cpu = 1e3 * (time.process_time() - c0)
             first = PlanLevel.AUTO if mpcc._weights(inp.weights).human_free else PlanLevel.SHARED
             rows.append({"ms": plan.solve_ms, "cpu_ms": cpu, "level": str(PlanLevel(plan.status)), "first": PlanLevel(plan.status) is first,
