@@ -19,3 +19,24 @@ def mpcc() -> MPCC:
 def planner(mpcc: MPCC) -> MPCC:
     mpcc.reset()
     return mpcc
+
+
+@pytest.fixture(autouse=True)
+def iteration_budget(request, monkeypatch):
+    """Closed-loop tests check what the planner does, not how loaded CI's two cores are: every
+    env's planner (hmpc_env.policy.planner_config_for) runs with ``planner.lower.budget:
+    iterations``, the deterministic budget sweeps use. A test marked ``wall_budget`` keeps the
+    scenario's wall-clock budget."""
+    if request.node.get_closest_marker("wall_budget"):
+        return
+    import dataclasses
+
+    import hmpc_env.policy as policy
+
+    original = policy.planner_config_for
+
+    def with_iterations(env, mode=None, config=None):
+        c = original(env, mode, config)
+        return dataclasses.replace(c, lower=dataclasses.replace(c.lower, budget="iterations"))
+
+    monkeypatch.setattr(policy, "planner_config_for", with_iterations)
