@@ -89,7 +89,10 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
 def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subprocess.Popen:
     """Run ``hmpc ARGS`` in a process; send it ``sig`` once ``rows`` part files exist."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-m", "hmpc_env.cli", *args], env=env, cwd=ROOT,
+    # a test runner's worker may ignore SIGINT and a child inherits that: the sweep takes Ctrl-C as from a terminal
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "sys.argv = ['hmpc', *sys.argv[1:]]; runpy.run_module('hmpc_env.cli', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", code, *args], env=env, cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while len(list((out / "rows").glob("part-*.parquet"))) < rows and proc.poll() is None:
