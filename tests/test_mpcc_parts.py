@@ -1,4 +1,5 @@
-"""The lower level's parts: model, path windows, warm-start shift, backends, compiled cache."""
+"""The lower level's parts: model, path windows, warm-start shift, backends, compiled cache. Solvers run
+with the iteration budget (planner.lower.budget): what they solve, not how loaded the machine is."""
 from __future__ import annotations
 
 import math
@@ -69,7 +70,7 @@ def test_windows_reproduce_the_path() -> None:
 
 def test_many_short_pieces_and_another_order() -> None:
     """P = 30 pieces of ~4 m (nodes leave their first windows) and quintic pieces."""
-    planner = MPCC(MPCCConfig())
+    planner = MPCC(MPCCConfig(budget="iterations"))
     x = np.linspace(-5.0, 115.0, 800)
     y = 1.5 * np.sin(x / 15.0)
     for pieces, order in ((30, 3), (6, 5)):
@@ -116,7 +117,7 @@ def test_rotation_of_the_shift() -> None:
 def test_other_backends_agree_with_sqp(backend: str) -> None:
     path = arc_path(40.0, 5.0, np.pi / 2, 2.5, -2.5, 8.0)
     opts = SolverOptions(backend=backend, codegen=backend != "ipopt")  # ipopt: pure CasADi here
-    other, ref = MPCC(MPCCConfig(solver=opts)), MPCC(MPCCConfig())
+    other, ref = MPCC(MPCCConfig(budget="iterations", solver=opts)), MPCC(MPCCConfig(budget="iterations"))
     ego = EgoState(v=6.0)
     for _ in range(15):  # RTI's steady state is what the real-time scheme promises
         a = other.solve(ego, path, (), HumanInput())
@@ -129,7 +130,7 @@ def test_other_backends_agree_with_sqp(backend: str) -> None:
 
 def test_without_a_compiler_the_solver_runs_in_casadi(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(codegen, "find_compiler", lambda preferred="gcc": None)
-    planner = MPCC(MPCCConfig())
+    planner = MPCC(MPCCConfig(budget="iterations"))
     assert not planner.solver(3, 1).compiled
     plan = planner.solve(EgoState(v=6.0), straight_path(80.0, 2.5, -2.5, 8.0), (), HumanInput())
     assert plan.ok
@@ -208,7 +209,7 @@ def test_obstacle_slots(monkeypatch: pytest.MonkeyPatch) -> None:
     assert MPCCConfig(n_obstacles=3).slots(3) == 3
     assert MPCCConfig(slot_buckets=False).slots(1) == 4
     # more obstacles than slots: the nearest are kept
-    planner = MPCC(MPCCConfig(n_obstacles=1))
+    planner = MPCC(MPCCConfig(budget="iterations", n_obstacles=1))
     far = ObstacleTrack(1, 4.7, 1.8, np.tile([60.0, 0.0, 0.0, 0.0], (31, 1)))
     near = ObstacleTrack(2, 4.7, 1.8, np.tile([30.0, 0.0, 0.0, 0.0], (31, 1)))
     assert [o.ident for o in planner._select_obstacles([far, near])] == [2]
@@ -223,7 +224,7 @@ def test_single_piece_path_and_time_decay() -> None:
     assert wh_step[0] == wh_time[0] == 6.0 and wt_step[0] == 0.0
     np.testing.assert_allclose(wh_step[:11], wh_time[:11])  # identical on the 0.1 s steps
     assert wh_time[20] < wh_step[20]  # t_20 = 3 s: k = 30 first-step units, not 20 steps
-    planner = MPCC(MPCCConfig(decay_index="time"))
+    planner = MPCC(MPCCConfig(budget="iterations", decay_index="time"))
     path = straight_path(100.0, 2.5, -2.5, 8.0, pieces=1, order=3)
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput())
     assert plan.ok
@@ -231,14 +232,14 @@ def test_single_piece_path_and_time_decay() -> None:
 
 
 def test_prepare_builds_every_bucket() -> None:
-    planner = MPCC(MPCCConfig(n_obstacles=2))
+    planner = MPCC(MPCCConfig(budget="iterations", n_obstacles=2))
     solvers = planner.prepare(3)
     assert [s.ocp.shape.n_obstacles for s in solvers] == [1, 2]
 
 
 def test_rti_rescues_a_rejected_iteration() -> None:
     """A car appears in the lane: one real-time iteration cannot absorb it, the full SQP does."""
-    planner = MPCC(MPCCConfig(solver=SolverOptions(backend="rti")))
+    planner = MPCC(MPCCConfig(budget="iterations", solver=SolverOptions(backend="rti")))
     path = straight_path(100.0, 2.5, -2.5, 8.0)
     ego = EgoState(v=8.0)
     for _ in range(5):
@@ -265,8 +266,8 @@ def test_rti_rescues_a_rejected_iteration() -> None:
 def test_compiled_and_virtual_machine_solvers_agree(monkeypatch: pytest.MonkeyPatch) -> None:
     path = arc_path(40.0, 5.0, np.pi / 2, 2.5, -2.5, 8.0)
     car = ObstacleTrack(3, 4.7, 1.8, np.tile([20.0, 4.5, 0.0, 0.0], (31, 1)))
-    compiled = MPCC(MPCCConfig()).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    compiled = MPCC(MPCCConfig(budget="iterations")).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
     monkeypatch.setattr(codegen, "find_compiler", lambda preferred="gcc": None)
-    vm = MPCC(MPCCConfig()).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    vm = MPCC(MPCCConfig(budget="iterations")).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
     assert compiled.ok and vm.ok
     np.testing.assert_allclose(compiled.u, vm.u, atol=1e-8)
