@@ -66,6 +66,23 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class ControlsConfig:
+    """Keyboard and gamepad input of ``hmpc play``."""
+
+    steer_rate_deg: float = option(30.0, "steering wheel speed while a steering key is held [deg/s]", min=1.0, max=360.0)
+    return_rate_deg: float = option(8.0, "speed of the wheel's return to the centre when no steering key is held "
+                                         "[deg/s]; 0 holds the angle", min=0.0, max=360.0)
+    steer_max_deg: float = option(36.0, "the wheel's end stop [deg]", min=1.0, max=90.0)
+    throttle: float = option(2.0, "acceleration while the throttle key is held [m/s^2]", min=0.0, max=10.0)
+    brake: float = option(4.0, "deceleration while the brake key is held [m/s^2]", min=0.0, max=10.0)
+    coast: float = option(-0.3, "acceleration with neither key held (rolling resistance) [m/s^2]", min=-5.0, max=0.0)
+    deadzone: float = option(0.08, "gamepad: axis values below this read as 0", min=0.0, max=0.9)
+    steer_axis: int = option(0, "gamepad: the steering axis (left stick x)", min=0, max=15)
+    throttle_axis: int = option(5, "gamepad: the throttle axis (right trigger, -1 at rest)", min=0, max=15)
+    brake_axis: int = option(4, "gamepad: the brake axis (left trigger, -1 at rest)", min=0, max=15)
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     """Keys every scenario has."""
 
@@ -85,6 +102,7 @@ class ScenarioConfig:
     adapter: AdapterConfig = section(AdapterConfig, "what the planner sees of the env, the junction rule "
                                      "(hmpc_env.adapter.AdapterConfig)")
     reward: RewardConfig = section(RewardConfig, "the env's reward terms")
+    controls: ControlsConfig = section(ControlsConfig, "keyboard and gamepad input of `hmpc play` (hmpc_env.play.controls)")
 
     def __post_init__(self):
         if self.simulation_frequency % self.policy_frequency:

@@ -12,6 +12,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
+from hmpc_env.road.network import lane_polygons
 from planners.geometry import body_corners
 from planners.types import PlanLevel
 
@@ -22,16 +23,6 @@ LEVEL_ORDER = list(LEVEL_COLOURS)
 
 def _levels(episode) -> list[PlanLevel | None]:
     return [None if s.get("plan_level") is None else PlanLevel(s["plan_level"]) for s in episode.steps]
-
-
-def _lane_polygons(net, lanes) -> list[np.ndarray]:
-    polys = []
-    for idx in lanes:
-        lane = net.lane(idx)
-        s = np.linspace(0.0, lane.length, max(int(lane.length / 1.0), 2))
-        w = 0.5 * lane.widths(s)
-        polys.append(np.vstack([lane.map_points(s, w), lane.map_points(s[::-1], -w[::-1])]))
-    return polys
 
 
 def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
@@ -45,8 +36,8 @@ def plot_trajectory(env, episode, path: str | Path, title: str = "") -> Path:
     span_x, span_y = np.ptp(xs) + 2 * pad, np.ptp(ys) + 2 * pad
     fig = Figure(figsize=(11, float(np.clip(11 * span_y / span_x, 3.5, 11))))
     ax = fig.subplots()
-    ax.add_collection(PolyCollection(_lane_polygons(net, net.lane_indices), facecolor="0.88", edgecolor="none"))
-    ax.add_collection(PolyCollection(_lane_polygons(net, sorted(base.area.lanes)), facecolor="#bfe3f5",
+    ax.add_collection(PolyCollection(lane_polygons(net, net.lane_indices), facecolor="0.88", edgecolor="none"))
+    ax.add_collection(PolyCollection(lane_polygons(net, sorted(base.area.lanes)), facecolor="#bfe3f5",
                                      edgecolor="none", label="driving area"))
     every = max(int(round(0.2 * base.scenario.policy_frequency)), 1)
     vmax = max(float(ego[:, 4].max()), 1.0)

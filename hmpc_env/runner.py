@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import gc
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -63,32 +64,42 @@ def frozen_heap():
         gc.unfreeze()
 
 
-def run_episode(env, controller, seed: int, frames: list | None = None, max_steps: int | None = None) -> Episode:
-    """Run one episode; ``frames`` (a list) collects rendered rgb frames when given."""
+def run_episode(env, controller, seed: int, frames: list | None = None, max_steps: int | None = None,
+                on_step: Callable[[Episode], bool] | None = None) -> Episode:
+    """Run one episode; ``frames`` (a list) collects rendered rgb frames with the HUD
+    (:mod:`hmpc_env.play.hud`) when given; ``on_step(episode)`` runs after each step and ends
+    the episode early by returning False (``hmpc play``'s window loop)."""
     with frozen_heap():
-        return _run_episode(env, controller, seed, frames, max_steps)
+        return _run_episode(env, controller, seed, frames, max_steps, on_step)
 
 
-def _run_episode(env, controller, seed: int, frames: list | None, max_steps: int | None) -> Episode:
+def _run_episode(env, controller, seed: int, frames: list | None, max_steps: int | None,
+                 on_step: Callable[[Episode], bool] | None) -> Episode:
     obs, info = env.reset(seed=seed)
     controller.reset(env)
     ep = Episode(seed=seed)
     _record(env, ep)
     done, k = False, 0
     while not done and (max_steps is None or k < max_steps):
+        proposal = info["human_action"]  # the human's command this step answers
         action, extra = controller.act(obs, info)
         obs, reward, terminated, truncated, info = env.step(action)
         step = {**info, **{key: val for key, val in extra.items() if not key.startswith("_")}}
         step.pop("applied_action", None), step.pop("human_action", None), step.pop("rewards", None)
         step["human_steer"] = float(info["human_action"][1])
+        step["human_accel_in"], step["human_steer_in"] = float(proposal[0]), float(proposal[1])
         ep.steps.append(step)
         if "_plan_map" in extra:
             ep.plans.append(extra["_plan_map"])
         _record(env, ep)
         if frames is not None:
-            frames.append(env.render())
+            from hmpc_env.play.hud import frame
+
+            frames.append(frame(env, step, title=getattr(controller, "name", "")))
         done = terminated or truncated
         k += 1
+        if on_step is not None and on_step(ep) is False:
+            break
     ep.metrics = {"seed": seed, **summarize(ep.steps, 1.0 / env.unwrapped.scenario.policy_frequency)}
     return ep
 

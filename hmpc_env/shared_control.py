@@ -5,6 +5,7 @@ import numpy as np
 
 from hmpc_env.frames import ego_to_map, map_to_sim
 from hmpc_env.policy import policy_for
+from planners.lower.problem import ellipse_axes
 from planners.policy import HMPCPolicy
 
 
@@ -27,6 +28,23 @@ def plan_drawing(policy: HMPCPolicy, pose) -> dict:
     inp = policy.last_input
     if inp is not None:
         out["obstacles"] = [_to_map(o.states[:, 0], o.states[:, 1], pose) for o in inp.obstacles]
+        out["ellipses"] = [_to_map(e[:, 0], e[:, 1], pose) for o in inp.obstacles
+                           for e in _ellipses(o, policy.planner.config.lower)]
+    return out
+
+
+def _ellipses(track, lower, every: int = 5, n: int = 24) -> list[np.ndarray]:
+    """The obstacle's ellipses of eqs. (15)-(16) at every ``every``-th horizon node, as outlines
+    in the ego frame (semi-axes as the lower level sets them, problem.obstacle_params)."""
+    st = np.asarray(track.states, dtype=float)[::every]
+    a_min = track.length / np.sqrt(2.0) if lower.ellipse_a_min is None else lower.ellipse_a_min
+    b_min = track.width / np.sqrt(2.0) if lower.ellipse_b_min is None else lower.ellipse_b_min
+    a, b = ellipse_axes(st[:, 3], a_min, b_min, lower.ellipse_growth, lower.ellipse_rate)
+    t = np.linspace(0.0, 2.0 * np.pi, n)
+    out = []
+    for (x, y, phi, _), ak, bk in zip(st, a, b):
+        ex, ey = ak * np.cos(t), bk * np.sin(t)
+        out.append(np.column_stack([x + ex * np.cos(phi) - ey * np.sin(phi), y + ex * np.sin(phi) + ey * np.cos(phi)]))
     return out
 
 
@@ -63,7 +81,7 @@ class PlannerController:
         return action, extra
 
     def draw(self, surface) -> None:
-        """Reference path (orange), plan (blue) and predicted obstacles (red) on highway-env's surface."""
+        """Reference path (orange), plan (blue) and the predicted obstacles' ellipses (red) on highway-env's surface."""
         import pygame
 
         drawing = getattr(self, "_drawing", None) or {}
@@ -72,7 +90,6 @@ class PlannerController:
             if pts is not None and len(pts) > 1:
                 sx, sy = map_to_sim(pts[:, 0], pts[:, 1])
                 pygame.draw.lines(surface, colour, False, [surface.pos2pix(a, b) for a, b in zip(sx, sy)], width)
-        for track in drawing.get("obstacles", []):
-            sx, sy = map_to_sim(track[:, 0], track[:, 1])
-            for a, b in list(zip(sx, sy))[::5]:
-                pygame.draw.circle(surface, (220, 40, 40), surface.pos2pix(a, b), max(surface.pix(1.0), 2), 1)
+        for outline in drawing.get("ellipses", []):
+            sx, sy = map_to_sim(outline[:, 0], outline[:, 1])
+            pygame.draw.lines(surface, (220, 40, 40), True, [surface.pos2pix(a, b) for a, b in zip(sx, sy)], 1)

@@ -112,6 +112,7 @@ class HMPCEnv(AbstractEnv):
         self.tracker: RouteTracker | None = None
         self.route_position = None
         self.human = None
+        self.driver = None  # a HumanDriver used instead of the scenario's `human` (a keyboard, a recording)
         self.overlay = None  # callable(surface) drawn over each rendered frame
         self.route_targets: dict = {}  # (from, to) -> lane index the route wants on that edge
         self._human_action = np.zeros(2)
@@ -167,7 +168,7 @@ class HMPCEnv(AbstractEnv):
         self._update_route_position()
         self._prev_progress = self.route_position.progress
         self._prev_accel = 0.0
-        self.human = make_human(self.scenario.human, self.scenario)
+        self.human = self.driver if self.driver is not None else make_human(self.scenario.human, self.scenario)
         self.human.reset(self, rng)
         self._human_action = self.human.act(self)
 

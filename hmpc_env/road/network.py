@@ -241,3 +241,13 @@ class DrivingArea:
         """Smallest margin of the four body corners (sim frame pose): < 0 means off the area."""
         return float(np.min(self.margins(body_corners(position, heading, length, width))))
 
+
+def lane_polygons(net: LaneNetwork, lanes) -> list[np.ndarray]:
+    """Each lane's outline in the map frame (centre line +/- half its width, every metre)."""
+    polys = []
+    for idx in lanes:
+        lane = net.lane(idx)
+        s = np.linspace(0.0, lane.length, max(int(lane.length / 1.0), 2))
+        w = 0.5 * lane.widths(s)
+        polys.append(np.vstack([lane.map_points(s, w), lane.map_points(s[::-1], -w[::-1])]))
+    return polys

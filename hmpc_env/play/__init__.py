@@ -1,0 +1,3 @@
+"""Drive it yourself: keyboard and gamepad input (``controls``), the HUD (``hud``), recordings
+that replay exactly (``recording``), the ``hmpc play`` / ``hmpc replay`` commands (``commands``)
+and behaviour cloning from recordings (``bc``). Nothing heavy is imported here."""
