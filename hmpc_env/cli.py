@@ -19,6 +19,7 @@ from pathlib import Path
 from hmpc_env import compare as compare_cli
 from hmpc_env.config import ConfigError
 from hmpc_env.controllers import CONTROLLERS
+from hmpc_env.play import commands as play_commands
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
 from hmpc_env.report import print_table
@@ -164,6 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep_cli.register(sub)
     tune_cli.register(sub)
     compare_cli.register(sub)
+    play_commands.register(sub)  # hmpc play, hmpc replay
     return ap
 
 

@@ -9,7 +9,7 @@ from math import degrees
 
 import numpy as np
 
-from hmpc_env.play.view import render_road
+from hmpc_env.play.view import draw_road
 
 PANEL_WIDTH = 300
 BACKGROUND = (24, 26, 30)
@@ -56,12 +56,36 @@ def hud_state(env, step: dict, title: str = "") -> HudState:
                     level=None if level is None else str(level), cycle_ms=step.get("cycle_ms"), title=title)
 
 
-def _fonts():
-    import pygame
+_FONTS: dict = {}
+_PANELS: dict = {}
+_TEXT: dict = {}
 
-    if not pygame.font.get_init():
-        pygame.font.init()
-    return pygame.font.Font(None, 22), pygame.font.Font(None, 30)
+
+class _Font:
+    """pygame's default font with its rendered strings cached (labels repeat every frame)."""
+
+    def __init__(self, size: int):
+        import pygame
+
+        if not pygame.font.get_init():
+            pygame.font.init()
+        self.font = pygame.font.Font(None, size)
+        self.size = size
+
+    def render(self, text: str, antialias: bool, colour):
+        key = (self.size, text, colour)
+        out = _TEXT.get(key)
+        if out is None:
+            if len(_TEXT) > 2000:
+                _TEXT.clear()
+            out = _TEXT[key] = self.font.render(text, antialias, colour)
+        return out
+
+
+def _fonts():
+    if not _FONTS:
+        _FONTS["small"], _FONTS["big"] = _Font(22), _Font(30)
+    return _FONTS["small"], _FONTS["big"]
 
 
 def _gauge(surface, font, y: int, label: str, lo: float, hi: float, human: float, applied: float, unit: str) -> int:
@@ -103,7 +127,9 @@ def draw_panel(state: HudState, height: int):
     import pygame
 
     small, big = _fonts()
-    surface = pygame.Surface((PANEL_WIDTH, height))
+    surface = _PANELS.get(height)
+    if surface is None:
+        surface = _PANELS[height] = pygame.Surface((PANEL_WIDTH, height))
     surface.fill(BACKGROUND)
     y = 10
     if state.title:
@@ -152,18 +178,32 @@ def draw_panel(state: HudState, height: int):
     return surface
 
 
-def compose(road: np.ndarray, state: HudState) -> np.ndarray:
-    """The road frame (h, w, 3) with the HUD panel on its right: (h, w + PANEL_WIDTH, 3)."""
+def hud_surface(env, state: HudState):
+    """The road view with the HUD panel on its right, as one pygame Surface."""
     import pygame
 
-    panel = pygame.surfarray.array3d(draw_panel(state, road.shape[0])).transpose(1, 0, 2)
-    return np.concatenate([road, panel], axis=1)
+    road = draw_road(env)
+    w, h = road.get_size()
+    out = getattr(env.unwrapped, "_hud_surface", None)
+    if out is None or out.get_size() != (w + PANEL_WIDTH, h):
+        out = env.unwrapped._hud_surface = pygame.Surface((w + PANEL_WIDTH, h))
+    out.blit(road, (0, 0))
+    out.blit(draw_panel(state, h), (w, 0))
+    return out
+
+
+def to_array(surface) -> np.ndarray:
+    """A pygame Surface as an (h, w, 3) uint8 array."""
+    import pygame
+
+    w, h = surface.get_size()
+    return np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3)
 
 
 def frame(env, step: dict, title: str = "", **extra) -> np.ndarray:
-    """The road (:func:`hmpc_env.play.view.render_road`) and the HUD of ``step``; ``extra`` sets
-    further :class:`HudState` fields (``loop_hz``, ``banner``, ``help``)."""
+    """The road and the HUD of a runner ``step`` as an rgb array; ``extra`` sets further
+    :class:`HudState` fields (``loop_hz``, ``banner``, ``help``)."""
     state = hud_state(env, step, title)
     for key, value in extra.items():
         setattr(state, key, value)
-    return compose(render_road(env), state)
+    return to_array(hud_surface(env, state))
