@@ -153,3 +153,21 @@ def test_bad_recordings_and_a_missing_gamepad_are_clear_errors(tmp_path, capsys)
     assert "not an hmpc recording" in capsys.readouterr().err
     assert main(["play", "shared-control", "--human", "gamepad", "--max-steps", "1"]) == 2
     assert "no gamepad" in capsys.readouterr().err
+
+
+def test_behaviour_cloning_reproduces_the_recorded_human(tmp_path):
+    from stable_baselines3 import PPO
+
+    from hmpc_env.play.bc import fit_bc, pairs
+
+    env = make_env("left-turn", {"human": "lane-keep"}, render=False)
+    _, rec = drive(env, make_controller("human", env), 0, max_steps=60)
+    saved = fit_bc([rec.save(tmp_path / "drive")], tmp_path / "bc", epochs=150, env=env)
+    assert saved.exists() and (tmp_path / "bc.json").exists()
+    obs, act = pairs([rec])
+    act = np.clip(act, env.action_space.low, env.action_space.high)
+    predicted, _ = PPO.load(saved, device="cpu").predict(obs, deterministic=True)
+    scale = env.action_space.high - env.action_space.low
+    fitted = np.mean(((predicted - act) / scale) ** 2)
+    zero = np.mean((act / scale) ** 2)
+    assert fitted < 0.25 * zero, (fitted, zero)

@@ -1,0 +1,90 @@
+"""Behaviour cloning from recordings: a human-driver surrogate fitted to what people did.
+
+Each recording gives (observation, human command) pairs: the observation the env produced at a
+step and the command the human proposed then, in physical units (``Recording.obs``,
+``Recording.human``). :func:`fit_bc` builds an SB3 PPO model on the recorded env's spaces and
+fits its ``ActorCriticPolicy``'s deterministic action (the Gaussian's mean) to those commands
+by supervised regression with torch; the model is saved with ``model.save(PATH)`` beside a
+``PATH.json`` sidecar, the format of the learned humans (``human: model:PATH``).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_env.errors import ConfigError
+from hmpc_env.play.recording import Recording, env_of, load
+
+
+def pairs(recordings: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
+    """The (observation, human command) pairs of the recordings, stacked; the commands clipped
+    to the action space's bounds as the actuators take them."""
+    obs = [r.obs for r in recordings]
+    dims = {o.shape[1] for o in obs}
+    if len(dims) != 1:
+        raise ConfigError(f"recordings with different observation sizes {sorted(dims)}: fit one env at a time")
+    return (np.concatenate(obs).astype(np.float32),
+            np.concatenate([r.human[:len(r.obs)] for r in recordings]).astype(np.float32))
+
+
+def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epochs: int = 200, lr: float = 1e-3,
+           batch_size: int = 256, seed: int = 0, command: str = "", env=None) -> Path:
+    """Fit a policy to the recordings' human commands; returns the saved model's path (``.zip``).
+    ``env``: the recorded env, if at hand (else it is made from the first recording's config)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from hmpc_env.cli import version
+
+    recs = [r if isinstance(r, Recording) else load(r) for r in recordings]
+    if not recs:
+        raise ConfigError("behaviour cloning needs at least one recording")
+    envs = {r.meta["env"] for r in recs}
+    if len(envs) != 1:
+        raise ConfigError(f"recordings of different envs {sorted(envs)}: fit one env at a time")
+    own = env is None
+    env = env_of(recs[0]) if own else env
+    obs, act = pairs(recs)
+    low, high = env.action_space.low, env.action_space.high
+    act = np.clip(act, low, high)
+    if obs.shape[1:] != env.observation_space.shape:
+        raise ConfigError(f"recorded observations have shape {obs.shape[1:]}, the env's {env.observation_space.shape}")
+    model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
+    policy = model.policy
+    policy.set_training_mode(True)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=lr)
+    x, y = torch.as_tensor(obs), torch.as_tensor(act)
+    scale = torch.as_tensor(high - low)  # both axes count alike: errors over their range
+    gen = torch.Generator().manual_seed(seed)
+    loss = torch.tensor(float("nan"))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small batches: on a loaded 2-core machine 2 threads ran 17x slower
+    try:
+        for _ in range(epochs):
+            for idx in torch.randperm(len(x), generator=gen).split(batch_size):
+                mean = policy.get_distribution(x[idx]).distribution.mean  # the deterministic action
+                loss = (((mean - y[idx]) / scale) ** 2).mean()
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+    finally:
+        torch.set_num_threads(threads)
+    policy.set_training_mode(False)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out)
+    saved = out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
+    base = env.unwrapped
+    sidecar = {"algo": "PPO", "trained_by": "behaviour cloning (hmpc_env.play.bc)",
+               "action": {"type": "hmpc", "units": "physical", "low": low.tolist(), "high": high.tolist()},
+               "observation": {"type": "hmpc", "observed_vehicles": base.scenario.observed_vehicles,
+                               "shape": list(env.observation_space.shape)},
+               "env": recs[0].meta["env"], "scenario": recs[0].meta["config"].get("description", ""),
+               "version": version(), "command": command, "recordings": [r.meta.get("created", "") for r in recs],
+               "pairs": len(x), "epochs": epochs, "loss": float(loss.detach())}
+    Path(str(out) + ".json").write_text(json.dumps(sidecar, indent=2))
+    if own:
+        env.close()
+    return saved
