@@ -64,7 +64,7 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
     try:
         for _ in range(epochs):
             for idx in torch.randperm(len(x), generator=gen).split(batch_size):
-                mean = policy.get_distribution(x[idx]).distribution.mean  # the deterministic action
+                mean = policy.get_distribution(x[idx]).mode()  # the deterministic action
                 loss = (((mean - y[idx]) / scale) ** 2).mean()
                 optimiser.zero_grad()
                 loss.backward()

@@ -49,6 +49,7 @@ def _record_path(base: str, k: int) -> Path:
 
 def cmd_play(args) -> int:
     from hmpc_env.controllers import make_controller
+    from hmpc_env.humans import HumanDriver
     from hmpc_env.humans.interactive import GamepadHuman, KeyboardHuman
     from hmpc_env.play.recording import drive
     from hmpc_env.play.window import KeyTracker, Window, gamepad_axes
@@ -66,7 +67,7 @@ def cmd_play(args) -> int:
     pygame.display.init()
     tracker = KeyTracker()
     base = env.unwrapped
-    driver = None
+    driver: HumanDriver | None = None
     if args.human == "keyboard":
         driver = KeyboardHuman(base.scenario, tracker.keys)
     elif args.human == "gamepad":

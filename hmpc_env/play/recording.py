@@ -18,6 +18,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -70,7 +71,8 @@ class Recording:
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, meta=np.array(json.dumps(self.meta)), **self.arrays)
+        arrays: dict[str, Any] = {"meta": np.array(json.dumps(self.meta)), **self.arrays}
+        np.savez_compressed(path, **arrays)
         return path
 
 

@@ -3,6 +3,7 @@ drawn each step, the loop paced at the scenario's policy rate."""
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -79,10 +80,12 @@ class Window:
         self.realtime = realtime
         self.wait_at_end = wait_at_end
         self.period = 1.0 / env.unwrapped.scenario.policy_frequency
-        self.screen = None
+        self.screen: Any = None
         self.outcome = "done"  # why the last episode ended: done, restart, quit
         self.busy: list[float] = []  # wall time per step without the pacing sleep [s]
+        self.stamps: list[float] = []  # when each step's loop went on [s]
         self._resume: float | None = None
+        self._deadline: float | None = None
         self._rate: float | None = None
 
     def _show(self, step: dict, banner: str = "") -> None:
@@ -107,14 +110,19 @@ class Window:
         self._show(episode.steps[-1])
         done = time.perf_counter()
         if self._resume is not None:  # the step, the planner and the drawing since the loop went on
-            busy = done - self._resume
-            self.busy.append(busy)
-            if self.realtime and busy < self.period:
-                time.sleep(self.period - busy)
-            now = time.perf_counter()
-            self._rate = 1.0 / (now - self._resume) if self._rate is None else \
-                0.8 * self._rate + 0.2 / (now - self._resume)
+            self.busy.append(done - self._resume)
+        self._deadline = done if self._deadline is None else self._deadline + self.period
+        if self.realtime:
+            wait = self._deadline - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            elif wait < -self.period:  # late by a whole step: no catching up
+                self._deadline = time.perf_counter()
+        if self._resume is not None:
+            dt = time.perf_counter() - self._resume
+            self._rate = 1.0 / dt if self._rate is None else 0.8 * self._rate + 0.2 / dt
         self._resume = time.perf_counter()
+        self.stamps.append(self._resume)
         return True
 
     def _pause(self, episode) -> bool:
@@ -123,7 +131,7 @@ class Window:
             self._show(episode.steps[-1], banner="PAUSED")
             for command in self.tracker.take():
                 if command == "pause":
-                    self._resume = None  # the pause is no loop time
+                    self._resume = self._deadline = None  # the pause is no loop time
                     return True
                 if command in ("quit", "restart"):
                     self.outcome = command
@@ -131,7 +139,7 @@ class Window:
             time.sleep(0.03)
 
     def start(self) -> None:
-        self.outcome, self._resume = "done", None
+        self.outcome, self._resume, self._deadline, self.stamps = "done", None, None, []
 
     def end(self, episode) -> str:
         """After an episode: restart or quit (waits for the key when interactive)."""
@@ -151,5 +159,8 @@ class Window:
         busy = np.array(self.busy[1:]) * 1e3  # the first step warms up (highway-env's viewer, fonts)
         if not len(busy):
             return {}
-        return {"steps": int(len(busy)), "busy_ms_p50": float(np.percentile(busy, 50)),
-                "busy_ms_p99": float(np.percentile(busy, 99)), "max_rate_hz": float(1e3 / np.percentile(busy, 50))}
+        out = {"steps": int(len(busy)), "busy_ms_p50": float(np.percentile(busy, 50)),
+               "busy_ms_p99": float(np.percentile(busy, 99)), "rate_allowed_hz": float(1e3 / np.percentile(busy, 50))}
+        if len(self.stamps) > 2:  # the last drive's loop rate, from its second step on
+            out["rate_kept_hz"] = float((len(self.stamps) - 2) / (self.stamps[-1] - self.stamps[1]))
+        return out
