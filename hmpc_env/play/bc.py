@@ -36,7 +36,7 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
     import torch
     from stable_baselines3 import PPO
 
-    from hmpc_env.cli import version
+    from hmpc_env.provenance import package_version as version
 
     recs = [r if isinstance(r, Recording) else load(r) for r in recordings]
     if not recs:

@@ -101,8 +101,8 @@ def recording_of(env, episode: Episode, recorder: Recorder, tape: list[np.ndarra
                  command: str = "") -> Recording:
     """The recording of an episode run with ``recorder`` as the controller and a
     :class:`hmpc_env.humans.interactive.TapedHuman` as the env's driver."""
-    from hmpc_env.cli import version
     from hmpc_env.config import _jsonable
+    from hmpc_env.provenance import package_version as version
 
     base = env.unwrapped
     steps = episode.steps
