@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-GIF_SCALE = 0.75  # GIF frames are resized (area-averaged) to 3/4: the HUD text stays readable, about half the file
+GIF_SCALE = 0.75  # GIF frames are resized (area-averaged) to 3/4 size: the HUD text stays readable, 56 % of the pixels
 FFMPEG_SUFFIXES = (".mp4", ".mov", ".mkv", ".avi", ".webm")
 
 

@@ -120,16 +120,17 @@ def test_hud_screenshot_shows_the_intervention_bar_grow():
     import pygame
 
     from hmpc_env.play.hud import INTERVENTION, PANEL_WIDTH
+    from hmpc_env.play.view import SIZE
 
     frames: list = []
     _, episode, _ = _keyboard_drive("shared-control", "hmpc", {0: [(pygame.KEYDOWN, pygame.K_LEFT)]}, 16,
                                     frames=frames)
     first, last = frames[0], frames[-1]
-    assert first.shape == (600, 800 + PANEL_WIDTH, 3)
+    assert first.shape == (SIZE[1], SIZE[0] + PANEL_WIDTH, 3)
     assert len(np.unique(first.reshape(-1, 3), axis=0)) > 20 and first.std() > 20  # not blank
 
     def bar(frame) -> int:
-        return int(np.all(frame[:, 800:] == INTERVENTION, axis=-1).sum())
+        return int(np.all(frame[:, SIZE[0]:] == INTERVENTION, axis=-1).sum())
 
     assert abs(episode.steps[-1]["intervention_steer"]) > radians(15)
     assert bar(last) > 5 * bar(first) + 300

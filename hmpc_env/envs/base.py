@@ -26,8 +26,6 @@ clipped to the action space's bounds (``intervention_*``).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
@@ -231,21 +229,14 @@ class HMPCEnv(AbstractEnv):
         self.road.vehicles = keep
 
     def render(self):
-        """highway-env's rendering, with ``self.overlay(surface)`` (e.g. the planner's paths) on top."""
-        if self.viewer is None and self.render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
-            # highway-env draws nothing under the dummy driver and needs no window: pygame's display
-            # starts with the offscreen driver, and the process's environment is left as it was
-            saved = os.environ.get("SDL_VIDEODRIVER")
-            os.environ["SDL_VIDEODRIVER"] = "offscreen"
-            try:
-                frame = super().render()
-            finally:
-                if saved is None:
-                    os.environ.pop("SDL_VIDEODRIVER", None)
-                else:
-                    os.environ["SDL_VIDEODRIVER"] = saved
-        else:
-            frame = super().render()
+        """``rgb_array``: the road of :mod:`hmpc_env.play.view` (asphalt, the driving area, the
+        vehicles and ``self.overlay``, e.g. the planner's paths) from the camera on the ego, drawn
+        without a window or a display. ``human``: highway-env's window, the overlay on top."""
+        if self.render_mode == "rgb_array":
+            from hmpc_env.play.view import draw_road, to_array
+
+            return to_array(draw_road(self))
+        frame = super().render()
         overlay = getattr(self, "overlay", None)
         if overlay is None or self.viewer is None or not self.viewer.enabled:
             return frame
@@ -255,7 +246,7 @@ class HMPCEnv(AbstractEnv):
 
             self.viewer.screen.blit(self.viewer.sim_surface, (0, 0))
             pygame.display.flip()
-        return self.viewer.get_image() if self.render_mode == "rgb_array" else None
+        return None
 
     def nearby_vehicles(self, radius: float) -> list:
         ego = self.vehicle

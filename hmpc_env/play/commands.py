@@ -18,8 +18,8 @@ def register(sub) -> None:
     pl.add_argument("scenario", help="a scenario name (`hmpc list`), its gym id or a YAML path")
     pl.add_argument("--controller", default="hmpc", choices=("hmpc", "human", "blend", "auto"),
                     help="who turns your input into the car's command (human: nobody)")
-    pl.add_argument("--human", default="keyboard",
-                    help="keyboard, gamepad, or a scripted driver's name to watch it (default: keyboard)")
+    pl.add_argument("--human", help="keyboard, gamepad, or a scripted driver's name to watch it "
+                                    "(default: the gamepad when one is connected, else the keyboard)")
     pl.add_argument("--record", metavar="PATH", help="write each drive to PATH (.npz; restarts: PATH-1.npz, ...)")
     pl.add_argument("--seed", type=int, default=0, help="the first drive's seed; a restart takes the next")
     pl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -58,7 +58,7 @@ def cmd_play(args) -> int:
 
     scenario = resolve_scenario(args.scenario)
     overrides, labels = parse_sets_labelled(args.set)
-    if args.human not in INPUTS:
+    if args.human is not None and args.human not in INPUTS:
         overrides["human"] = args.human
         labels[("human",)] = f"--human {args.human}"
     env = make_env(scenario, overrides, render=True, labels=labels)
@@ -68,13 +68,13 @@ def cmd_play(args) -> int:
     tracker = KeyTracker()
     base = env.unwrapped
     driver: HumanDriver | None = None
-    if args.human == "keyboard":
-        driver = KeyboardHuman(base.scenario, tracker.keys)
-    elif args.human == "gamepad":
-        axes = gamepad_axes(tracker)
-        if axes is None:
-            raise ConfigError("--human gamepad: pygame sees no gamepad connected; use --human keyboard")
-        driver = GamepadHuman(base.scenario, axes)
+    axes = gamepad_axes(tracker) if args.human in (None, "gamepad") else None
+    if args.human == "gamepad" and axes is None:
+        raise ConfigError("--human gamepad: pygame sees no gamepad connected; use --human keyboard")
+    if axes is not None:
+        driver, args.human = GamepadHuman(base.scenario, axes), "gamepad"
+    elif args.human in (None, "keyboard"):
+        driver, args.human = KeyboardHuman(base.scenario, tracker.keys), "keyboard"
     controller = make_controller(args.controller, env)
     window = Window(env, tracker, f"{Path(scenario).stem} [{args.controller}, {args.human}]",
                     realtime=not args.fast, wait_at_end=args.max_steps is None)

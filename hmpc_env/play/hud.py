@@ -9,9 +9,9 @@ from math import degrees
 
 import numpy as np
 
-from hmpc_env.play.view import draw_road
+from hmpc_env.play.view import draw_road, to_array
 
-PANEL_WIDTH = 300
+PANEL_WIDTH = 304
 BACKGROUND = (24, 26, 30)
 TEXT = (230, 230, 230)
 DIM = (150, 150, 160)
@@ -190,14 +190,6 @@ def hud_surface(env, state: HudState):
     out.blit(road, (0, 0))
     out.blit(draw_panel(state, h), (w, 0))
     return out
-
-
-def to_array(surface) -> np.ndarray:
-    """A pygame Surface as an (h, w, 3) uint8 array."""
-    import pygame
-
-    w, h = surface.get_size()
-    return np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3)
 
 
 def frame(env, step: dict, title: str = "", **extra) -> np.ndarray:

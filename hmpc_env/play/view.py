@@ -16,7 +16,7 @@ from highway_env.road.lane import LineType
 from hmpc_env.frames import map_to_sim
 from planners.geometry import body_corners
 
-SIZE = (800, 600)  # the road view [px]
+SIZE = (800, 608)  # the road view [px]; with the HUD 1104 x 608, multiples of 16 as video codecs want
 SCALING = 9.0  # [px/m]: a 4.7 m car is 42 px long, an 800 px view 89 m wide
 LOOK_AHEAD = 0.22  # the ego sits this share of the view behind its centre, along its heading
 GRASS = (118, 140, 104)
@@ -93,8 +93,6 @@ def _surface(base):
 
     surface = getattr(base, "_view_surface", None)
     if surface is None:
-        if not pygame.display.get_init():
-            pygame.display.init()  # drawing needs no window: SDL's dummy or offscreen driver does
         surface = WorldSurface(SIZE, 0, pygame.Surface(SIZE))
         surface.scaling = SCALING
         base._view_surface = surface
@@ -131,3 +129,11 @@ def draw_road(env):
     if overlay is not None:
         overlay(surface)
     return surface
+
+
+def to_array(surface) -> np.ndarray:
+    """A pygame Surface as an (h, w, 3) uint8 array."""
+    import pygame
+
+    w, h = surface.get_size()
+    return np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3).copy()
