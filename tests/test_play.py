@@ -2,6 +2,7 @@
 in a headless screenshot, and the play / replay commands end to end (SDL's dummy driver)."""
 from __future__ import annotations
 
+import json
 import os
 from math import radians
 
@@ -164,7 +165,10 @@ def test_behaviour_cloning_reproduces_the_recorded_human(tmp_path):
     env = make_env("left-turn", {"human": "lane-keep"}, render=False)
     _, rec = drive(env, make_controller("human", env), 0, max_steps=60)
     saved = fit_bc([rec.save(tmp_path / "drive")], tmp_path / "bc", epochs=150, env=env)
-    assert saved.exists() and (tmp_path / "bc.json").exists()
+    assert saved.exists()
+    sidecar = json.loads((tmp_path / "bc.json").read_text())
+    assert sidecar["format"] == "hmpc-human/1" and sidecar["algo"] == "ppo" and sidecar["under"] == "none"
+    assert sidecar["env"]["action"] == "physical" and sidecar["env"]["observed_vehicles"] == 5
     obs, act = pairs([rec])
     act = np.clip(act, env.action_space.low, env.action_space.high)
     predicted, _ = PPO.load(saved, device="cpu").predict(obs, deterministic=True)

@@ -4,8 +4,9 @@ Each recording gives (observation, human command) pairs: the observation the env
 step and the command the human proposed then, in physical units (``Recording.obs``,
 ``Recording.human``). :func:`fit_bc` builds an SB3 PPO model on the recorded env's spaces and
 fits its ``ActorCriticPolicy``'s deterministic action (the Gaussian's mean) to those commands
-by supervised regression with torch; the model is saved with ``model.save(PATH)`` beside a
-``PATH.json`` sidecar, the format of the learned humans (``human: model:PATH``).
+by supervised regression with torch; the model is saved with ``model.save(PATH)`` beside its
+sidecar (``PATH.zip`` -> ``PATH.json``), the learned humans' format ``hmpc-human/1``, so it drives
+as ``human: model:PATH``.
 """
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ import numpy as np
 
 from hmpc_env.errors import ConfigError
 from hmpc_env.play.recording import Recording, env_of, load
+
+SIDECAR_FORMAT = "hmpc-human/1"  # the learned humans' sidecar (hmpc_env.humans.learned)
 
 
 def pairs(recordings: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
@@ -44,6 +47,10 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
     envs = {r.meta["env"] for r in recs}
     if len(envs) != 1:
         raise ConfigError(f"recordings of different envs {sorted(envs)}: fit one env at a time")
+    action = recs[0].meta["config"].get("action", "physical")
+    if action != "physical":
+        raise ConfigError(f"recorded env has action: {action}; behaviour cloning fits the human's physical "
+                          f"commands (record with the default action: physical)")
     own = env is None
     env = env_of(recs[0]) if own else env
     obs, act = pairs(recs)
@@ -76,15 +83,16 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     saved = out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
-    base = env.unwrapped
-    sidecar = {"algo": "PPO", "trained_by": "behaviour cloning (hmpc_env.play.bc)",
-               "action": {"type": "hmpc", "units": "physical", "low": low.tolist(), "high": high.tolist()},
-               "observation": {"type": "hmpc", "observed_vehicles": base.scenario.observed_vehicles,
-                               "shape": list(env.observation_space.shape)},
-               "env": recs[0].meta["env"], "scenario": recs[0].meta["config"].get("description", ""),
-               "version": version(), "command": command, "recordings": [r.meta.get("created", "") for r in recs],
-               "pairs": len(x), "epochs": epochs, "loss": float(loss.detach())}
-    Path(str(out) + ".json").write_text(json.dumps(sidecar, indent=2))
+    config, meta = recs[0].meta["config"], recs[0].meta
+    controller = meta.get("controller", "human")
+    sidecar = {"format": SIDECAR_FORMAT, "algo": "ppo", "scenario": meta.get("scenario", ""),
+               "env": {"action": config.get("action", "physical"), "observation": config.get("observation", "vector"),
+                       "normalize_observation": bool(config.get("normalize_observation", False)),
+                       "observed_vehicles": config["observed_vehicles"], "policy_frequency": config["policy_frequency"]},
+               "under": "none" if controller == "human" else controller, "hmpc_version": version(), "command": command,
+               "trained_by": "behaviour cloning (hmpc_env.play.bc)", "recordings": len(recs), "pairs": len(x),
+               "epochs": epochs, "loss": float(loss.detach())}
+    saved.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
     if own:
         env.close()
     return saved

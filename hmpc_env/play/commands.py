@@ -84,7 +84,7 @@ def cmd_play(args) -> int:
         while True:
             window.start()
             episode, recording = drive(env, controller, seed, driver=driver, on_step=window.on_step,
-                                       max_steps=args.max_steps, command=command)
+                                       max_steps=args.max_steps, command=command, scenario=scenario)
             if args.record and episode.steps:
                 print(f"wrote {recording.save(_record_path(args.record, k))}")
             m = episode.metrics

@@ -98,7 +98,7 @@ def _obstacles(plans: list[dict]) -> np.ndarray:
 
 
 def recording_of(env, episode: Episode, recorder: Recorder, tape: list[np.ndarray], driver: str,
-                 command: str = "") -> Recording:
+                 command: str = "", scenario: str = "") -> Recording:
     """The recording of an episode run with ``recorder`` as the controller and a
     :class:`hmpc_env.humans.interactive.TapedHuman` as the env's driver."""
     from hmpc_env.config import _jsonable
@@ -124,14 +124,15 @@ def recording_of(env, episode: Episode, recorder: Recorder, tape: list[np.ndarra
     }
     meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "hmpc_version": version(),
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "command": command,
-            "env": base.spec.id if base.spec is not None else base.scenario.env, "seed": episode.seed,
+            "env": base.spec.id if base.spec is not None else base.scenario.env,
+            "scenario": scenario or base.SCENARIO, "seed": episode.seed,
             "controller": recorder.name, "driver": driver, "policy_frequency": base.scenario.policy_frequency,
             "config": _jsonable(base.scenario), "metrics": episode.metrics}
     return Recording(meta, arrays)
 
 
 def drive(env, controller, seed: int, driver=None, frames: list | None = None, max_steps: int | None = None,
-          on_step=None, command: str = "") -> tuple[Episode, Recording]:
+          on_step=None, command: str = "", scenario: str = "") -> tuple[Episode, Recording]:
     """Run one episode with ``driver`` (a HumanDriver; default: the scenario's human) and record it."""
     from hmpc_env.humans import make_human
     from hmpc_env.humans.interactive import TapedHuman
@@ -145,7 +146,7 @@ def drive(env, controller, seed: int, driver=None, frames: list | None = None, m
         episode = run_episode(env, recorder, seed, frames=frames, max_steps=max_steps, on_step=on_step)
     finally:
         base.driver = previous
-    return episode, recording_of(env, episode, recorder, tape.tape, inner.name, command)
+    return episode, recording_of(env, episode, recorder, tape.tape, inner.name, command, scenario)
 
 
 def load(path: str | Path) -> Recording:
@@ -214,6 +215,6 @@ def replay(recording: Recording, controller: str | None = None, frames: list | N
     human = RecordedHuman(env.unwrapped.scenario, recording.arrays["human"])
     human.name = recording.meta.get("driver", "recorded")
     episode, again = drive(env, make_controller(name, env), int(recording.meta["seed"]), driver=human,
-                           frames=frames, max_steps=recording.steps)
+                           frames=frames, max_steps=recording.steps, scenario=recording.meta.get("scenario", ""))
     env.close()
     return episode, again, check(recording, again)
