@@ -5,9 +5,11 @@ import shlex
 import sys
 from pathlib import Path
 
+from hmpc_env.controllers import PLANNER_MODES
 from hmpc_env.errors import ConfigError
 
 INPUTS = ("keyboard", "gamepad")
+CONTROLLERS = ("human", *PLANNER_MODES)
 
 
 def register(sub) -> None:
@@ -16,7 +18,7 @@ def register(sub) -> None:
                                     "its angle and returns slowly to the centre), throttle and brake; P pauses, R "
                                     "restarts, Q quits. The HUD shows your command against the applied one.")
     pl.add_argument("scenario", help="a scenario name (`hmpc list`), its gym id or a YAML path")
-    pl.add_argument("--controller", default="hmpc", choices=("hmpc", "human", "blend", "auto"),
+    pl.add_argument("--controller", default="hmpc", choices=CONTROLLERS,
                     help="who turns your input into the car's command (human: nobody)")
     pl.add_argument("--human", help="keyboard, gamepad, or a scripted driver's name to watch it "
                                     "(default: the gamepad when one is connected, else the keyboard)")
@@ -33,7 +35,7 @@ def register(sub) -> None:
                                     "recorded one.")
     rp.add_argument("path", help="a recording written by `hmpc play --record`")
     rp.add_argument("--video", help="write a GIF or MP4 of the replay with the HUD")
-    rp.add_argument("--controller", choices=("hmpc", "human", "blend", "auto"),
+    rp.add_argument("--controller", choices=CONTROLLERS,
                     help="another controller on the recorded human input (default: the recorded one)")
     rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the recorded config (the replay then need not match)")
