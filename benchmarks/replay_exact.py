@@ -3,9 +3,10 @@ through a controller, recorded, saved, loaded and replayed; prints steps, whethe
 exact and the largest ego state difference.
 
 The planner's wall-clock budget is its one source of non-determinism, so planner drives are
-recorded with ``planner.budget_ms`` = ``--budget-ms`` (default 1000: no solve is cut short).
+recorded with ``planner.lower.budget`` = ``--budget`` (default ``iterations``, the deterministic
+mode; ``wall`` with ``--budget-ms``, the scenario's 20 ms by default).
 Run: ``SDL_VIDEODRIVER=dummy python benchmarks/replay_exact.py [--scenario multi-lane]
-[--seconds 30] [--controller hmpc] [--budget-ms 1000] [--json PATH]``.
+[--seconds 30] [--controller hmpc] [--budget iterations|wall] [--budget-ms MS] [--json PATH]``.
 """
 from __future__ import annotations
 
@@ -57,14 +58,18 @@ def main(argv=None) -> dict:
     ap.add_argument("--scenario", default="multi-lane")
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--controller", default="hmpc")
-    ap.add_argument("--budget-ms", type=float, default=1000.0)
+    ap.add_argument("--budget", choices=("iterations", "wall"), default="iterations")
+    ap.add_argument("--budget-ms", type=float, help="with --budget wall: planner.budget_ms")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default="out/replay_exact.json")
     args = ap.parse_args(argv)
     import pygame
 
     pygame.display.init()
-    env = make_env(args.scenario, {"duration": args.seconds, "planner": {"budget_ms": args.budget_ms}}, render=False)
+    planner: dict = {"lower": {"budget": args.budget}}
+    if args.budget_ms is not None:
+        planner["budget_ms"] = args.budget_ms
+    env = make_env(args.scenario, {"duration": args.seconds, "planner": planner}, render=False)
     tracker = KeyTracker()
     human = KeyboardHuman(env.unwrapped.scenario, tracker.keys)
     t0 = time.perf_counter()
@@ -76,7 +81,8 @@ def main(argv=None) -> dict:
         size = path.stat().st_size
         _, _, result = replay(load(path))
     t2 = time.perf_counter()
-    row = {"scenario": args.scenario, "controller": args.controller, "budget_ms": args.budget_ms,
+    row = {"scenario": args.scenario, "controller": args.controller, "budget": args.budget,
+           "budget_ms": env.unwrapped.scenario.planner.budget_ms,
            "steps": result.recorded_steps, "seconds": result.recorded_steps / env.unwrapped.scenario.policy_frequency,
            "exact": result.exact, "max_state_error": result.max_state_error, "file_kb": size / 1024,
            "drive_s": t1 - t0, "replay_s": t2 - t1,

@@ -31,7 +31,7 @@ def iteration_budget(request, monkeypatch):
         return
     import dataclasses
 
-    import hmpc_env.policy as policy
+    from hmpc_env import policy
 
     original = policy.planner_config_for
 

@@ -97,16 +97,16 @@ def test_injected_key_events_give_the_expected_commands():
 
 
 def test_a_planner_drive_replays_bit_for_bit(tmp_path):
-    """With a budget no solve reaches (planner.budget_ms = 1000): the wall-clock budget is the
-    planner's one source of non-determinism (the README's exactness note)."""
+    """Recorded with the planner's deterministic budget (planner.lower.budget = iterations): the
+    wall-clock budget is its one source of non-determinism (the README's exactness note)."""
     import pygame
 
     presses = {0: [(pygame.KEYDOWN, pygame.K_UP)], 10: [(pygame.KEYDOWN, pygame.K_RIGHT)],
                14: [(pygame.KEYUP, pygame.K_RIGHT)]}
-    _, episode, rec = _keyboard_drive("left-turn", "hmpc", presses, 30, {"planner": {"budget_ms": 1000}})
+    _, episode, rec = _keyboard_drive("left-turn", "hmpc", presses, 30, {"planner": {"lower": {"budget": "iterations"}}})
     path = rec.save(tmp_path / "drive")
     loaded = load(path)
-    assert loaded.meta["config"]["planner"]["budget_ms"] == 1000
+    assert loaded.meta["config"]["planner"]["lower"]["budget"] == "iterations"
     assert np.any(np.abs(loaded.action - loaded.human[:-1]) > 1e-3)  # the planner did act on the input
     _, again, result = replay(loaded)
     assert result.exact, result

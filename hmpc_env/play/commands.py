@@ -5,11 +5,10 @@ import shlex
 import sys
 from pathlib import Path
 
-from hmpc_env.controllers import PLANNER_MODES
+from hmpc_env.controllers import CONTROLLERS
 from hmpc_env.errors import ConfigError
 
 INPUTS = ("keyboard", "gamepad")
-CONTROLLERS = ("human", *PLANNER_MODES)
 
 
 def register(sub) -> None:

@@ -8,9 +8,9 @@ the metrics and the hmpc version. Replaying feeds the recorded human commands th
 controller on the same env and seed (:func:`replay`).
 
 Exactness: the env, the traffic and a ``--controller human`` drive are deterministic, so their
-replay is bit-for-bit. The planner's levels depend on its wall-clock budget
-(``planner.budget_ms``), so a planner drive replays exactly only when no budget cut a solve
-short: with a large budget or the planner's deterministic budget mode.
+replay is bit-for-bit. Under the default wall-clock budget (``planner.lower.budget: wall``) the
+level that serves a cycle depends on the machine's load, so a planner drive replays exactly when
+recorded with the deterministic budget, ``planner.lower.budget: iterations``.
 """
 from __future__ import annotations
 
