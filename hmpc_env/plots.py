@@ -76,14 +76,14 @@ def plot_steering(env, episode, path: str | Path) -> Path:
     """Fig. 11(b): the human's steering angle against the applied one."""
     ego = np.array(episode.ego)
     t = np.array([s["time_s"] for s in episode.steps])
-    human = np.degrees([s["human_steer"] for s in episode.steps])
+    human = np.degrees([s["human_steer_in"] for s in episode.steps])  # the command each step answered
     levels = _levels(episode)
     shown = any(lv is not None for lv in levels)
     fig = Figure(figsize=(8, 4.5 if shown else 3.5))
     axes = fig.subplots(2 if shown else 1, 1, sharex=True, squeeze=False,
                         gridspec_kw={"height_ratios": [4, 1]} if shown else None)
     ax = axes[0, 0]
-    ax.plot(t, np.concatenate(([human[0]], human[:-1])), label="human input", color="tab:red", ls="--")
+    ax.plot(t, human, label="human input", color="tab:red", ls="--")
     ax.plot(ego[:, 0], np.degrees(ego[:, 5]), label="applied (ego delta)", color="tab:blue")
     ax.set_ylabel("steering angle [deg]")
     ax.legend()
