@@ -221,6 +221,9 @@ class PlannerAdapter:
         the ego's present position instead of driving through it. Keeping the distance is the
         follower's duty; a constant-speed prediction through the ego made every plan infeasible
         while the ego slowed for a turn, and the braking fallback then made it worse."""
+        recorded = getattr(vehicle, "predict_map", None)
+        if recorded is not None:  # a replayed recording (hmpc_env.commonroad.replay) predicts itself
+            return recorded(times)
         net: LaneNetwork = self.env.road.network
         speed = float(getattr(vehicle, "speed", 0.0))
         x0, y0, h0 = sim_to_map(vehicle.position[0], vehicle.position[1], vehicle.heading)

@@ -16,6 +16,7 @@ import json
 import sys
 from pathlib import Path
 
+from hmpc_env.commonroad.command import register as register_commonroad
 from hmpc_env.config import ConfigError
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
@@ -159,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print every key (of SCENARIO, with its values) with type, default, range and meaning")
     ls.add_argument("--markdown", action="store_true", help="with --keys: as a Markdown table (the README's)")
     ls.set_defaults(func=cmd_list)
+    register_commonroad(sub)
     return ap
 
 

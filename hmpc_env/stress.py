@@ -204,21 +204,23 @@ def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, f
     return jobs
 
 
-def run_jobs(jobs: list[dict], workers: int = 1, progress: bool = True) -> list[dict]:
-    """Every job's result, in the jobs' order; ``workers`` > 1 runs them in a process pool."""
+def run_jobs(jobs: list[dict], workers: int = 1, progress: bool = True, fn=None, desc: str = "stress") -> list[dict]:
+    """Every job's result ``fn(job)`` (default :func:`run_job`), in the jobs' order; ``workers`` > 1
+    runs them in a process pool (``fn`` must then be a module-level function)."""
     from tqdm import tqdm
 
-    bar = tqdm(total=len(jobs), desc="stress", unit="ep", disable=not progress)
+    fn = fn or run_job
+    bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress)
     results: list = [None] * len(jobs)
     if workers <= 1:
         for i, job in enumerate(jobs):
-            results[i] = run_job(job)
+            results[i] = fn(job)
             bar.update()
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+            futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 bar.update()

@@ -59,6 +59,23 @@ class VehicleParams:
         return self.length / 2.0
 
 
+# CommonRoad's BMW 320i (commonroad-vehicle-models, vehicle type 2): a = l_f, b = l_r, l, w,
+# steering angle and rate bounds. accel_max 2.5: the KS model caps acceleration at
+# 11.5 * v_switch / v above v_switch = 7.319 m/s, which 2.5 m/s^2 stays under up to 33.7 m/s.
+VEHICLE_PRESETS: dict[str, dict[str, float]] = {
+    "paper": {},
+    "bmw_320i": {"l_f": 1.1561957064, "l_r": 1.4227170936, "length": 4.508, "width": 1.61,
+                 "steer_max": 1.066, "steer_rate_max": 0.4, "accel_min": -7.0, "accel_max": 2.5},
+}
+
+
+def vehicle_preset(name: str, **overrides: float) -> VehicleParams:
+    """The :class:`VehicleParams` of a preset of :data:`VEHICLE_PRESETS`, fields overridden."""
+    if name not in VEHICLE_PRESETS:
+        raise ValueError(f"unknown vehicle preset {name!r}; known: {', '.join(VEHICLE_PRESETS)}")
+    return VehicleParams(**{**VEHICLE_PRESETS[name], **overrides})
+
+
 @dataclass(frozen=True)
 class Horizon:
     """Time grid of the lower level, Sec. 4.1.1: m = 30 steps, 10 of 0.1 s then 20 of 0.2 s."""

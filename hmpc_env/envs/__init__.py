@@ -8,6 +8,7 @@ ENVS = {
     "HMPCMultiLane-v0": "hmpc_env.envs.scenarios:MultiLaneEnv",
     "HMPCGrid-v0": "hmpc_env.envs.scenarios:GridEnv",
     "HMPCMap-v0": "hmpc_env.envs.map_env:MapEnv",
+    "HMPCCommonRoad-v0": "hmpc_env.envs.commonroad_env:CommonRoadEnv",
 }
 
 

@@ -1,0 +1,189 @@
+"""A CommonRoad lanelet network as hmpc's :class:`~hmpc_env.road.network.LaneNetwork`.
+
+One highway-env edge per *row*: the lanelets side by side in one driving direction
+(``adj_left`` / ``adj_right`` with ``adj_*_same_direction``), ordered left to right, so lane
+i - 1 is lane i's left neighbour as everywhere in hmpc. ``successor`` / ``predecessor`` become
+lane-level links (``LaneNetwork.connect``); edge ends are shared through the links as in the
+OpenDRIVE reader, so highway-env's own route following works too. Lanelets of one row need not
+line up in s (a merge, a slip road beside a long lanelet): the adapter projects every lane onto
+the route lane's stations, and a neighbour is only one while the marks between them allow it.
+
+Per lanelet: the centre line and width from the left/right bounds (resampled by arc length),
+lane changes from the line markings (solid kinds forbid, Sec. 2.1.4), the speed limit from the
+traffic signs (``TrafficSignInterpreter``) carried along successors until another sign, and the
+junction and turn kind from the ``Intersection`` incomings.
+"""
+from __future__ import annotations
+
+import numpy as np
+from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
+from highway_env.road.lane import LineType
+
+from hmpc_env.commonroad.errors import CommonRoadError
+from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
+from hmpc_env.road.network import LaneNetwork
+from hmpc_env.road.opendrive.network import _Nodes
+
+# lanelets a car does not drive in
+NOT_DRIVABLE = frozenset({LaneletType.SIDEWALK, LaneletType.CROSSWALK, LaneletType.BICYCLE_LANE,
+                          LaneletType.BORDER, LaneletType.PARKING, LaneletType.RESTRICTED_AREA})
+# markings a lane change may not cross
+SOLID = frozenset({LineMarking.SOLID, LineMarking.SOLID_SOLID, LineMarking.BROAD_SOLID, LineMarking.CURB})
+SPACING = 1.0  # largest distance between centre samples [m]
+MIN_WIDTH = 0.5  # tapered lanelet ends [m]
+
+_LINES = {LineMarking.DASHED: LineType.STRIPED, LineMarking.BROAD_DASHED: LineType.STRIPED,
+          LineMarking.DASHED_DASHED: LineType.STRIPED, LineMarking.NO_MARKING: LineType.NONE,
+          LineMarking.UNKNOWN: LineType.STRIPED}
+
+
+def _resample(points: np.ndarray, n: int) -> np.ndarray:
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))))
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])])
+
+
+def centre_and_width(lanelet: Lanelet) -> tuple[np.ndarray, np.ndarray]:
+    """Centre samples (n, 2) at most SPACING apart and the width (n,) between the bounds."""
+    left, right = np.asarray(lanelet.left_vertices, float), np.asarray(lanelet.right_vertices, float)
+    length = float(np.hypot(*np.diff(0.5 * (left + right) if len(left) == len(right) else left, axis=0).T).sum())
+    n = max(int(np.ceil(length / SPACING)) + 1, 2)
+    left, right = _resample(left, n), _resample(right, n)
+    return 0.5 * (left + right), np.maximum(np.hypot(*(left - right).T), MIN_WIDTH)
+
+
+def drivable(lanelet: Lanelet) -> bool:
+    return not (set(lanelet.lanelet_type) & NOT_DRIVABLE) or LaneletType.INTERSECTION in lanelet.lanelet_type
+
+
+def rows(ln: LaneletNetwork, keep: set[int]) -> list[list[int]]:
+    """The lanelets of ``keep`` grouped side by side in one direction, each row left to right."""
+    by_id = {lan.lanelet_id: lan for lan in ln.lanelets}
+
+    def left_of(lan: Lanelet) -> int | None:
+        j = lan.adj_left if lan.adj_left_same_direction else None
+        return j if j in keep and by_id[j].adj_right == lan.lanelet_id else None
+
+    def right_of(lan: Lanelet) -> int | None:
+        j = lan.adj_right if lan.adj_right_same_direction else None
+        return j if j in keep and by_id[j].adj_left == lan.lanelet_id else None
+
+    out, seen = [], set()
+    for lid in sorted(keep):
+        if lid in seen:
+            continue
+        cur, guard = lid, 0
+        while left_of(by_id[cur]) is not None and guard < len(keep):
+            cur, guard = left_of(by_id[cur]), guard + 1
+        row: list[int] = []
+        while cur is not None and cur not in seen:
+            row.append(cur)
+            seen.add(cur)
+            cur = right_of(by_id[cur])
+        out.append(row)
+    return out
+
+
+def check_references(ln: LaneletNetwork, file: str | None = None) -> None:
+    """Every successor, predecessor and neighbour a lanelet names exists."""
+    ids = {lan.lanelet_id for lan in ln.lanelets}
+    for lan in ln.lanelets:
+        for what, refs in (("successor", lan.successor), ("predecessor", lan.predecessor),
+                           ("adjacentLeft", [lan.adj_left] if lan.adj_left is not None else []),
+                           ("adjacentRight", [lan.adj_right] if lan.adj_right is not None else [])):
+            for ref in refs:
+                if ref not in ids:
+                    raise CommonRoadError(f"{what} {ref} is not in the lanelet network", file=file,
+                                          element=f"lanelet {lan.lanelet_id}")
+
+
+def speed_limits(ln: LaneletNetwork, country) -> dict[int, float]:
+    """Each lanelet's speed limit [m/s] from its signs, carried along successors to the next sign."""
+    from commonroad.scenario.traffic_sign import SupportedTrafficSignCountry
+    from commonroad.scenario.traffic_sign_interpreter import TrafficSignInterpreter
+
+    try:
+        country = SupportedTrafficSignCountry(country)
+    except ValueError:
+        country = SupportedTrafficSignCountry.ZAMUNDA
+    interp = TrafficSignInterpreter(country, ln)
+    own: dict[int, float] = {}
+    for lan in ln.lanelets:
+        if lan.traffic_signs:
+            v = interp.speed_limit(frozenset({lan.lanelet_id}))
+            if v is not None and np.isfinite(v) and v > 0:
+                own[lan.lanelet_id] = float(v)
+    limits = dict(own)
+    stack = list(own)
+    while stack:
+        lid = stack.pop()
+        for nxt in ln.find_lanelet_by_id(lid).successor:
+            if nxt not in own and limits.get(nxt, np.inf) > limits[lid]:
+                limits[nxt] = limits[lid]
+                stack.append(nxt)
+    return limits
+
+
+def junctions(ln: LaneletNetwork) -> dict[int, tuple[str, str]]:
+    """Lanelet id -> (intersection id, turn kind) for the lanelets leaving an incoming."""
+    out: dict[int, tuple[str, str]] = {}
+    for inter in ln.intersections:
+        for inc in inter.incomings:
+            for turn in ("right", "straight", "left"):
+                for lid in getattr(inc, f"successors_{turn}") or ():
+                    out.setdefault(lid, (str(inter.intersection_id), turn))
+    return out
+
+
+def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM",
+               file: str | None = None) -> LaneNetwork:
+    """The lanelet network as a finalized LaneNetwork; ``net.commonroad_lanes`` maps each lanelet
+    id to its highway-env lane index and ``net.commonroad_lanelets`` back."""
+    check_references(ln, file)
+    by_id = {lan.lanelet_id: lan for lan in ln.lanelets}
+    keep = {lid for lid, lan in by_id.items() if drivable(lan)}
+    if not keep:
+        raise CommonRoadError("no drivable lanelet", file=file, element="laneletNetwork")
+    groups = rows(ln, keep)
+    row_of = {lid: k for k, row in enumerate(groups) for lid in row}
+    limits = speed_limits(ln, country)
+    turns = junctions(ln)
+    nodes = _Nodes()
+    key = [(f"L{row[0]}", 0, 1) for row in groups]
+    links = [(a, b) for a in keep for b in by_id[a].successor if b in keep]
+    for a, b in links:
+        nodes.union(("end", key[row_of[a]]), ("start", key[row_of[b]]))
+    net = LaneNetwork()
+    index: dict[int, tuple[str, str, int]] = {}
+    for k, row in enumerate(groups):
+        f, t = nodes.name(("start", key[k])), nodes.name(("end", key[k]))
+        if t in net.graph.get(f, {}) or f == t:
+            t = f"{t}~{key[k][0]}"
+        for i, lid in enumerate(row):
+            net.add_lane(f, t, _lane(by_id[lid], i, len(row), limits.get(lid, default_speed), turns.get(lid), file))
+            index[lid] = (f, t, i)
+    for a, b in links:
+        net.connect(index[a], index[b])
+    net.finalize(infer_links=False)
+    net.commonroad_lanes = index
+    net.commonroad_lanelets = {v: k for k, v in index.items()}
+    return net
+
+
+def _lane(lan: Lanelet, i: int, n: int, speed: float, junction: tuple[str, str] | None,
+          file: str | None) -> SampledLane:
+    try:
+        centre, width = centre_and_width(lan)
+    except (ValueError, IndexError) as err:
+        raise CommonRoadError(f"bad bounds: {err}", file=file, element=f"lanelet {lan.lanelet_id}") from None
+    may_left = i > 0 and lan.line_marking_left_vertices not in SOLID
+    may_right = i < n - 1 and lan.line_marking_right_vertices not in SOLID
+    meta = LaneMeta(road_id=str(lan.lanelet_id), section=0, lane_id=-(i + 1), speed_limit=speed,
+                    change_left=Steps.constant(bool(may_left)), change_right=Steps.constant(bool(may_right)),
+                    junction=junction[0] if junction else None, turn=junction[1] if junction else None)
+    lines = [_LINES.get(lan.line_marking_left_vertices, LineType.CONTINUOUS_LINE),
+             _LINES.get(lan.line_marking_right_vertices, LineType.CONTINUOUS_LINE)]
+    try:
+        return SampledLane(centre, width, meta, line_types=lines)
+    except ValueError as err:
+        raise CommonRoadError(str(err), file=file, element=f"lanelet {lan.lanelet_id}") from None

@@ -1,0 +1,234 @@
+"""A CommonRoad scenario file read once: the scenario, its planning problem, the lanelet
+network as a :class:`LaneNetwork`, the route and goal, and the recorded obstacles.
+
+Reads with ``XMLFileReader`` directly: ``commonroad.common.file_reader`` also imports the
+protobuf reader, which fails with the protobuf 6 that Ray needs.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_env.commonroad.errors import CommonRoadError
+from hmpc_env.commonroad.network import to_network
+
+# the tag a scenario is reported under, the first of its CommonRoad tags that names one
+TAGS = (("highway", "highway"), ("interstate", "highway"), ("intersection", "intersection"),
+        ("urban", "urban"), ("critical", "critical"))
+
+
+@dataclass
+class Recorded:
+    """One obstacle of the scenario: its shape and its states from ``first`` on, one per time
+    step (x, y, orientation, velocity of the shape's centre, map frame); static ones hold one."""
+
+    ident: int
+    length: float
+    width: float
+    first: int
+    states: np.ndarray  # (n, 4)
+    static: bool = False
+
+    def at(self, steps: np.ndarray) -> np.ndarray:
+        """States at (fractional) time steps, interpolated; before ``first`` NaN, after the last
+        recorded step extrapolated at the last velocity along the last heading."""
+        steps = np.asarray(steps, dtype=float)
+        k = steps - self.first
+        last = len(self.states) - 1
+        if self.static or last == 0:
+            out = np.repeat(self.states[:1], len(k), axis=0)
+        else:
+            grid = np.arange(len(self.states), dtype=float)
+            heading = np.unwrap(self.states[:, 2])
+            out = np.column_stack([np.interp(k, grid, self.states[:, 0]), np.interp(k, grid, self.states[:, 1]),
+                                   np.interp(k, grid, heading), np.interp(k, grid, self.states[:, 3])])
+            beyond = k > last
+            if beyond.any():
+                x, y, h, v = self.states[-1]
+                d = (k[beyond] - last) * v * self._dt
+                out[beyond] = np.column_stack([x + d * np.cos(h), y + d * np.sin(h), np.full(len(d), h), np.full(len(d), v)])
+        if not self.static:
+            out[k < -1e-9] = np.nan
+        return out
+
+    _dt: float = field(default=0.1, repr=False)
+
+
+def _shape_box(shape) -> tuple[float, float, float, np.ndarray]:
+    """(length, width, orientation offset, centre offset) of a CommonRoad shape's bounding box."""
+    from commonroad.geometry.shape import Circle, Polygon, Rectangle
+
+    if isinstance(shape, Rectangle):
+        return float(shape.length), float(shape.width), float(shape.orientation), np.asarray(shape.center, float)
+    if isinstance(shape, Circle):
+        return 2.0 * float(shape.radius), 2.0 * float(shape.radius), 0.0, np.asarray(shape.center, float)
+    if isinstance(shape, Polygon):
+        v = np.asarray(shape.vertices, float)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        return float(hi[0] - lo[0]), float(hi[1] - lo[1]), 0.0, 0.5 * (lo + hi)
+    raise TypeError(type(shape).__name__)
+
+
+def _state_row(state, offset: float, centre: np.ndarray) -> list[float]:
+    h = float(getattr(state, "orientation", 0.0) or 0.0)
+    c, s = np.cos(h), np.sin(h)
+    x = float(state.position[0]) + c * centre[0] - s * centre[1]
+    y = float(state.position[1]) + s * centre[0] + c * centre[1]
+    return [x, y, h + offset, float(getattr(state, "velocity", 0.0) or 0.0)]
+
+
+def recorded_obstacles(scenario, file: str | None = None) -> list[Recorded]:
+    """The scenario's static and dynamic obstacles with trajectories (others are left out)."""
+    out = []
+    for obs in list(scenario.static_obstacles) + list(scenario.dynamic_obstacles):
+        try:
+            length, width, offset, centre = _shape_box(obs.obstacle_shape)
+        except TypeError as err:
+            raise CommonRoadError(f"shape {err} is not read", file=file, element=f"obstacle {obs.obstacle_id}") from None
+        states = [obs.initial_state]
+        prediction = getattr(obs, "prediction", None)
+        trajectory = getattr(prediction, "trajectory", None)
+        static = trajectory is None
+        if trajectory is not None:
+            states += [s for s in trajectory.state_list if s.time_step > obs.initial_state.time_step]
+        rows = np.array([_state_row(s, offset, centre) for s in states])
+        out.append(Recorded(int(obs.obstacle_id), length, width, int(obs.initial_state.time_step), rows, static,
+                            _dt=float(scenario.dt)))
+    return out
+
+
+@dataclass
+class Problem:
+    """What a closed loop needs of one scenario file and one of its planning problems."""
+
+    path: Path
+    scenario: object
+    problems: object  # PlanningProblemSet
+    problem: object | None  # the PlanningProblem driven, None when the file has none
+    unusable: str | None  # why the file has no planning problem with a start on the road
+    tag: str
+
+    @property
+    def name(self) -> str:
+        return str(self.scenario.scenario_id)
+
+    @property
+    def dt(self) -> float:
+        return float(self.scenario.dt)
+
+    def goal_steps(self) -> tuple[int, int]:
+        """The time-step interval of the goal (the union over its states)."""
+        lo, hi = [], []
+        for st in self.problem.goal.state_list:
+            ts = getattr(st, "time_step", None)
+            if ts is not None:
+                lo.append(int(ts.start))
+                hi.append(int(ts.end))
+        return (min(lo), max(hi)) if lo else (0, 0)
+
+    def goal_speed(self) -> tuple[float, float] | None:
+        for st in self.problem.goal.state_list:
+            v = getattr(st, "velocity", None)
+            if v is not None:
+                return float(v.start), float(v.end)
+        return None
+
+    def has_goal_position(self) -> bool:
+        return any(getattr(st, "position", None) is not None for st in self.problem.goal.state_list)
+
+    def network(self, default_speed: float):
+        return _network(str(self.path), default_speed)
+
+    def route(self) -> list[int]:
+        """The lanelet ids of a route from the start to the goal (``RoutePlanner``; a survival
+        route along successors when the goal has no position), the fewest lane changes first."""
+        from commonroad_route_planner.route_planner import RoutePlanner
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                planner = RoutePlanner(self.scenario.lanelet_network, self.problem, scenario=self.scenario)
+                routes = planner.plan_routes()
+        except ValueError as err:
+            raise CommonRoadError(f"no route: {err}", file=self.path.name,
+                                  element=f"planningProblem {self.problem.planning_problem_id}") from None
+        ln = self.scenario.lanelet_network
+
+        def changes(ids):
+            return sum(1 for a, b in zip(ids, ids[1:]) if b not in ln.find_lanelet_by_id(a).successor)
+
+        def length(ids):
+            return sum(float(ln.find_lanelet_by_id(i).distance[-1]) for i in ids)
+
+        best = min((r.lanelet_ids for r in routes), key=lambda ids: (changes(ids), -length(ids) if
+                                                                       not self.has_goal_position() else length(ids)))
+        return list(best)
+
+    def obstacles(self) -> list[Recorded]:
+        return _obstacles(str(self.path))
+
+
+def _tag(scenario) -> str:
+    tags = {str(getattr(t, "value", t)) for t in (scenario.tags or ())}
+    return next((name for key, name in TAGS if key in tags), "other")
+
+
+@lru_cache(maxsize=8)
+def _read(path: str):
+    from commonroad.common.reader.file_reader_xml import XMLFileReader
+
+    p = Path(path)
+    if not p.is_file():
+        raise CommonRoadError("no such file", file=path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return XMLFileReader(str(p)).open()
+    except Exception as err:  # lxml, KeyError, AttributeError ...: the reader's failures all mean "not CommonRoad"
+        raise CommonRoadError(f"not a CommonRoad scenario file ({type(err).__name__}: {err})", file=p.name,
+                              element="commonRoad") from None
+
+
+@lru_cache(maxsize=8)
+def _network(path: str, default_speed: float):
+    scenario, _ = _read(path)
+    return to_network(scenario.lanelet_network, default_speed=default_speed,
+                      country=scenario.scenario_id.country_id, file=Path(path).name)
+
+
+@lru_cache(maxsize=8)
+def _obstacles(path: str) -> list[Recorded]:
+    return recorded_obstacles(_read(path)[0], Path(path).name)
+
+
+def load(path: str | Path, planning_problem: int = 0) -> Problem:
+    """Read a scenario file; ``planning_problem`` is an id (0: the first). A file without a
+    usable planning problem loads with ``unusable`` saying why (a run reports it, not counts it);
+    a file that is not CommonRoad, names a lanelet that does not exist or holds a planning
+    problem without an initial state raises :class:`CommonRoadError`."""
+    path = Path(path)
+    scenario, problems = _read(str(path.resolve()) if path.exists() else str(path))
+    from hmpc_env.commonroad.network import check_references
+
+    check_references(scenario.lanelet_network, path.name)
+    pps = problems.planning_problem_dict
+    tag = _tag(scenario)
+    if not pps:
+        return Problem(path, scenario, problems, None, "no planning problem", tag)
+    if planning_problem and planning_problem not in pps:
+        raise CommonRoadError(f"no planning problem {planning_problem}; the file has {sorted(pps)}", file=path.name,
+                              element="planningProblem")
+    pp = pps[planning_problem] if planning_problem else pps[min(pps)]
+    element = f"planningProblem {pp.planning_problem_id}"
+    init = pp.initial_state
+    if init is None or getattr(init, "position", None) is None:
+        raise CommonRoadError("the planning problem has no initial state", file=path.name, element=element)
+    if not pp.goal.state_list:
+        return Problem(path, scenario, problems, pp, "the planning problem has no goal", tag)
+    if not scenario.lanelet_network.find_lanelet_by_position([np.asarray(init.position, float)])[0]:
+        return Problem(path, scenario, problems, pp, "the start is on no lanelet", tag)
+    return Problem(path, scenario, problems, pp, None, tag)

@@ -1,0 +1,119 @@
+"""Any CommonRoad scenario file as an env (``HMPCCommonRoad-v0``, needs the ``commonroad`` extra).
+
+The road is the file's lanelet network (:mod:`hmpc_env.commonroad.network`), the ego starts at
+the planning problem's initial state and follows its route (``RoutePlanner``), the other
+vehicles replay their recordings, and the env runs at the scenario's time step. An episode is
+arrived when the ego's state satisfies the planning problem's goal (``GoalRegion.is_reached``:
+position, time, velocity, orientation; a time-only goal means: still driving safely then).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.envs.base import HMPCEnv
+from hmpc_env.frames import map_to_sim
+from hmpc_env.road.builders import BuiltRoad
+from hmpc_env.vehicles import EgoVehicle
+from planners.types import VEHICLE_PRESETS, VehicleParams, vehicle_preset
+
+PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
+
+
+@dataclass(frozen=True)
+class CommonRoadConfig(ScenarioConfig):
+    scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive")
+    planning_problem: int = option(0, "id of the planning problem to drive (0: the file's first)", min=0)
+    vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
+                          choices=tuple(VEHICLE_PRESETS))
+    speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
+                                "times the start speed or the goal's largest speed when those are above it",
+                                min=0.0, max=50.0)
+    default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
+                                        min=0.0, max=50.0)
+
+
+class CommonRoadEnv(HMPCEnv):
+    """A CommonRoad scenario (``scenario_file``). Nothing is randomised: the recording is the
+    traffic; the seed reaches only the human driver."""
+
+    Config = CommonRoadConfig
+    SCENARIO = "commonroad"
+
+    def configure(self, config: dict | None) -> None:
+        super().configure(config)
+        c = self.scenario
+        if not c.scenario_file:
+            raise ConfigError(f"{self.SCENARIO}: key 'scenario_file' is empty: give a CommonRoad .xml path")
+        from hmpc_env.commonroad.scenario import load
+
+        self.problem = load(c.scenario_file, c.planning_problem)  # CommonRoadError (a ConfigError) on bad files
+        if self.problem.unusable:
+            raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
+        init = self.problem.problem.initial_state
+        bound = c.speed_bound or self.auto_speed_bound()
+        self.params = vehicle_preset(c.vehicle, speed_max=bound)
+        freq = max(int(round(1.0 / self.problem.dt)), 1)
+        lookahead = max(c.adapter.lookahead, bound * sum(c.planner.lower.horizon.dts) + 30.0)
+        self.scenario = dataclasses.replace(
+            c, policy_frequency=freq, simulation_frequency=2 * freq, ego_speed=float(init.velocity),
+            duration=(self.problem.goal_steps()[1] - int(init.time_step)) * self.problem.dt,
+            adapter=dataclasses.replace(c.adapter, lookahead=lookahead))
+        self.config["policy_frequency"] = self.scenario.policy_frequency
+        self.config["simulation_frequency"] = self.scenario.simulation_frequency
+
+    def auto_speed_bound(self) -> float:
+        v0 = float(self.problem.problem.initial_state.velocity)
+        goal = self.problem.goal_speed()
+        return float(min(max(PAPER_SPEED, 1.2 * v0, goal[1] if goal else 0.0), 45.0))
+
+    def _road_key(self):
+        c = self.scenario
+        return (str(self.problem.path), c.planning_problem, self.params.speed_max, c.default_speed_limit)
+
+    def _build_road(self) -> BuiltRoad:
+        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max)
+        ids = self.problem.route()
+        route, self.route_targets = [], {}
+        for lid in ids:
+            f, t, i = net.commonroad_lanes[lid]
+            if not route or route[-1][:2] != (f, t):
+                route.append((f, t, None))
+            self.route_targets[(f, t)] = i
+        self.route_lanelets = ids
+        return BuiltRoad(net, {"main": route})
+
+    def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
+        from hmpc_env.commonroad.replay import ReplayVehicle
+
+        init = self.problem.problem.initial_state
+        p: VehicleParams = self.params
+        # the planning problem's position is the body's centre, which is the ego's centroid
+        # (hmpc_env.commonroad.solution); delta = 0, so the centroid's speed is the rear axle's
+        x, y = np.asarray(init.position, float)
+        sx, sy, sh = map_to_sim(x, y, float(init.orientation))
+        ego = EgoVehicle(self.road, np.array([float(sx), float(sy)]), float(sh), float(init.velocity), params=p,
+                         command_period=1.0 / self.scenario.policy_frequency)
+        ego.command = np.array([0.0, 0.0])
+        self.road.vehicles.append(ego)
+        self.vehicle = ego
+        ego.on_state_update()
+        self.start_step = int(init.time_step)
+        for rec in self.problem.obstacles():
+            self.road.vehicles.append(ReplayVehicle(self.road, rec, self.problem.dt, self.start_step))
+        return built.routes["main"]
+
+    def ks_state(self):
+        """The ego's state now as CommonRoad's KS state (:func:`hmpc_env.commonroad.solution.ks_state`)."""
+        from hmpc_env.commonroad.solution import ks_state
+
+        step = self.start_step + int(round(self.time * self.scenario.policy_frequency))
+        return ks_state(self.vehicle.state, self.params, step)
+
+    def _measure(self) -> dict:
+        m = super()._measure()
+        m["arrived"] = bool(self.problem.problem.goal.is_reached(self.ks_state()))
+        return m
