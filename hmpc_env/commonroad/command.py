@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 COLUMNS = ("scenario", "tag", "solved", "reason", "cost", "cycle_ms_p50", "cycle_ms_max", "steps", "wall_s")
 
@@ -59,7 +60,10 @@ def run_scenario(job: dict) -> dict:
     except ConfigError as err:
         row["reason"] = f"error: {err}"
         return row
-    base = env.unwrapped
+    except Exception as err:  # noqa: BLE001 - one scenario's failure is its row, never the whole run's
+        row["reason"] = f"error: {type(err).__name__}: {err}"
+        return row
+    base: Any = env.unwrapped
     states = [ks_state([x, y, v, phi, delta], base.params, base.start_step + k)
               for k, (_, x, y, phi, v, delta) in enumerate(episode.ego)]
     solution = solution_for(problem, states)

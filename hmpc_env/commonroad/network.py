@@ -73,13 +73,16 @@ def rows(ln: LaneletNetwork, keep: set[int]) -> list[list[int]]:
         if lid in seen:
             continue
         cur, guard = lid, 0
-        while left_of(by_id[cur]) is not None and guard < len(keep):
-            cur, guard = left_of(by_id[cur]), guard + 1
+        left = left_of(by_id[cur])
+        while left is not None and left not in seen and guard < len(keep):
+            cur, guard = left, guard + 1
+            left = left_of(by_id[cur])
         row: list[int] = []
-        while cur is not None and cur not in seen:
-            row.append(cur)
-            seen.add(cur)
-            cur = right_of(by_id[cur])
+        nxt: int | None = cur
+        while nxt is not None and nxt not in seen:
+            row.append(nxt)
+            seen.add(nxt)
+            nxt = right_of(by_id[nxt])
         out.append(row)
     return out
 

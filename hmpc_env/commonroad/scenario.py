@@ -9,7 +9,9 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
+from itertools import pairwise
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,9 +108,9 @@ class Problem:
     """What a closed loop needs of one scenario file and one of its planning problems."""
 
     path: Path
-    scenario: object
-    problems: object  # PlanningProblemSet
-    problem: object | None  # the PlanningProblem driven, None when the file has none
+    scenario: Any  # commonroad's Scenario
+    problems: Any  # PlanningProblemSet
+    problem: Any  # the PlanningProblem driven, None when the file has none
     unusable: str | None  # why the file has no planning problem with a start on the road
     tag: str
 
@@ -159,7 +161,7 @@ class Problem:
         ln = self.scenario.lanelet_network
 
         def changes(ids):
-            return sum(1 for a, b in zip(ids, ids[1:]) if b not in ln.find_lanelet_by_id(a).successor)
+            return sum(1 for a, b in pairwise(ids) if b not in ln.find_lanelet_by_id(a).successor)
 
         def length(ids):
             return sum(float(ln.find_lanelet_by_id(i).distance[-1]) for i in ids)
@@ -188,7 +190,7 @@ def _read(path: str):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return XMLFileReader(str(p)).open()
-    except Exception as err:  # lxml, KeyError, AttributeError ...: the reader's failures all mean "not CommonRoad"
+    except Exception as err:  # noqa: BLE001 - lxml, KeyError, AttributeError ...: the reader's failures all mean "not CommonRoad"
         raise CommonRoadError(f"not a CommonRoad scenario file ({type(err).__name__}: {err})", file=p.name,
                               element="commonRoad") from None
 

@@ -19,7 +19,7 @@ from planners.types import VehicleParams
 KS_B = 1.4227170936  # CommonRoad's BMW 320i: centre to rear axle [m] (vehicle parameters 2, "b")
 
 
-def ks_state(z: np.ndarray, params: VehicleParams, time_step: int, b: float = KS_B):
+def ks_state(z, params: VehicleParams, time_step: int, b: float = KS_B):
     """The KSState of hmpc's map-frame state z = (x, y, v, phi, delta, s) at ``time_step``."""
     from commonroad.scenario.state import KSState
 
@@ -66,7 +66,7 @@ def check(problem, solution) -> tuple[bool, str, float]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             ok, results = valid_solution(problem.scenario, problem.problems, solution)
-    except Exception as err:  # SolutionCheckerException and its kinds: the verdict, not a crash
+    except Exception as err:  # noqa: BLE001 - SolutionCheckerException and its kinds: the verdict, not a crash
         return False, f"{type(err).__name__}: {str(err).splitlines()[0]}", float("nan")
     if not ok:
         bad = [pp for pp, r in results.items() if not r[0]]
@@ -81,5 +81,5 @@ def cost(problem, solution) -> float:
         evaluator = CostFunctionEvaluator.init_from_solution(solution)
         result = evaluator.evaluate_solution(problem.scenario, problem.problems, solution)
         return float(result.total_costs)
-    except Exception:  # the cost is a report, never a reason to lose the verdict
+    except Exception:  # noqa: BLE001 - the cost is a report, never a reason to lose the verdict
         return float("nan")

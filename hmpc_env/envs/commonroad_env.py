@@ -25,7 +25,8 @@ PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
 
 @dataclass(frozen=True)
 class CommonRoadConfig(ScenarioConfig):
-    scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive")
+    scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive; '' = the synthetic sample shipped "
+                                "with hmpc (hmpc_env/commonroad/sample.py)")
     planning_problem: int = option(0, "id of the planning problem to drive (0: the file's first)", min=0)
     vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
                           choices=tuple(VEHICLE_PRESETS))
@@ -46,29 +47,34 @@ class CommonRoadEnv(HMPCEnv):
     def configure(self, config: dict | None) -> None:
         super().configure(config)
         c = self.scenario
-        if not c.scenario_file:
-            raise ConfigError(f"{self.SCENARIO}: key 'scenario_file' is empty: give a CommonRoad .xml path")
+        from hmpc_env.commonroad.sample import SAMPLE
         from hmpc_env.commonroad.scenario import load
 
-        self.problem = load(c.scenario_file, c.planning_problem)  # CommonRoadError (a ConfigError) on bad files
+        self.problem = load(c.scenario_file or SAMPLE, c.planning_problem)  # CommonRoadError (a ConfigError) on bad files
         if self.problem.unusable:
             raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
         init = self.problem.problem.initial_state
         bound = c.speed_bound or self.auto_speed_bound()
         self.params = vehicle_preset(c.vehicle, speed_max=bound)
         freq = max(int(round(1.0 / self.problem.dt)), 1)
-        lookahead = max(c.adapter.lookahead, bound * sum(c.planner.lower.horizon.dts) + 30.0)
+        horizon = sum(c.planner.lower.horizon.dts)
+        lookahead = max(c.adapter.lookahead, bound * horizon + 30.0)
+        # the horizon must hold a braking stop from the bound (MPCCConfig's check): brake harder
+        lower = dataclasses.replace(c.planner.lower, brake_decel=max(c.planner.lower.brake_decel, 1.02 * bound / horizon))
         self.scenario = dataclasses.replace(
             c, policy_frequency=freq, simulation_frequency=2 * freq, ego_speed=float(init.velocity),
+            planner=dataclasses.replace(c.planner, lower=lower),
             duration=(self.problem.goal_steps()[1] - int(init.time_step)) * self.problem.dt,
             adapter=dataclasses.replace(c.adapter, lookahead=lookahead))
         self.config["policy_frequency"] = self.scenario.policy_frequency
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
 
     def auto_speed_bound(self) -> float:
+        """The paper's 16.67 m/s, raised to 1.2 times the start speed and 1.1 times the goal's
+        least speed where those are above it (highway starts are at 17-28 m/s), at most 45."""
         v0 = float(self.problem.problem.initial_state.velocity)
         goal = self.problem.goal_speed()
-        return float(min(max(PAPER_SPEED, 1.2 * v0, goal[1] if goal else 0.0), 45.0))
+        return float(min(max(PAPER_SPEED, 1.2 * v0, 1.1 * goal[0] if goal else 0.0), 45.0))
 
     def _road_key(self):
         c = self.scenario
@@ -77,7 +83,8 @@ class CommonRoadEnv(HMPCEnv):
     def _build_road(self) -> BuiltRoad:
         net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max)
         ids = self.problem.route()
-        route, self.route_targets = [], {}
+        route: list[tuple] = []
+        self.route_targets = {}
         for lid in ids:
             f, t, i = net.commonroad_lanes[lid]
             if not route or route[-1][:2] != (f, t):

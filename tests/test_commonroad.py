@@ -1,0 +1,130 @@
+"""CommonRoad: the KS state conversion against the checker, the reader (rows, marks, bad files),
+and a recorded scenario driven end to end with its solution file accepted by the checker.
+
+The shared scenarios: $HMPC_COMMONROAD_DIR, else ../shared/commonroad beside the repository when
+it is there (.ci/run exports it); they never ship with hmpc."""
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("commonroad_dc")
+
+from commonroad.common.solution import VehicleType
+from commonroad.scenario.trajectory import Trajectory
+from commonroad_dc.feasibility.feasibility_checker import trajectory_feasibility
+from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+from hmpc_env.commonroad.errors import CommonRoadError
+from hmpc_env.commonroad.sample import SAMPLE
+from hmpc_env.commonroad.scenario import load
+from hmpc_env.commonroad.solution import ks_state
+from hmpc_env.frames import map_to_sim
+from hmpc_env.vehicles import EgoVehicle
+from planners.types import vehicle_preset
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def commonroad_dir() -> Path | None:
+    folder = os.environ.get("HMPC_COMMONROAD_DIR")
+    path = Path(folder) if folder else ROOT.parent / "shared" / "commonroad"
+    return path if path.is_dir() and any(path.glob("*.xml")) else None
+
+
+@pytest.fixture
+def shared_scenario():
+    def get(name: str) -> Path:
+        folder = commonroad_dir()
+        if folder is None or not (folder / name).is_file():
+            pytest.skip(f"{name} absent (set HMPC_COMMONROAD_DIR)")
+        return folder / name
+
+    return get
+
+
+def _drive(params, steps=40, dt=0.1):
+    """The env's ego (eq. (1), RK4 at 20 Hz, the steering actuator) under changing commands: a
+    tight turn at 5 m/s (KS's friction circle, 11.5 m/s^2, bounds speed times yaw rate)."""
+    sx, sy, sh = map_to_sim(0.0, 0.0, 0.3)
+    ego = EgoVehicle(None, np.array([sx, sy]), float(sh), 5.0, params=params, command_period=dt)
+    states = [ego.state]
+    for k in range(steps):
+        ego.act({"acceleration": 0.5 if k < 20 else -1.0, "steering": 0.6 if k < 25 else -0.3})
+        for _ in range(2):
+            ego.step(dt / 2)
+        states.append(ego.state)
+    return states
+
+
+def _feasible(states, params, **kw):
+    ks = [ks_state(z, params, k, **kw) for k, z in enumerate(states)]
+    dyn = VehicleDynamics.KS(VehicleType.BMW_320i)
+    ok, _ = trajectory_feasibility(Trajectory(0, ks), dyn, 0.1)
+    return ok
+
+
+def test_ks_conversion_meets_the_checker_tolerance_and_the_naive_ones_do_not():
+    bmw = vehicle_preset("bmw_320i")
+    states = _drive(bmw)
+    assert max(abs(z[4]) for z in states) > 0.55  # steered hard enough for the slip angle to matter
+    assert _feasible(states, bmw)
+    # the position taken for the rear axle (KS shifts it by b): off by l_r on the turns
+    assert not _feasible(states, bmw, b=0.0)
+    # the centroid's speed taken for the rear axle's (no cos(beta)): 3 cm per step at 0.6 rad and 5 m/s
+    from hmpc_env.commonroad import solution
+
+    naive = [solution.ks_state(z, bmw, k) for k, z in enumerate(states)]
+    for s, z in zip(naive, states):
+        s.velocity = float(z[2])
+    assert not trajectory_feasibility(Trajectory(0, naive), VehicleDynamics.KS(VehicleType.BMW_320i), 0.1)[0]
+
+
+def test_sample_network_rows_marks_and_route():
+    problem = load(SAMPLE)
+    assert problem.unusable is None and problem.tag == "highway"
+    net = problem.network(16.67)
+    left, right = net.commonroad_lanes[2], net.commonroad_lanes[1]
+    assert left[:2] == right[:2] and (left[2], right[2]) == (0, 1)  # one row, left to right
+    assert net.may_change(right, "left", 10.0) and net.may_change(left, "right", 10.0)  # dashed between
+    assert net.neighbour(left, "left") is None and net.neighbour(right, "right") is None
+    assert net.lane(left).width_at(5.0) == pytest.approx(3.5)
+    assert problem.route() == [1]
+    assert len(problem.obstacles()) == 1 and problem.obstacles()[0].at(np.array([10.0]))[0, 0] == pytest.approx(60.0)
+
+
+def test_bad_files_name_the_file_and_the_element(tmp_path):
+    text = SAMPLE.read_text()
+    bad = tmp_path / "not.xml"
+    bad.write_text("<html><body>no scenario</body></html>")
+    with pytest.raises(CommonRoadError, match=r"not\.xml: <commonRoad>: not a CommonRoad scenario file"):
+        load(bad)
+    missing = tmp_path / "missing.xml"
+    missing.write_text(text.replace('<adjacentLeft ref="2"', '<successor ref="999"/>\n    <adjacentLeft ref="2"', 1))
+    with pytest.raises(CommonRoadError, match=r"missing\.xml: <lanelet 1>: successor 999 is not in the lanelet network"):
+        load(missing)
+    with pytest.raises(CommonRoadError, match=r"no such file"):
+        load(tmp_path / "absent.xml")
+
+
+def test_a_file_without_a_planning_problem_is_reported_not_counted(shared_scenario):
+    assert load(shared_scenario("DEU_Starnberg-1_1_T-1.xml")).unusable == "no planning problem"
+    assert load(shared_scenario("DEU_TestIntersectionInteract-3_1_T-1.xml")).unusable == "the start is on no lanelet"
+
+
+def test_hmpc_commonroad_writes_a_solution_the_checker_accepts(shared_scenario, tmp_path, capsys):
+    from commonroad.common.solution import CommonRoadSolutionReader
+    from commonroad_dc.feasibility.solution_checker import valid_solution
+
+    from hmpc_env.cli import main
+
+    path = shared_scenario("USA_US101-3_3_T-1.xml")  # recorded NGSIM traffic, 12 vehicles, a lane change
+    assert main(["commonroad", str(path), "--out", str(tmp_path)]) == 0
+    assert "solved 1 of 1" in capsys.readouterr().out
+    row = json.loads((tmp_path / "results.json").read_text())["rows"][0]
+    assert row["solved"] and row["tag"] == "highway" and row["cost"] > 0
+    problem = load(path)
+    solution = CommonRoadSolutionReader.open(row["solution"])  # the file, not hmpc's objects
+    assert valid_solution(problem.scenario, problem.problems, solution)[0]
