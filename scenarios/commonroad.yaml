@@ -5,3 +5,10 @@ description: a CommonRoad scenario file (scenario_file), its planning problem an
 human: lane-keep
 vehicle: bmw_320i
 traffic: 0
+# An offline benchmark, judged by CommonRoad's checker and not by the clock: a cycle may take
+# up to 250 ms, so that a loaded machine does not decide the outcome (the cycle times are
+# reported all the same). Real-time use: --set planner.budget_ms=20 planner.lower.budget_ms=18.
+planner:
+  budget_ms: 250
+  lower:
+    budget_ms: 230

@@ -6,6 +6,7 @@ protobuf reader, which fails with the protobuf 6 that Ray needs.
 """
 from __future__ import annotations
 
+import atexit
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -18,6 +19,7 @@ import numpy as np
 from hmpc_env.commonroad.errors import CommonRoadError
 from hmpc_env.commonroad.network import to_network
 
+KS_BODY = (4.508, 1.61)  # the solutions' vehicle, CommonRoad's BMW 320i: length, width [m]
 # the tag a scenario is reported under, the first of its CommonRoad tags that names one
 TAGS = (("highway", "highway"), ("interstate", "highway"), ("intersection", "intersection"),
         ("urban", "urban"), ("critical", "critical"))
@@ -173,6 +175,14 @@ class Problem:
     def obstacles(self) -> list[Recorded]:
         return _obstacles(str(self.path))
 
+    def off_road(self, x: float, y: float, heading: float, length: float, width: float) -> bool:
+        """Whether a body (centre, heading, size) touches the road boundary as the drivability
+        checker builds it (``valid_solution``'s boundary check: the lanelet network's outline
+        triangulated); any lanelet is road there, whatever its direction or marks."""
+        from commonroad_dc import pycrcc
+
+        return bool(_boundary(str(self.path)).collide(pycrcc.RectOBB(0.5 * length, 0.5 * width, heading, x, y)))
+
 
 def _tag(scenario) -> str:
     tags = {str(getattr(t, "value", t)) for t in (scenario.tags or ())}
@@ -200,6 +210,16 @@ def _network(path: str, default_speed: float):
     scenario, _ = _read(path)
     return to_network(scenario.lanelet_network, default_speed=default_speed,
                       country=scenario.scenario_id.country_id, file=Path(path).name)
+
+
+@lru_cache(maxsize=8)
+def _boundary(path: str):
+    atexit.register(_boundary.cache_clear)  # free the checker's objects before the interpreter goes
+    from commonroad_dc.boundary import construction
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return construction.construct(_read(path)[0], ["section_triangles", "triangulation"])["triangulation"]
 
 
 @lru_cache(maxsize=8)
@@ -233,4 +253,8 @@ def load(path: str | Path, planning_problem: int = 0) -> Problem:
         return Problem(path, scenario, problems, pp, "the planning problem has no goal", tag)
     if not scenario.lanelet_network.find_lanelet_by_position([np.asarray(init.position, float)])[0]:
         return Problem(path, scenario, problems, pp, "the start is on no lanelet", tag)
-    return Problem(path, scenario, problems, pp, None, tag)
+    out = Problem(path, scenario, problems, pp, None, tag)
+    x, y = (float(v) for v in init.position)
+    if out.off_road(x, y, float(init.orientation), *KS_BODY):
+        out.unusable = "the start touches the road boundary (no solution can pass the checker)"
+    return out

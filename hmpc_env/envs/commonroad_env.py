@@ -121,6 +121,12 @@ class CommonRoadEnv(HMPCEnv):
         return ks_state(self.vehicle.state, self.params, step)
 
     def _measure(self) -> dict:
+        """The base metrics, but arrival is the planning problem's goal and off-road is CommonRoad's:
+        the body touching the road boundary (the checker's test), not leaving the route's lanes."""
         m = super()._measure()
-        m["arrived"] = bool(self.problem.problem.goal.is_reached(self.ks_state()))
+        state = self.ks_state()
+        m["arrived"] = bool(self.problem.problem.goal.is_reached(state))
+        p = self.params
+        m["offroad"] = self.problem.off_road(float(state.position[0]), float(state.position[1]), float(state.orientation),
+                                             p.length, p.width)
         return m
