@@ -8,6 +8,7 @@ within range gets a constant-velocity, lane-following prediction over the horizo
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
+from typing import Literal
 
 import numpy as np
 
@@ -33,7 +34,13 @@ class AdapterConfig:
     behind: float = 10.0  # road behind the ego in the view [m]
     spacing: float = 1.0  # sample spacing of the lane views [m]
     perception: float = 100.0  # other vehicles farther than this are not passed on [m]
-    max_obstacles: int = 6  # nearest first
+    max_obstacles: int = 6  # nearest first (or by relevance, see selection)
+    # which vehicles within perception are passed: "nearest" now, or "relevance": by how near each
+    # one's prediction comes to the ego's nominal path (its speed along the route lane) at the
+    # same time, min_k d_k + relevance_time_weight * t_k, so that a car that will cross the ego's
+    # way soon counts before a nearer one that drives away (dense recorded traffic)
+    selection: Literal["nearest", "relevance"] = "nearest"
+    relevance_time_weight: float = 2.0  # [m/s]: one second later counts as this much farther
     follow_gap: float = 2.0  # a vehicle behind the ego in its lane is predicted to stop this far behind it [m]
     # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
     # area (its connector), see hmpc_env.junction.JunctionRule._decide; while the ego yields it sees a stop
@@ -206,12 +213,34 @@ class PlannerAdapter:
         pose = self.ego_pose
         times = self.horizon.times
         tracks = []
-        for v in env.nearby_vehicles(cfg.perception)[: cfg.max_obstacles]:
-            states = self.predict(v, times)
+        near = env.nearby_vehicles(cfg.perception)
+        predicted = [(v, self.predict(v, times)) for v in (near if cfg.selection == "relevance" else near[: cfg.max_obstacles])]
+        if cfg.selection == "relevance" and len(predicted) > cfg.max_obstacles:
+            ego = self.ego_nominal(times)
+            score = [float(np.min(np.hypot(st[:, 0] - ego[:, 0], st[:, 1] - ego[:, 1]) + cfg.relevance_time_weight * times))
+                     for _, st in predicted]
+            predicted = [predicted[k] for k in np.argsort(score, kind="stable")[: cfg.max_obstacles]]
+        for v, states in predicted:
             x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
             tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH),
                                         states=np.column_stack([x, y, h, states[:, 3]])))
         return tuple(tracks)
+
+    def ego_nominal(self, times: np.ndarray) -> np.ndarray:
+        """Map-frame (x, y) of the ego at ``times`` holding its speed along its route lane."""
+        env = self.env
+        net: LaneNetwork = env.road.network
+        pos = env.route_position
+        speed = max(float(env.vehicle.speed), 0.0)
+        spans = net.chain_ahead(pos.index, pos.longitudinal, speed * times[-1] + 1.0, env.route_for_chain)
+        offsets = np.concatenate(([0.0], np.cumsum([sp.s_to - sp.s_from for sp in spans])))
+        dist = np.minimum(speed * times, offsets[-1])
+        out = np.empty((len(times), 2))
+        for k, sp in enumerate(spans):
+            sel = (dist >= offsets[k]) & ((dist < offsets[k + 1]) | (k == len(spans) - 1))
+            if sel.any():
+                out[sel] = net.lane(sp.index).map_points(sp.s_from + dist[sel] - offsets[k], pos.lateral_left)
+        return out
 
     def predict(self, vehicle, times: np.ndarray) -> np.ndarray:
         """Map-frame (x, y, heading, v) at ``times``: constant speed along the vehicle's lane

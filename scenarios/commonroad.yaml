@@ -12,3 +12,8 @@ planner:
   budget_ms: 250
   lower:
     budget_ms: 230
+# recorded scenes hold up to 57 moving vehicles: pass the MPCC's 4 slots the vehicles whose
+# recordings come nearest to the ego's way soonest, not merely the nearest now
+adapter:
+  selection: relevance
+  max_obstacles: 4

@@ -90,9 +90,12 @@ def test_sample_network_rows_marks_and_route():
     assert left[:2] == right[:2] and (left[2], right[2]) == (0, 1)  # one row, left to right
     assert net.may_change(right, "left", 10.0) and net.may_change(left, "right", 10.0)  # dashed between
     assert net.neighbour(left, "left") is None and net.neighbour(right, "right") is None
-    assert net.lane(left).width_at(5.0) == pytest.approx(3.5)
+    assert net.lane(left).width_at(5.0) == pytest.approx(3.5, abs=1e-3)
     assert problem.route() == [1]
-    assert len(problem.obstacles()) == 1 and problem.obstacles()[0].at(np.array([10.0]))[0, 0] == pytest.approx(60.0)
+    car = problem.obstacles()[0]  # 10 m/s along the right lane from x = 50 m
+    assert len(problem.obstacles()) == 1 and car.at(np.array([10.0]))[0, 3] == pytest.approx(10.0)
+    assert np.isnan(car.at(np.array([-1.0]))[0, 0])  # not there before its recording
+    assert car.at(np.array([400.0]))[0, 0] > car.at(np.array([300.0]))[0, 0] + 99  # 100 steps of 1 m past its end
 
 
 def test_bad_files_name_the_file_and_the_element(tmp_path):

@@ -181,7 +181,10 @@ class Problem:
         triangulated); any lanelet is road there, whatever its direction or marks."""
         from commonroad_dc import pycrcc
 
-        return bool(_boundary(str(self.path)).collide(pycrcc.RectOBB(0.5 * length, 0.5 * width, heading, x, y)))
+        boundary = _boundary(str(self.path))
+        if boundary is None:  # the checker cannot build it either (its check then fails as a reason)
+            return False
+        return bool(boundary.collide(pycrcc.RectOBB(0.5 * length, 0.5 * width, heading, x, y)))
 
 
 def _tag(scenario) -> str:
@@ -217,9 +220,12 @@ def _boundary(path: str):
     atexit.register(_boundary.cache_clear)  # free the checker's objects before the interpreter goes
     from commonroad_dc.boundary import construction
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return construction.construct(_read(path)[0], ["section_triangles", "triangulation"])["triangulation"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return construction.construct(_read(path)[0], ["section_triangles", "triangulation"])["triangulation"]
+    except TypeError:  # Triangle finds nothing to triangulate: the road fills its convex hull
+        return None
 
 
 @lru_cache(maxsize=8)

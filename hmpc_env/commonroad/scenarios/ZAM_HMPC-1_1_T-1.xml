@@ -12,128 +12,248 @@
   <lanelet id="1">
     <leftBound>
       <point>
-        <x>0.0</x>
-        <y>-3.5</y>
+        <x>0.2921</x>
+        <y>-3.4877</y>
       </point>
       <point>
-        <x>10.0</x>
-        <y>-3.5</y>
+        <x>5.2917</x>
+        <y>-3.0691</y>
       </point>
       <point>
-        <x>20.0</x>
-        <y>-3.5</y>
+        <x>10.2906</x>
+        <y>-2.6516</y>
       </point>
       <point>
-        <x>30.0</x>
-        <y>-3.5</y>
+        <x>15.2886</x>
+        <y>-2.2366</y>
       </point>
       <point>
-        <x>40.0</x>
-        <y>-3.5</y>
+        <x>20.2858</x>
+        <y>-1.8250</y>
       </point>
       <point>
-        <x>50.0</x>
-        <y>-3.5</y>
+        <x>25.2823</x>
+        <y>-1.4180</y>
       </point>
       <point>
-        <x>60.0</x>
-        <y>-3.5</y>
+        <x>30.2779</x>
+        <y>-1.0168</y>
       </point>
       <point>
-        <x>70.0</x>
-        <y>-3.5</y>
+        <x>35.2729</x>
+        <y>-0.6224</y>
       </point>
       <point>
-        <x>80.0</x>
-        <y>-3.5</y>
+        <x>40.2670</x>
+        <y>-0.2359</y>
       </point>
       <point>
-        <x>90.0</x>
-        <y>-3.5</y>
+        <x>45.2605</x>
+        <y>0.1416</y>
       </point>
       <point>
-        <x>100.0</x>
-        <y>-3.5</y>
+        <x>50.2532</x>
+        <y>0.5091</y>
       </point>
       <point>
-        <x>110.0</x>
-        <y>-3.5</y>
+        <x>55.2453</x>
+        <y>0.8657</y>
       </point>
       <point>
-        <x>120.0</x>
-        <y>-3.5</y>
+        <x>60.2366</x>
+        <y>1.2102</y>
       </point>
       <point>
-        <x>130.0</x>
-        <y>-3.5</y>
+        <x>65.2273</x>
+        <y>1.5419</y>
       </point>
       <point>
-        <x>140.0</x>
-        <y>-3.5</y>
+        <x>70.2174</x>
+        <y>1.8598</y>
+      </point>
+      <point>
+        <x>75.2069</x>
+        <y>2.1629</y>
+      </point>
+      <point>
+        <x>80.1958</x>
+        <y>2.4506</y>
+      </point>
+      <point>
+        <x>85.1842</x>
+        <y>2.7220</y>
+      </point>
+      <point>
+        <x>90.1721</x>
+        <y>2.9763</y>
+      </point>
+      <point>
+        <x>95.1595</x>
+        <y>3.2130</y>
+      </point>
+      <point>
+        <x>100.1464</x>
+        <y>3.4312</y>
+      </point>
+      <point>
+        <x>105.1330</x>
+        <y>3.6305</y>
+      </point>
+      <point>
+        <x>110.1191</x>
+        <y>3.8103</y>
+      </point>
+      <point>
+        <x>115.1050</x>
+        <y>3.9702</y>
+      </point>
+      <point>
+        <x>120.0905</x>
+        <y>4.1096</y>
+      </point>
+      <point>
+        <x>125.0758</x>
+        <y>4.2282</y>
+      </point>
+      <point>
+        <x>130.0609</x>
+        <y>4.3257</y>
+      </point>
+      <point>
+        <x>135.0458</x>
+        <y>4.4018</y>
+      </point>
+      <point>
+        <x>140.0306</x>
+        <y>4.4563</y>
+      </point>
+      <point>
+        <x>145.0153</x>
+        <y>4.4890</y>
       </point>
       <point>
         <x>150.0</x>
-        <y>-3.5</y>
+        <y>4.5</y>
       </point>
       <point>
-        <x>160.0</x>
-        <y>-3.5</y>
+        <x>154.9846</x>
+        <y>4.4890</y>
       </point>
       <point>
-        <x>170.0</x>
-        <y>-3.5</y>
+        <x>159.9693</x>
+        <y>4.4563</y>
       </point>
       <point>
-        <x>180.0</x>
-        <y>-3.5</y>
+        <x>164.9541</x>
+        <y>4.4018</y>
       </point>
       <point>
-        <x>190.0</x>
-        <y>-3.5</y>
+        <x>169.9390</x>
+        <y>4.3257</y>
       </point>
       <point>
-        <x>200.0</x>
-        <y>-3.5</y>
+        <x>174.9241</x>
+        <y>4.2282</y>
       </point>
       <point>
-        <x>210.0</x>
-        <y>-3.5</y>
+        <x>179.9094</x>
+        <y>4.1096</y>
       </point>
       <point>
-        <x>220.0</x>
-        <y>-3.5</y>
+        <x>184.8949</x>
+        <y>3.9702</y>
       </point>
       <point>
-        <x>230.0</x>
-        <y>-3.5</y>
+        <x>189.8808</x>
+        <y>3.8103</y>
       </point>
       <point>
-        <x>240.0</x>
-        <y>-3.5</y>
+        <x>194.8669</x>
+        <y>3.6305</y>
       </point>
       <point>
-        <x>250.0</x>
-        <y>-3.5</y>
+        <x>199.8535</x>
+        <y>3.4312</y>
       </point>
       <point>
-        <x>260.0</x>
-        <y>-3.5</y>
+        <x>204.8404</x>
+        <y>3.2130</y>
       </point>
       <point>
-        <x>270.0</x>
-        <y>-3.5</y>
+        <x>209.8278</x>
+        <y>2.9763</y>
       </point>
       <point>
-        <x>280.0</x>
-        <y>-3.5</y>
+        <x>214.8157</x>
+        <y>2.7220</y>
       </point>
       <point>
-        <x>290.0</x>
-        <y>-3.5</y>
+        <x>219.8041</x>
+        <y>2.4506</y>
       </point>
       <point>
-        <x>300.0</x>
-        <y>-3.5</y>
+        <x>224.7930</x>
+        <y>2.1629</y>
+      </point>
+      <point>
+        <x>229.7825</x>
+        <y>1.8598</y>
+      </point>
+      <point>
+        <x>234.7726</x>
+        <y>1.5419</y>
+      </point>
+      <point>
+        <x>239.7633</x>
+        <y>1.2102</y>
+      </point>
+      <point>
+        <x>244.7546</x>
+        <y>0.8657</y>
+      </point>
+      <point>
+        <x>249.7467</x>
+        <y>0.5091</y>
+      </point>
+      <point>
+        <x>254.7394</x>
+        <y>0.1416</y>
+      </point>
+      <point>
+        <x>259.7329</x>
+        <y>-0.2359</y>
+      </point>
+      <point>
+        <x>264.7270</x>
+        <y>-0.6224</y>
+      </point>
+      <point>
+        <x>269.7220</x>
+        <y>-1.0168</y>
+      </point>
+      <point>
+        <x>274.7176</x>
+        <y>-1.4180</y>
+      </point>
+      <point>
+        <x>279.7141</x>
+        <y>-1.8250</y>
+      </point>
+      <point>
+        <x>284.7113</x>
+        <y>-2.2366</y>
+      </point>
+      <point>
+        <x>289.7093</x>
+        <y>-2.6516</y>
+      </point>
+      <point>
+        <x>294.7082</x>
+        <y>-3.0691</y>
+      </point>
+      <point>
+        <x>299.7078</x>
+        <y>-3.4877</y>
       </point>
       <lineMarking>dashed</lineMarking>
     </leftBound>
@@ -143,124 +263,244 @@
         <y>0.0</y>
       </point>
       <point>
+        <x>5.0</x>
+        <y>0.4186</y>
+      </point>
+      <point>
         <x>10.0</x>
-        <y>0.0</y>
+        <y>0.8362</y>
+      </point>
+      <point>
+        <x>15.0</x>
+        <y>1.2514</y>
       </point>
       <point>
         <x>20.0</x>
-        <y>0.0</y>
+        <y>1.6632</y>
+      </point>
+      <point>
+        <x>25.0</x>
+        <y>2.0705</y>
       </point>
       <point>
         <x>30.0</x>
-        <y>0.0</y>
+        <y>2.4721</y>
+      </point>
+      <point>
+        <x>35.0</x>
+        <y>2.8669</y>
       </point>
       <point>
         <x>40.0</x>
-        <y>0.0</y>
+        <y>3.2538</y>
+      </point>
+      <point>
+        <x>45.0</x>
+        <y>3.6319</y>
       </point>
       <point>
         <x>50.0</x>
-        <y>0.0</y>
+        <y>4.0</y>
+      </point>
+      <point>
+        <x>55.0</x>
+        <y>4.3571</y>
       </point>
       <point>
         <x>60.0</x>
-        <y>0.0</y>
+        <y>4.7022</y>
+      </point>
+      <point>
+        <x>65.0</x>
+        <y>5.0345</y>
       </point>
       <point>
         <x>70.0</x>
-        <y>0.0</y>
+        <y>5.3530</y>
+      </point>
+      <point>
+        <x>75.0</x>
+        <y>5.6568</y>
       </point>
       <point>
         <x>80.0</x>
-        <y>0.0</y>
+        <y>5.9451</y>
+      </point>
+      <point>
+        <x>85.0</x>
+        <y>6.2171</y>
       </point>
       <point>
         <x>90.0</x>
-        <y>0.0</y>
+        <y>6.4721</y>
+      </point>
+      <point>
+        <x>95.0</x>
+        <y>6.7093</y>
       </point>
       <point>
         <x>100.0</x>
-        <y>0.0</y>
+        <y>6.9282</y>
+      </point>
+      <point>
+        <x>105.0</x>
+        <y>7.1280</y>
       </point>
       <point>
         <x>110.0</x>
-        <y>0.0</y>
+        <y>7.3083</y>
+      </point>
+      <point>
+        <x>115.0</x>
+        <y>7.4686</y>
       </point>
       <point>
         <x>120.0</x>
-        <y>0.0</y>
+        <y>7.6084</y>
+      </point>
+      <point>
+        <x>125.0</x>
+        <y>7.7274</y>
       </point>
       <point>
         <x>130.0</x>
-        <y>0.0</y>
+        <y>7.8251</y>
+      </point>
+      <point>
+        <x>135.0</x>
+        <y>7.9015</y>
       </point>
       <point>
         <x>140.0</x>
-        <y>0.0</y>
+        <y>7.9561</y>
+      </point>
+      <point>
+        <x>145.0</x>
+        <y>7.9890</y>
       </point>
       <point>
         <x>150.0</x>
-        <y>0.0</y>
+        <y>8.0</y>
+      </point>
+      <point>
+        <x>155.0</x>
+        <y>7.9890</y>
       </point>
       <point>
         <x>160.0</x>
-        <y>0.0</y>
+        <y>7.9561</y>
+      </point>
+      <point>
+        <x>165.0</x>
+        <y>7.9015</y>
       </point>
       <point>
         <x>170.0</x>
-        <y>0.0</y>
+        <y>7.8251</y>
+      </point>
+      <point>
+        <x>175.0</x>
+        <y>7.7274</y>
       </point>
       <point>
         <x>180.0</x>
-        <y>0.0</y>
+        <y>7.6084</y>
+      </point>
+      <point>
+        <x>185.0</x>
+        <y>7.4686</y>
       </point>
       <point>
         <x>190.0</x>
-        <y>0.0</y>
+        <y>7.3083</y>
+      </point>
+      <point>
+        <x>195.0</x>
+        <y>7.1280</y>
       </point>
       <point>
         <x>200.0</x>
-        <y>0.0</y>
+        <y>6.9282</y>
+      </point>
+      <point>
+        <x>205.0</x>
+        <y>6.7093</y>
       </point>
       <point>
         <x>210.0</x>
-        <y>0.0</y>
+        <y>6.4721</y>
+      </point>
+      <point>
+        <x>215.0</x>
+        <y>6.2171</y>
       </point>
       <point>
         <x>220.0</x>
-        <y>0.0</y>
+        <y>5.9451</y>
+      </point>
+      <point>
+        <x>225.0</x>
+        <y>5.6568</y>
       </point>
       <point>
         <x>230.0</x>
-        <y>0.0</y>
+        <y>5.3530</y>
+      </point>
+      <point>
+        <x>235.0</x>
+        <y>5.0345</y>
       </point>
       <point>
         <x>240.0</x>
-        <y>0.0</y>
+        <y>4.7022</y>
+      </point>
+      <point>
+        <x>245.0</x>
+        <y>4.3571</y>
       </point>
       <point>
         <x>250.0</x>
-        <y>0.0</y>
+        <y>4.0000</y>
+      </point>
+      <point>
+        <x>255.0</x>
+        <y>3.6319</y>
       </point>
       <point>
         <x>260.0</x>
-        <y>0.0</y>
+        <y>3.2538</y>
+      </point>
+      <point>
+        <x>265.0</x>
+        <y>2.8669</y>
       </point>
       <point>
         <x>270.0</x>
-        <y>0.0</y>
+        <y>2.4721</y>
+      </point>
+      <point>
+        <x>275.0</x>
+        <y>2.0705</y>
       </point>
       <point>
         <x>280.0</x>
-        <y>0.0</y>
+        <y>1.6632</y>
+      </point>
+      <point>
+        <x>285.0</x>
+        <y>1.2514</y>
       </point>
       <point>
         <x>290.0</x>
-        <y>0.0</y>
+        <y>0.8362</y>
+      </point>
+      <point>
+        <x>295.0</x>
+        <y>0.4186</y>
       </point>
       <point>
         <x>300.0</x>
-        <y>0.0</y>
+        <y>0.0000</y>
       </point>
       <lineMarking>solid</lineMarking>
     </rightBound>
@@ -274,251 +514,491 @@
         <y>0.0</y>
       </point>
       <point>
+        <x>5.0</x>
+        <y>0.4186</y>
+      </point>
+      <point>
         <x>10.0</x>
-        <y>0.0</y>
+        <y>0.8362</y>
+      </point>
+      <point>
+        <x>15.0</x>
+        <y>1.2514</y>
       </point>
       <point>
         <x>20.0</x>
-        <y>0.0</y>
+        <y>1.6632</y>
+      </point>
+      <point>
+        <x>25.0</x>
+        <y>2.0705</y>
       </point>
       <point>
         <x>30.0</x>
-        <y>0.0</y>
+        <y>2.4721</y>
+      </point>
+      <point>
+        <x>35.0</x>
+        <y>2.8669</y>
       </point>
       <point>
         <x>40.0</x>
-        <y>0.0</y>
+        <y>3.2538</y>
+      </point>
+      <point>
+        <x>45.0</x>
+        <y>3.6319</y>
       </point>
       <point>
         <x>50.0</x>
-        <y>0.0</y>
+        <y>4.0</y>
+      </point>
+      <point>
+        <x>55.0</x>
+        <y>4.3571</y>
       </point>
       <point>
         <x>60.0</x>
-        <y>0.0</y>
+        <y>4.7022</y>
+      </point>
+      <point>
+        <x>65.0</x>
+        <y>5.0345</y>
       </point>
       <point>
         <x>70.0</x>
-        <y>0.0</y>
+        <y>5.3530</y>
+      </point>
+      <point>
+        <x>75.0</x>
+        <y>5.6568</y>
       </point>
       <point>
         <x>80.0</x>
-        <y>0.0</y>
+        <y>5.9451</y>
+      </point>
+      <point>
+        <x>85.0</x>
+        <y>6.2171</y>
       </point>
       <point>
         <x>90.0</x>
-        <y>0.0</y>
+        <y>6.4721</y>
+      </point>
+      <point>
+        <x>95.0</x>
+        <y>6.7093</y>
       </point>
       <point>
         <x>100.0</x>
-        <y>0.0</y>
+        <y>6.9282</y>
+      </point>
+      <point>
+        <x>105.0</x>
+        <y>7.1280</y>
       </point>
       <point>
         <x>110.0</x>
-        <y>0.0</y>
+        <y>7.3083</y>
+      </point>
+      <point>
+        <x>115.0</x>
+        <y>7.4686</y>
       </point>
       <point>
         <x>120.0</x>
-        <y>0.0</y>
+        <y>7.6084</y>
+      </point>
+      <point>
+        <x>125.0</x>
+        <y>7.7274</y>
       </point>
       <point>
         <x>130.0</x>
-        <y>0.0</y>
+        <y>7.8251</y>
+      </point>
+      <point>
+        <x>135.0</x>
+        <y>7.9015</y>
       </point>
       <point>
         <x>140.0</x>
-        <y>0.0</y>
+        <y>7.9561</y>
+      </point>
+      <point>
+        <x>145.0</x>
+        <y>7.9890</y>
       </point>
       <point>
         <x>150.0</x>
-        <y>0.0</y>
+        <y>8.0</y>
+      </point>
+      <point>
+        <x>155.0</x>
+        <y>7.9890</y>
       </point>
       <point>
         <x>160.0</x>
-        <y>0.0</y>
+        <y>7.9561</y>
+      </point>
+      <point>
+        <x>165.0</x>
+        <y>7.9015</y>
       </point>
       <point>
         <x>170.0</x>
-        <y>0.0</y>
+        <y>7.8251</y>
+      </point>
+      <point>
+        <x>175.0</x>
+        <y>7.7274</y>
       </point>
       <point>
         <x>180.0</x>
-        <y>0.0</y>
+        <y>7.6084</y>
+      </point>
+      <point>
+        <x>185.0</x>
+        <y>7.4686</y>
       </point>
       <point>
         <x>190.0</x>
-        <y>0.0</y>
+        <y>7.3083</y>
+      </point>
+      <point>
+        <x>195.0</x>
+        <y>7.1280</y>
       </point>
       <point>
         <x>200.0</x>
-        <y>0.0</y>
+        <y>6.9282</y>
+      </point>
+      <point>
+        <x>205.0</x>
+        <y>6.7093</y>
       </point>
       <point>
         <x>210.0</x>
-        <y>0.0</y>
+        <y>6.4721</y>
+      </point>
+      <point>
+        <x>215.0</x>
+        <y>6.2171</y>
       </point>
       <point>
         <x>220.0</x>
-        <y>0.0</y>
+        <y>5.9451</y>
+      </point>
+      <point>
+        <x>225.0</x>
+        <y>5.6568</y>
       </point>
       <point>
         <x>230.0</x>
-        <y>0.0</y>
+        <y>5.3530</y>
+      </point>
+      <point>
+        <x>235.0</x>
+        <y>5.0345</y>
       </point>
       <point>
         <x>240.0</x>
-        <y>0.0</y>
+        <y>4.7022</y>
+      </point>
+      <point>
+        <x>245.0</x>
+        <y>4.3571</y>
       </point>
       <point>
         <x>250.0</x>
-        <y>0.0</y>
+        <y>4.0000</y>
+      </point>
+      <point>
+        <x>255.0</x>
+        <y>3.6319</y>
       </point>
       <point>
         <x>260.0</x>
-        <y>0.0</y>
+        <y>3.2538</y>
+      </point>
+      <point>
+        <x>265.0</x>
+        <y>2.8669</y>
       </point>
       <point>
         <x>270.0</x>
-        <y>0.0</y>
+        <y>2.4721</y>
+      </point>
+      <point>
+        <x>275.0</x>
+        <y>2.0705</y>
       </point>
       <point>
         <x>280.0</x>
-        <y>0.0</y>
+        <y>1.6632</y>
+      </point>
+      <point>
+        <x>285.0</x>
+        <y>1.2514</y>
       </point>
       <point>
         <x>290.0</x>
-        <y>0.0</y>
+        <y>0.8362</y>
+      </point>
+      <point>
+        <x>295.0</x>
+        <y>0.4186</y>
       </point>
       <point>
         <x>300.0</x>
-        <y>0.0</y>
+        <y>0.0000</y>
       </point>
       <lineMarking>solid</lineMarking>
     </leftBound>
     <rightBound>
       <point>
-        <x>0.0</x>
-        <y>3.5</y>
+        <x>-0.2921</x>
+        <y>3.4877</y>
       </point>
       <point>
-        <x>10.0</x>
-        <y>3.5</y>
+        <x>4.7082</x>
+        <y>3.9065</y>
       </point>
       <point>
-        <x>20.0</x>
-        <y>3.5</y>
+        <x>9.7093</x>
+        <y>4.3241</y>
       </point>
       <point>
-        <x>30.0</x>
-        <y>3.5</y>
+        <x>14.7113</x>
+        <y>4.7395</y>
       </point>
       <point>
-        <x>40.0</x>
-        <y>3.5</y>
+        <x>19.7141</x>
+        <y>5.1516</y>
       </point>
       <point>
-        <x>50.0</x>
-        <y>3.5</y>
+        <x>24.7176</x>
+        <y>5.5591</y>
       </point>
       <point>
-        <x>60.0</x>
-        <y>3.5</y>
+        <x>29.7220</x>
+        <y>5.9610</y>
       </point>
       <point>
-        <x>70.0</x>
-        <y>3.5</y>
+        <x>34.7270</x>
+        <y>6.3562</y>
       </point>
       <point>
-        <x>80.0</x>
-        <y>3.5</y>
+        <x>39.7329</x>
+        <y>6.7436</y>
       </point>
       <point>
-        <x>90.0</x>
-        <y>3.5</y>
+        <x>44.7394</x>
+        <y>7.1222</y>
       </point>
       <point>
-        <x>100.0</x>
-        <y>3.5</y>
+        <x>49.7467</x>
+        <y>7.4908</y>
       </point>
       <point>
-        <x>110.0</x>
-        <y>3.5</y>
+        <x>54.7546</x>
+        <y>7.8485</y>
       </point>
       <point>
-        <x>120.0</x>
-        <y>3.5</y>
+        <x>59.7633</x>
+        <y>8.1942</y>
       </point>
       <point>
-        <x>130.0</x>
-        <y>3.5</y>
+        <x>64.7726</x>
+        <y>8.5271</y>
       </point>
       <point>
-        <x>140.0</x>
-        <y>3.5</y>
+        <x>69.7825</x>
+        <y>8.8462</y>
+      </point>
+      <point>
+        <x>74.7930</x>
+        <y>9.1507</y>
+      </point>
+      <point>
+        <x>79.8041</x>
+        <y>9.4396</y>
+      </point>
+      <point>
+        <x>84.8157</x>
+        <y>9.7123</y>
+      </point>
+      <point>
+        <x>89.8278</x>
+        <y>9.9679</y>
+      </point>
+      <point>
+        <x>94.8404</x>
+        <y>10.2057</y>
+      </point>
+      <point>
+        <x>99.8535</x>
+        <y>10.4251</y>
+      </point>
+      <point>
+        <x>104.8669</x>
+        <y>10.6255</y>
+      </point>
+      <point>
+        <x>109.8808</x>
+        <y>10.8063</y>
+      </point>
+      <point>
+        <x>114.8949</x>
+        <y>10.9670</y>
+      </point>
+      <point>
+        <x>119.9094</x>
+        <y>11.1072</y>
+      </point>
+      <point>
+        <x>124.9241</x>
+        <y>11.2265</y>
+      </point>
+      <point>
+        <x>129.9390</x>
+        <y>11.3246</y>
+      </point>
+      <point>
+        <x>134.9541</x>
+        <y>11.4012</y>
+      </point>
+      <point>
+        <x>139.9693</x>
+        <y>11.4560</y>
+      </point>
+      <point>
+        <x>144.9846</x>
+        <y>11.4890</y>
       </point>
       <point>
         <x>150.0</x>
-        <y>3.5</y>
+        <y>11.5</y>
       </point>
       <point>
-        <x>160.0</x>
-        <y>3.5</y>
+        <x>155.0153</x>
+        <y>11.4890</y>
       </point>
       <point>
-        <x>170.0</x>
-        <y>3.5</y>
+        <x>160.0306</x>
+        <y>11.4560</y>
       </point>
       <point>
-        <x>180.0</x>
-        <y>3.5</y>
+        <x>165.0458</x>
+        <y>11.4012</y>
       </point>
       <point>
-        <x>190.0</x>
-        <y>3.5</y>
+        <x>170.0609</x>
+        <y>11.3246</y>
       </point>
       <point>
-        <x>200.0</x>
-        <y>3.5</y>
+        <x>175.0758</x>
+        <y>11.2265</y>
       </point>
       <point>
-        <x>210.0</x>
-        <y>3.5</y>
+        <x>180.0905</x>
+        <y>11.1072</y>
       </point>
       <point>
-        <x>220.0</x>
-        <y>3.5</y>
+        <x>185.1050</x>
+        <y>10.9670</y>
       </point>
       <point>
-        <x>230.0</x>
-        <y>3.5</y>
+        <x>190.1191</x>
+        <y>10.8063</y>
       </point>
       <point>
-        <x>240.0</x>
-        <y>3.5</y>
+        <x>195.1330</x>
+        <y>10.6255</y>
       </point>
       <point>
-        <x>250.0</x>
-        <y>3.5</y>
+        <x>200.1464</x>
+        <y>10.4251</y>
       </point>
       <point>
-        <x>260.0</x>
-        <y>3.5</y>
+        <x>205.1595</x>
+        <y>10.2057</y>
       </point>
       <point>
-        <x>270.0</x>
-        <y>3.5</y>
+        <x>210.1721</x>
+        <y>9.9679</y>
       </point>
       <point>
-        <x>280.0</x>
-        <y>3.5</y>
+        <x>215.1842</x>
+        <y>9.7123</y>
       </point>
       <point>
-        <x>290.0</x>
-        <y>3.5</y>
+        <x>220.1958</x>
+        <y>9.4396</y>
       </point>
       <point>
-        <x>300.0</x>
-        <y>3.5</y>
+        <x>225.2069</x>
+        <y>9.1507</y>
+      </point>
+      <point>
+        <x>230.2174</x>
+        <y>8.8462</y>
+      </point>
+      <point>
+        <x>235.2273</x>
+        <y>8.5271</y>
+      </point>
+      <point>
+        <x>240.2366</x>
+        <y>8.1942</y>
+      </point>
+      <point>
+        <x>245.2453</x>
+        <y>7.8485</y>
+      </point>
+      <point>
+        <x>250.2532</x>
+        <y>7.4908</y>
+      </point>
+      <point>
+        <x>255.2605</x>
+        <y>7.1222</y>
+      </point>
+      <point>
+        <x>260.2670</x>
+        <y>6.7436</y>
+      </point>
+      <point>
+        <x>265.2729</x>
+        <y>6.3562</y>
+      </point>
+      <point>
+        <x>270.2779</x>
+        <y>5.9610</y>
+      </point>
+      <point>
+        <x>275.2823</x>
+        <y>5.5591</y>
+      </point>
+      <point>
+        <x>280.2858</x>
+        <y>5.1516</y>
+      </point>
+      <point>
+        <x>285.2886</x>
+        <y>4.7395</y>
+      </point>
+      <point>
+        <x>290.2906</x>
+        <y>4.3241</y>
+      </point>
+      <point>
+        <x>295.2917</x>
+        <y>3.9065</y>
+      </point>
+      <point>
+        <x>300.2921</x>
+        <y>3.4877</y>
       </point>
       <lineMarking>dashed</lineMarking>
     </rightBound>
@@ -539,12 +1019,12 @@
       </time>
       <position>
         <point>
-          <x>50.0</x>
-          <y>-1.75</y>
+          <x>50.1266</x>
+          <y>2.2545</y>
         </point>
       </position>
       <orientation>
-        <exact>0.0</exact>
+        <exact>0.0724</exact>
       </orientation>
       <velocity>
         <exact>10.0</exact>
@@ -563,8 +1043,8 @@
         </time>
         <position>
           <point>
-            <x>51.0</x>
-            <y>-1.75</y>
+            <x>51.1258</x>
+            <y>2.3259</y>
           </point>
         </position>
         <steeringAngle>
@@ -574,7 +1054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0719</exact>
         </orientation>
       </state>
       <state>
@@ -583,8 +1063,8 @@
         </time>
         <position>
           <point>
-            <x>52.0</x>
-            <y>-1.75</y>
+            <x>52.1250</x>
+            <y>2.3973</y>
           </point>
         </position>
         <steeringAngle>
@@ -594,7 +1074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0715</exact>
         </orientation>
       </state>
       <state>
@@ -603,8 +1083,8 @@
         </time>
         <position>
           <point>
-            <x>53.0</x>
-            <y>-1.75</y>
+            <x>53.1242</x>
+            <y>2.4686</y>
           </point>
         </position>
         <steeringAngle>
@@ -614,7 +1094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0710</exact>
         </orientation>
       </state>
       <state>
@@ -623,8 +1103,8 @@
         </time>
         <position>
           <point>
-            <x>54.0</x>
-            <y>-1.75</y>
+            <x>54.1234</x>
+            <y>2.5400</y>
           </point>
         </position>
         <steeringAngle>
@@ -634,7 +1114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0706</exact>
         </orientation>
       </state>
       <state>
@@ -643,8 +1123,8 @@
         </time>
         <position>
           <point>
-            <x>55.0</x>
-            <y>-1.75</y>
+            <x>55.1226</x>
+            <y>2.6114</y>
           </point>
         </position>
         <steeringAngle>
@@ -654,7 +1134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0701</exact>
         </orientation>
       </state>
       <state>
@@ -663,8 +1143,8 @@
         </time>
         <position>
           <point>
-            <x>56.0</x>
-            <y>-1.75</y>
+            <x>56.1217</x>
+            <y>2.6803</y>
           </point>
         </position>
         <steeringAngle>
@@ -674,7 +1154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0696</exact>
         </orientation>
       </state>
       <state>
@@ -683,8 +1163,8 @@
         </time>
         <position>
           <point>
-            <x>57.0</x>
-            <y>-1.75</y>
+            <x>57.1209</x>
+            <y>2.7493</y>
           </point>
         </position>
         <steeringAngle>
@@ -694,7 +1174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0691</exact>
         </orientation>
       </state>
       <state>
@@ -703,8 +1183,8 @@
         </time>
         <position>
           <point>
-            <x>58.0</x>
-            <y>-1.75</y>
+            <x>58.1200</x>
+            <y>2.8183</y>
           </point>
         </position>
         <steeringAngle>
@@ -714,7 +1194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0686</exact>
         </orientation>
       </state>
       <state>
@@ -723,8 +1203,8 @@
         </time>
         <position>
           <point>
-            <x>59.0</x>
-            <y>-1.75</y>
+            <x>59.1191</x>
+            <y>2.8873</y>
           </point>
         </position>
         <steeringAngle>
@@ -734,7 +1214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0681</exact>
         </orientation>
       </state>
       <state>
@@ -743,8 +1223,8 @@
         </time>
         <position>
           <point>
-            <x>60.0</x>
-            <y>-1.75</y>
+            <x>60.1183</x>
+            <y>2.9562</y>
           </point>
         </position>
         <steeringAngle>
@@ -754,7 +1234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0676</exact>
         </orientation>
       </state>
       <state>
@@ -763,8 +1243,8 @@
         </time>
         <position>
           <point>
-            <x>61.0</x>
-            <y>-1.75</y>
+            <x>61.1174</x>
+            <y>3.0226</y>
           </point>
         </position>
         <steeringAngle>
@@ -774,7 +1254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0671</exact>
         </orientation>
       </state>
       <state>
@@ -783,8 +1263,8 @@
         </time>
         <position>
           <point>
-            <x>62.0</x>
-            <y>-1.75</y>
+            <x>62.1164</x>
+            <y>3.0890</y>
           </point>
         </position>
         <steeringAngle>
@@ -794,7 +1274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0666</exact>
         </orientation>
       </state>
       <state>
@@ -803,8 +1283,8 @@
         </time>
         <position>
           <point>
-            <x>63.0</x>
-            <y>-1.75</y>
+            <x>63.1155</x>
+            <y>3.1554</y>
           </point>
         </position>
         <steeringAngle>
@@ -814,7 +1294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0660</exact>
         </orientation>
       </state>
       <state>
@@ -823,8 +1303,8 @@
         </time>
         <position>
           <point>
-            <x>64.0</x>
-            <y>-1.75</y>
+            <x>64.1146</x>
+            <y>3.2218</y>
           </point>
         </position>
         <steeringAngle>
@@ -834,7 +1314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0655</exact>
         </orientation>
       </state>
       <state>
@@ -843,8 +1323,8 @@
         </time>
         <position>
           <point>
-            <x>65.0</x>
-            <y>-1.75</y>
+            <x>65.1136</x>
+            <y>3.2882</y>
           </point>
         </position>
         <steeringAngle>
@@ -854,7 +1334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0650</exact>
         </orientation>
       </state>
       <state>
@@ -863,8 +1343,8 @@
         </time>
         <position>
           <point>
-            <x>66.0</x>
-            <y>-1.75</y>
+            <x>66.1127</x>
+            <y>3.3518</y>
           </point>
         </position>
         <steeringAngle>
@@ -874,7 +1354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0644</exact>
         </orientation>
       </state>
       <state>
@@ -883,8 +1363,8 @@
         </time>
         <position>
           <point>
-            <x>67.0</x>
-            <y>-1.75</y>
+            <x>67.1117</x>
+            <y>3.4155</y>
           </point>
         </position>
         <steeringAngle>
@@ -894,7 +1374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0638</exact>
         </orientation>
       </state>
       <state>
@@ -903,8 +1383,8 @@
         </time>
         <position>
           <point>
-            <x>68.0</x>
-            <y>-1.75</y>
+            <x>68.1107</x>
+            <y>3.4791</y>
           </point>
         </position>
         <steeringAngle>
@@ -914,7 +1394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0633</exact>
         </orientation>
       </state>
       <state>
@@ -923,8 +1403,8 @@
         </time>
         <position>
           <point>
-            <x>69.0</x>
-            <y>-1.75</y>
+            <x>69.1097</x>
+            <y>3.5427</y>
           </point>
         </position>
         <steeringAngle>
@@ -934,7 +1414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0627</exact>
         </orientation>
       </state>
       <state>
@@ -943,8 +1423,8 @@
         </time>
         <position>
           <point>
-            <x>70.0</x>
-            <y>-1.75</y>
+            <x>70.1087</x>
+            <y>3.6064</y>
           </point>
         </position>
         <steeringAngle>
@@ -954,7 +1434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0621</exact>
         </orientation>
       </state>
       <state>
@@ -963,8 +1443,8 @@
         </time>
         <position>
           <point>
-            <x>71.0</x>
-            <y>-1.75</y>
+            <x>71.1076</x>
+            <y>3.6671</y>
           </point>
         </position>
         <steeringAngle>
@@ -974,7 +1454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0615</exact>
         </orientation>
       </state>
       <state>
@@ -983,8 +1463,8 @@
         </time>
         <position>
           <point>
-            <x>72.0</x>
-            <y>-1.75</y>
+            <x>72.1066</x>
+            <y>3.7278</y>
           </point>
         </position>
         <steeringAngle>
@@ -994,7 +1474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0609</exact>
         </orientation>
       </state>
       <state>
@@ -1003,8 +1483,8 @@
         </time>
         <position>
           <point>
-            <x>73.0</x>
-            <y>-1.75</y>
+            <x>73.1055</x>
+            <y>3.7885</y>
           </point>
         </position>
         <steeringAngle>
@@ -1014,7 +1494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0603</exact>
         </orientation>
       </state>
       <state>
@@ -1023,8 +1503,8 @@
         </time>
         <position>
           <point>
-            <x>74.0</x>
-            <y>-1.75</y>
+            <x>74.1045</x>
+            <y>3.8492</y>
           </point>
         </position>
         <steeringAngle>
@@ -1034,7 +1514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0597</exact>
         </orientation>
       </state>
       <state>
@@ -1043,8 +1523,8 @@
         </time>
         <position>
           <point>
-            <x>75.0</x>
-            <y>-1.75</y>
+            <x>75.1034</x>
+            <y>3.9099</y>
           </point>
         </position>
         <steeringAngle>
@@ -1054,7 +1534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0591</exact>
         </orientation>
       </state>
       <state>
@@ -1063,8 +1543,8 @@
         </time>
         <position>
           <point>
-            <x>76.0</x>
-            <y>-1.75</y>
+            <x>76.1023</x>
+            <y>3.9675</y>
           </point>
         </position>
         <steeringAngle>
@@ -1074,7 +1554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0585</exact>
         </orientation>
       </state>
       <state>
@@ -1083,8 +1563,8 @@
         </time>
         <position>
           <point>
-            <x>77.0</x>
-            <y>-1.75</y>
+            <x>77.1012</x>
+            <y>4.0251</y>
           </point>
         </position>
         <steeringAngle>
@@ -1094,7 +1574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0579</exact>
         </orientation>
       </state>
       <state>
@@ -1103,8 +1583,8 @@
         </time>
         <position>
           <point>
-            <x>78.0</x>
-            <y>-1.75</y>
+            <x>78.1001</x>
+            <y>4.0827</y>
           </point>
         </position>
         <steeringAngle>
@@ -1114,7 +1594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0572</exact>
         </orientation>
       </state>
       <state>
@@ -1123,8 +1603,8 @@
         </time>
         <position>
           <point>
-            <x>79.0</x>
-            <y>-1.75</y>
+            <x>79.0990</x>
+            <y>4.1403</y>
           </point>
         </position>
         <steeringAngle>
@@ -1134,7 +1614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0566</exact>
         </orientation>
       </state>
       <state>
@@ -1143,8 +1623,8 @@
         </time>
         <position>
           <point>
-            <x>80.0</x>
-            <y>-1.75</y>
+            <x>80.0979</x>
+            <y>4.1979</y>
           </point>
         </position>
         <steeringAngle>
@@ -1154,7 +1634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0559</exact>
         </orientation>
       </state>
       <state>
@@ -1163,8 +1643,8 @@
         </time>
         <position>
           <point>
-            <x>81.0</x>
-            <y>-1.75</y>
+            <x>81.0967</x>
+            <y>4.2522</y>
           </point>
         </position>
         <steeringAngle>
@@ -1174,7 +1654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0553</exact>
         </orientation>
       </state>
       <state>
@@ -1183,8 +1663,8 @@
         </time>
         <position>
           <point>
-            <x>82.0</x>
-            <y>-1.75</y>
+            <x>82.0956</x>
+            <y>4.3065</y>
           </point>
         </position>
         <steeringAngle>
@@ -1194,7 +1674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0546</exact>
         </orientation>
       </state>
       <state>
@@ -1203,8 +1683,8 @@
         </time>
         <position>
           <point>
-            <x>83.0</x>
-            <y>-1.75</y>
+            <x>83.0944</x>
+            <y>4.3609</y>
           </point>
         </position>
         <steeringAngle>
@@ -1214,7 +1694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0540</exact>
         </orientation>
       </state>
       <state>
@@ -1223,8 +1703,8 @@
         </time>
         <position>
           <point>
-            <x>84.0</x>
-            <y>-1.75</y>
+            <x>84.0932</x>
+            <y>4.4152</y>
           </point>
         </position>
         <steeringAngle>
@@ -1234,7 +1714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0533</exact>
         </orientation>
       </state>
       <state>
@@ -1243,8 +1723,8 @@
         </time>
         <position>
           <point>
-            <x>85.0</x>
-            <y>-1.75</y>
+            <x>85.0921</x>
+            <y>4.4695</y>
           </point>
         </position>
         <steeringAngle>
@@ -1254,7 +1734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0526</exact>
         </orientation>
       </state>
       <state>
@@ -1263,8 +1743,8 @@
         </time>
         <position>
           <point>
-            <x>86.0</x>
-            <y>-1.75</y>
+            <x>86.0909</x>
+            <y>4.5205</y>
           </point>
         </position>
         <steeringAngle>
@@ -1274,7 +1754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0519</exact>
         </orientation>
       </state>
       <state>
@@ -1283,8 +1763,8 @@
         </time>
         <position>
           <point>
-            <x>87.0</x>
-            <y>-1.75</y>
+            <x>87.0897</x>
+            <y>4.5714</y>
           </point>
         </position>
         <steeringAngle>
@@ -1294,7 +1774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0512</exact>
         </orientation>
       </state>
       <state>
@@ -1303,8 +1783,8 @@
         </time>
         <position>
           <point>
-            <x>88.0</x>
-            <y>-1.75</y>
+            <x>88.0884</x>
+            <y>4.6223</y>
           </point>
         </position>
         <steeringAngle>
@@ -1314,7 +1794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0505</exact>
         </orientation>
       </state>
       <state>
@@ -1323,8 +1803,8 @@
         </time>
         <position>
           <point>
-            <x>89.0</x>
-            <y>-1.75</y>
+            <x>89.0872</x>
+            <y>4.6733</y>
           </point>
         </position>
         <steeringAngle>
@@ -1334,7 +1814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0498</exact>
         </orientation>
       </state>
       <state>
@@ -1343,8 +1823,8 @@
         </time>
         <position>
           <point>
-            <x>90.0</x>
-            <y>-1.75</y>
+            <x>90.0860</x>
+            <y>4.7242</y>
           </point>
         </position>
         <steeringAngle>
@@ -1354,7 +1834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0492</exact>
         </orientation>
       </state>
       <state>
@@ -1363,8 +1843,8 @@
         </time>
         <position>
           <point>
-            <x>91.0</x>
-            <y>-1.75</y>
+            <x>91.0848</x>
+            <y>4.7716</y>
           </point>
         </position>
         <steeringAngle>
@@ -1374,7 +1854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0484</exact>
         </orientation>
       </state>
       <state>
@@ -1383,8 +1863,8 @@
         </time>
         <position>
           <point>
-            <x>92.0</x>
-            <y>-1.75</y>
+            <x>92.0835</x>
+            <y>4.8190</y>
           </point>
         </position>
         <steeringAngle>
@@ -1394,7 +1874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0477</exact>
         </orientation>
       </state>
       <state>
@@ -1403,8 +1883,8 @@
         </time>
         <position>
           <point>
-            <x>93.0</x>
-            <y>-1.75</y>
+            <x>93.0822</x>
+            <y>4.8664</y>
           </point>
         </position>
         <steeringAngle>
@@ -1414,7 +1894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0470</exact>
         </orientation>
       </state>
       <state>
@@ -1423,8 +1903,8 @@
         </time>
         <position>
           <point>
-            <x>94.0</x>
-            <y>-1.75</y>
+            <x>94.0810</x>
+            <y>4.9137</y>
           </point>
         </position>
         <steeringAngle>
@@ -1434,7 +1914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0463</exact>
         </orientation>
       </state>
       <state>
@@ -1443,8 +1923,8 @@
         </time>
         <position>
           <point>
-            <x>95.0</x>
-            <y>-1.75</y>
+            <x>95.0797</x>
+            <y>4.9611</y>
           </point>
         </position>
         <steeringAngle>
@@ -1454,7 +1934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0455</exact>
         </orientation>
       </state>
       <state>
@@ -1463,8 +1943,8 @@
         </time>
         <position>
           <point>
-            <x>96.0</x>
-            <y>-1.75</y>
+            <x>96.0784</x>
+            <y>5.0048</y>
           </point>
         </position>
         <steeringAngle>
@@ -1474,7 +1954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0448</exact>
         </orientation>
       </state>
       <state>
@@ -1483,8 +1963,8 @@
         </time>
         <position>
           <point>
-            <x>97.0</x>
-            <y>-1.75</y>
+            <x>97.0771</x>
+            <y>5.0486</y>
           </point>
         </position>
         <steeringAngle>
@@ -1494,7 +1974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0441</exact>
         </orientation>
       </state>
       <state>
@@ -1503,8 +1983,8 @@
         </time>
         <position>
           <point>
-            <x>98.0</x>
-            <y>-1.75</y>
+            <x>98.0758</x>
+            <y>5.0923</y>
           </point>
         </position>
         <steeringAngle>
@@ -1514,7 +1994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0433</exact>
         </orientation>
       </state>
       <state>
@@ -1523,8 +2003,8 @@
         </time>
         <position>
           <point>
-            <x>99.0</x>
-            <y>-1.75</y>
+            <x>99.0745</x>
+            <y>5.1360</y>
           </point>
         </position>
         <steeringAngle>
@@ -1534,7 +2014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0426</exact>
         </orientation>
       </state>
       <state>
@@ -1543,8 +2023,8 @@
         </time>
         <position>
           <point>
-            <x>100.0</x>
-            <y>-1.75</y>
+            <x>100.0732</x>
+            <y>5.1797</y>
           </point>
         </position>
         <steeringAngle>
@@ -1554,7 +2034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0418</exact>
         </orientation>
       </state>
       <state>
@@ -1563,8 +2043,8 @@
         </time>
         <position>
           <point>
-            <x>101.0</x>
-            <y>-1.75</y>
+            <x>101.0718</x>
+            <y>5.2196</y>
           </point>
         </position>
         <steeringAngle>
@@ -1574,7 +2054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0410</exact>
         </orientation>
       </state>
       <state>
@@ -1583,8 +2063,8 @@
         </time>
         <position>
           <point>
-            <x>102.0</x>
-            <y>-1.75</y>
+            <x>102.0705</x>
+            <y>5.2595</y>
           </point>
         </position>
         <steeringAngle>
@@ -1594,7 +2074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0403</exact>
         </orientation>
       </state>
       <state>
@@ -1603,8 +2083,8 @@
         </time>
         <position>
           <point>
-            <x>103.0</x>
-            <y>-1.75</y>
+            <x>103.0692</x>
+            <y>5.2994</y>
           </point>
         </position>
         <steeringAngle>
@@ -1614,7 +2094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0395</exact>
         </orientation>
       </state>
       <state>
@@ -1623,8 +2103,8 @@
         </time>
         <position>
           <point>
-            <x>104.0</x>
-            <y>-1.75</y>
+            <x>104.0678</x>
+            <y>5.3394</y>
           </point>
         </position>
         <steeringAngle>
@@ -1634,7 +2114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0387</exact>
         </orientation>
       </state>
       <state>
@@ -1643,8 +2123,8 @@
         </time>
         <position>
           <point>
-            <x>105.0</x>
-            <y>-1.75</y>
+            <x>105.0665</x>
+            <y>5.3793</y>
           </point>
         </position>
         <steeringAngle>
@@ -1654,7 +2134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0380</exact>
         </orientation>
       </state>
       <state>
@@ -1663,8 +2143,8 @@
         </time>
         <position>
           <point>
-            <x>106.0</x>
-            <y>-1.75</y>
+            <x>106.0651</x>
+            <y>5.4153</y>
           </point>
         </position>
         <steeringAngle>
@@ -1674,7 +2154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0372</exact>
         </orientation>
       </state>
       <state>
@@ -1683,8 +2163,8 @@
         </time>
         <position>
           <point>
-            <x>107.0</x>
-            <y>-1.75</y>
+            <x>107.0637</x>
+            <y>5.4513</y>
           </point>
         </position>
         <steeringAngle>
@@ -1694,7 +2174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0364</exact>
         </orientation>
       </state>
       <state>
@@ -1703,8 +2183,8 @@
         </time>
         <position>
           <point>
-            <x>108.0</x>
-            <y>-1.75</y>
+            <x>108.0623</x>
+            <y>5.4873</y>
           </point>
         </position>
         <steeringAngle>
@@ -1714,7 +2194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0356</exact>
         </orientation>
       </state>
       <state>
@@ -1723,8 +2203,8 @@
         </time>
         <position>
           <point>
-            <x>109.0</x>
-            <y>-1.75</y>
+            <x>109.0609</x>
+            <y>5.5233</y>
           </point>
         </position>
         <steeringAngle>
@@ -1734,7 +2214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0348</exact>
         </orientation>
       </state>
       <state>
@@ -1743,8 +2223,8 @@
         </time>
         <position>
           <point>
-            <x>110.0</x>
-            <y>-1.75</y>
+            <x>110.0595</x>
+            <y>5.5593</y>
           </point>
         </position>
         <steeringAngle>
@@ -1754,7 +2234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0340</exact>
         </orientation>
       </state>
       <state>
@@ -1763,8 +2243,8 @@
         </time>
         <position>
           <point>
-            <x>111.0</x>
-            <y>-1.75</y>
+            <x>111.0581</x>
+            <y>5.5913</y>
           </point>
         </position>
         <steeringAngle>
@@ -1774,7 +2254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0332</exact>
         </orientation>
       </state>
       <state>
@@ -1783,8 +2263,8 @@
         </time>
         <position>
           <point>
-            <x>112.0</x>
-            <y>-1.75</y>
+            <x>112.0567</x>
+            <y>5.6233</y>
           </point>
         </position>
         <steeringAngle>
@@ -1794,7 +2274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0324</exact>
         </orientation>
       </state>
       <state>
@@ -1803,8 +2283,8 @@
         </time>
         <position>
           <point>
-            <x>113.0</x>
-            <y>-1.75</y>
+            <x>113.0553</x>
+            <y>5.6554</y>
           </point>
         </position>
         <steeringAngle>
@@ -1814,7 +2294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0316</exact>
         </orientation>
       </state>
       <state>
@@ -1823,8 +2303,8 @@
         </time>
         <position>
           <point>
-            <x>114.0</x>
-            <y>-1.75</y>
+            <x>114.0539</x>
+            <y>5.6874</y>
           </point>
         </position>
         <steeringAngle>
@@ -1834,7 +2314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0308</exact>
         </orientation>
       </state>
       <state>
@@ -1843,8 +2323,8 @@
         </time>
         <position>
           <point>
-            <x>115.0</x>
-            <y>-1.75</y>
+            <x>115.0525</x>
+            <y>5.7194</y>
           </point>
         </position>
         <steeringAngle>
@@ -1854,7 +2334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0300</exact>
         </orientation>
       </state>
       <state>
@@ -1863,8 +2343,8 @@
         </time>
         <position>
           <point>
-            <x>116.0</x>
-            <y>-1.75</y>
+            <x>116.0510</x>
+            <y>5.7473</y>
           </point>
         </position>
         <steeringAngle>
@@ -1874,7 +2354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0291</exact>
         </orientation>
       </state>
       <state>
@@ -1883,8 +2363,8 @@
         </time>
         <position>
           <point>
-            <x>117.0</x>
-            <y>-1.75</y>
+            <x>117.0496</x>
+            <y>5.7752</y>
           </point>
         </position>
         <steeringAngle>
@@ -1894,7 +2374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0283</exact>
         </orientation>
       </state>
       <state>
@@ -1903,8 +2383,8 @@
         </time>
         <position>
           <point>
-            <x>118.0</x>
-            <y>-1.75</y>
+            <x>118.0481</x>
+            <y>5.8031</y>
           </point>
         </position>
         <steeringAngle>
@@ -1914,7 +2394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0275</exact>
         </orientation>
       </state>
       <state>
@@ -1923,8 +2403,8 @@
         </time>
         <position>
           <point>
-            <x>119.0</x>
-            <y>-1.75</y>
+            <x>119.0467</x>
+            <y>5.8311</y>
           </point>
         </position>
         <steeringAngle>
@@ -1934,7 +2414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0267</exact>
         </orientation>
       </state>
       <state>
@@ -1943,8 +2423,8 @@
         </time>
         <position>
           <point>
-            <x>120.0</x>
-            <y>-1.75</y>
+            <x>120.0452</x>
+            <y>5.8590</y>
           </point>
         </position>
         <steeringAngle>
@@ -1954,7 +2434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0258</exact>
         </orientation>
       </state>
       <state>
@@ -1963,8 +2443,8 @@
         </time>
         <position>
           <point>
-            <x>121.0</x>
-            <y>-1.75</y>
+            <x>121.0438</x>
+            <y>5.8827</y>
           </point>
         </position>
         <steeringAngle>
@@ -1974,7 +2454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0250</exact>
         </orientation>
       </state>
       <state>
@@ -1983,8 +2463,8 @@
         </time>
         <position>
           <point>
-            <x>122.0</x>
-            <y>-1.75</y>
+            <x>122.0423</x>
+            <y>5.9065</y>
           </point>
         </position>
         <steeringAngle>
@@ -1994,7 +2474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0242</exact>
         </orientation>
       </state>
       <state>
@@ -2003,8 +2483,8 @@
         </time>
         <position>
           <point>
-            <x>123.0</x>
-            <y>-1.75</y>
+            <x>123.0408</x>
+            <y>5.9303</y>
           </point>
         </position>
         <steeringAngle>
@@ -2014,7 +2494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0233</exact>
         </orientation>
       </state>
       <state>
@@ -2023,8 +2503,8 @@
         </time>
         <position>
           <point>
-            <x>124.0</x>
-            <y>-1.75</y>
+            <x>124.0394</x>
+            <y>5.9540</y>
           </point>
         </position>
         <steeringAngle>
@@ -2034,7 +2514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0225</exact>
         </orientation>
       </state>
       <state>
@@ -2043,8 +2523,8 @@
         </time>
         <position>
           <point>
-            <x>125.0</x>
-            <y>-1.75</y>
+            <x>125.0379</x>
+            <y>5.9778</y>
           </point>
         </position>
         <steeringAngle>
@@ -2054,7 +2534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0216</exact>
         </orientation>
       </state>
       <state>
@@ -2063,8 +2543,8 @@
         </time>
         <position>
           <point>
-            <x>126.0</x>
-            <y>-1.75</y>
+            <x>126.0364</x>
+            <y>5.9973</y>
           </point>
         </position>
         <steeringAngle>
@@ -2074,7 +2554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0208</exact>
         </orientation>
       </state>
       <state>
@@ -2083,8 +2563,8 @@
         </time>
         <position>
           <point>
-            <x>127.0</x>
-            <y>-1.75</y>
+            <x>127.0349</x>
+            <y>6.0168</y>
           </point>
         </position>
         <steeringAngle>
@@ -2094,7 +2574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0199</exact>
         </orientation>
       </state>
       <state>
@@ -2103,8 +2583,8 @@
         </time>
         <position>
           <point>
-            <x>128.0</x>
-            <y>-1.75</y>
+            <x>128.0334</x>
+            <y>6.0363</y>
           </point>
         </position>
         <steeringAngle>
@@ -2114,7 +2594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0191</exact>
         </orientation>
       </state>
       <state>
@@ -2123,8 +2603,8 @@
         </time>
         <position>
           <point>
-            <x>129.0</x>
-            <y>-1.75</y>
+            <x>129.0319</x>
+            <y>6.0559</y>
           </point>
         </position>
         <steeringAngle>
@@ -2134,7 +2614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0182</exact>
         </orientation>
       </state>
       <state>
@@ -2143,8 +2623,8 @@
         </time>
         <position>
           <point>
-            <x>130.0</x>
-            <y>-1.75</y>
+            <x>130.0304</x>
+            <y>6.0754</y>
           </point>
         </position>
         <steeringAngle>
@@ -2154,7 +2634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0174</exact>
         </orientation>
       </state>
       <state>
@@ -2163,8 +2643,8 @@
         </time>
         <position>
           <point>
-            <x>131.0</x>
-            <y>-1.75</y>
+            <x>131.0289</x>
+            <y>6.0906</y>
           </point>
         </position>
         <steeringAngle>
@@ -2174,7 +2654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0165</exact>
         </orientation>
       </state>
       <state>
@@ -2183,8 +2663,8 @@
         </time>
         <position>
           <point>
-            <x>132.0</x>
-            <y>-1.75</y>
+            <x>132.0274</x>
+            <y>6.1059</y>
           </point>
         </position>
         <steeringAngle>
@@ -2194,7 +2674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0156</exact>
         </orientation>
       </state>
       <state>
@@ -2203,8 +2683,8 @@
         </time>
         <position>
           <point>
-            <x>133.0</x>
-            <y>-1.75</y>
+            <x>133.0259</x>
+            <y>6.1211</y>
           </point>
         </position>
         <steeringAngle>
@@ -2214,7 +2694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0148</exact>
         </orientation>
       </state>
       <state>
@@ -2223,8 +2703,8 @@
         </time>
         <position>
           <point>
-            <x>134.0</x>
-            <y>-1.75</y>
+            <x>134.0244</x>
+            <y>6.1364</y>
           </point>
         </position>
         <steeringAngle>
@@ -2234,7 +2714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0139</exact>
         </orientation>
       </state>
       <state>
@@ -2243,8 +2723,8 @@
         </time>
         <position>
           <point>
-            <x>135.0</x>
-            <y>-1.75</y>
+            <x>135.0229</x>
+            <y>6.1516</y>
           </point>
         </position>
         <steeringAngle>
@@ -2254,7 +2734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0131</exact>
         </orientation>
       </state>
       <state>
@@ -2263,8 +2743,8 @@
         </time>
         <position>
           <point>
-            <x>136.0</x>
-            <y>-1.75</y>
+            <x>136.0214</x>
+            <y>6.1625</y>
           </point>
         </position>
         <steeringAngle>
@@ -2274,7 +2754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0122</exact>
         </orientation>
       </state>
       <state>
@@ -2283,8 +2763,8 @@
         </time>
         <position>
           <point>
-            <x>137.0</x>
-            <y>-1.75</y>
+            <x>137.0198</x>
+            <y>6.1734</y>
           </point>
         </position>
         <steeringAngle>
@@ -2294,7 +2774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0113</exact>
         </orientation>
       </state>
       <state>
@@ -2303,8 +2783,8 @@
         </time>
         <position>
           <point>
-            <x>138.0</x>
-            <y>-1.75</y>
+            <x>138.0183</x>
+            <y>6.1844</y>
           </point>
         </position>
         <steeringAngle>
@@ -2314,7 +2794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0104</exact>
         </orientation>
       </state>
       <state>
@@ -2323,8 +2803,8 @@
         </time>
         <position>
           <point>
-            <x>139.0</x>
-            <y>-1.75</y>
+            <x>139.0168</x>
+            <y>6.1953</y>
           </point>
         </position>
         <steeringAngle>
@@ -2334,7 +2814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0096</exact>
         </orientation>
       </state>
       <state>
@@ -2343,8 +2823,8 @@
         </time>
         <position>
           <point>
-            <x>140.0</x>
-            <y>-1.75</y>
+            <x>140.0153</x>
+            <y>6.2062</y>
           </point>
         </position>
         <steeringAngle>
@@ -2354,7 +2834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0087</exact>
         </orientation>
       </state>
       <state>
@@ -2363,8 +2843,8 @@
         </time>
         <position>
           <point>
-            <x>141.0</x>
-            <y>-1.75</y>
+            <x>141.0137</x>
+            <y>6.2128</y>
           </point>
         </position>
         <steeringAngle>
@@ -2374,7 +2854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0078</exact>
         </orientation>
       </state>
       <state>
@@ -2383,8 +2863,8 @@
         </time>
         <position>
           <point>
-            <x>142.0</x>
-            <y>-1.75</y>
+            <x>142.0122</x>
+            <y>6.2193</y>
           </point>
         </position>
         <steeringAngle>
@@ -2394,7 +2874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0070</exact>
         </orientation>
       </state>
       <state>
@@ -2403,8 +2883,8 @@
         </time>
         <position>
           <point>
-            <x>143.0</x>
-            <y>-1.75</y>
+            <x>143.0107</x>
+            <y>6.2259</y>
           </point>
         </position>
         <steeringAngle>
@@ -2414,7 +2894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0061</exact>
         </orientation>
       </state>
       <state>
@@ -2423,8 +2903,8 @@
         </time>
         <position>
           <point>
-            <x>144.0</x>
-            <y>-1.75</y>
+            <x>144.0092</x>
+            <y>6.2324</y>
           </point>
         </position>
         <steeringAngle>
@@ -2434,7 +2914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0052</exact>
         </orientation>
       </state>
       <state>
@@ -2443,8 +2923,8 @@
         </time>
         <position>
           <point>
-            <x>145.0</x>
-            <y>-1.75</y>
+            <x>145.0076</x>
+            <y>6.2390</y>
           </point>
         </position>
         <steeringAngle>
@@ -2454,7 +2934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0043</exact>
         </orientation>
       </state>
       <state>
@@ -2463,8 +2943,8 @@
         </time>
         <position>
           <point>
-            <x>146.0</x>
-            <y>-1.75</y>
+            <x>146.0061</x>
+            <y>6.2412</y>
           </point>
         </position>
         <steeringAngle>
@@ -2474,7 +2954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0035</exact>
         </orientation>
       </state>
       <state>
@@ -2483,8 +2963,8 @@
         </time>
         <position>
           <point>
-            <x>147.0</x>
-            <y>-1.75</y>
+            <x>147.0046</x>
+            <y>6.2434</y>
           </point>
         </position>
         <steeringAngle>
@@ -2494,7 +2974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0026</exact>
         </orientation>
       </state>
       <state>
@@ -2503,8 +2983,8 @@
         </time>
         <position>
           <point>
-            <x>148.0</x>
-            <y>-1.75</y>
+            <x>148.0030</x>
+            <y>6.2456</y>
           </point>
         </position>
         <steeringAngle>
@@ -2514,7 +2994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0017</exact>
         </orientation>
       </state>
       <state>
@@ -2523,8 +3003,8 @@
         </time>
         <position>
           <point>
-            <x>149.0</x>
-            <y>-1.75</y>
+            <x>149.0015</x>
+            <y>6.2478</y>
           </point>
         </position>
         <steeringAngle>
@@ -2534,7 +3014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0008</exact>
         </orientation>
       </state>
       <state>
@@ -2544,7 +3024,7 @@
         <position>
           <point>
             <x>150.0</x>
-            <y>-1.75</y>
+            <y>6.25</y>
           </point>
         </position>
         <steeringAngle>
@@ -2554,7 +3034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>0.0000</exact>
         </orientation>
       </state>
       <state>
@@ -2563,8 +3043,8 @@
         </time>
         <position>
           <point>
-            <x>151.0</x>
-            <y>-1.75</y>
+            <x>150.9984</x>
+            <y>6.2478</y>
           </point>
         </position>
         <steeringAngle>
@@ -2574,7 +3054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0008</exact>
         </orientation>
       </state>
       <state>
@@ -2583,8 +3063,8 @@
         </time>
         <position>
           <point>
-            <x>152.0</x>
-            <y>-1.75</y>
+            <x>151.9969</x>
+            <y>6.2456</y>
           </point>
         </position>
         <steeringAngle>
@@ -2594,7 +3074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0017</exact>
         </orientation>
       </state>
       <state>
@@ -2603,8 +3083,8 @@
         </time>
         <position>
           <point>
-            <x>153.0</x>
-            <y>-1.75</y>
+            <x>152.9953</x>
+            <y>6.2434</y>
           </point>
         </position>
         <steeringAngle>
@@ -2614,7 +3094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0026</exact>
         </orientation>
       </state>
       <state>
@@ -2623,8 +3103,8 @@
         </time>
         <position>
           <point>
-            <x>154.0</x>
-            <y>-1.75</y>
+            <x>153.9938</x>
+            <y>6.2412</y>
           </point>
         </position>
         <steeringAngle>
@@ -2634,7 +3114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0035</exact>
         </orientation>
       </state>
       <state>
@@ -2643,8 +3123,8 @@
         </time>
         <position>
           <point>
-            <x>155.0</x>
-            <y>-1.75</y>
+            <x>154.9923</x>
+            <y>6.2390</y>
           </point>
         </position>
         <steeringAngle>
@@ -2654,7 +3134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0043</exact>
         </orientation>
       </state>
       <state>
@@ -2663,8 +3143,8 @@
         </time>
         <position>
           <point>
-            <x>156.0</x>
-            <y>-1.75</y>
+            <x>155.9907</x>
+            <y>6.2324</y>
           </point>
         </position>
         <steeringAngle>
@@ -2674,7 +3154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0052</exact>
         </orientation>
       </state>
       <state>
@@ -2683,8 +3163,8 @@
         </time>
         <position>
           <point>
-            <x>157.0</x>
-            <y>-1.75</y>
+            <x>156.9892</x>
+            <y>6.2259</y>
           </point>
         </position>
         <steeringAngle>
@@ -2694,7 +3174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0061</exact>
         </orientation>
       </state>
       <state>
@@ -2703,8 +3183,8 @@
         </time>
         <position>
           <point>
-            <x>158.0</x>
-            <y>-1.75</y>
+            <x>157.9877</x>
+            <y>6.2193</y>
           </point>
         </position>
         <steeringAngle>
@@ -2714,7 +3194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0070</exact>
         </orientation>
       </state>
       <state>
@@ -2723,8 +3203,8 @@
         </time>
         <position>
           <point>
-            <x>159.0</x>
-            <y>-1.75</y>
+            <x>158.9862</x>
+            <y>6.2128</y>
           </point>
         </position>
         <steeringAngle>
@@ -2734,7 +3214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0078</exact>
         </orientation>
       </state>
       <state>
@@ -2743,8 +3223,8 @@
         </time>
         <position>
           <point>
-            <x>160.0</x>
-            <y>-1.75</y>
+            <x>159.9846</x>
+            <y>6.2062</y>
           </point>
         </position>
         <steeringAngle>
@@ -2754,7 +3234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0087</exact>
         </orientation>
       </state>
       <state>
@@ -2763,8 +3243,8 @@
         </time>
         <position>
           <point>
-            <x>161.0</x>
-            <y>-1.75</y>
+            <x>160.9831</x>
+            <y>6.1953</y>
           </point>
         </position>
         <steeringAngle>
@@ -2774,7 +3254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0096</exact>
         </orientation>
       </state>
       <state>
@@ -2783,8 +3263,8 @@
         </time>
         <position>
           <point>
-            <x>162.0</x>
-            <y>-1.75</y>
+            <x>161.9816</x>
+            <y>6.1844</y>
           </point>
         </position>
         <steeringAngle>
@@ -2794,7 +3274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0104</exact>
         </orientation>
       </state>
       <state>
@@ -2803,8 +3283,8 @@
         </time>
         <position>
           <point>
-            <x>163.0</x>
-            <y>-1.75</y>
+            <x>162.9801</x>
+            <y>6.1734</y>
           </point>
         </position>
         <steeringAngle>
@@ -2814,7 +3294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0113</exact>
         </orientation>
       </state>
       <state>
@@ -2823,8 +3303,8 @@
         </time>
         <position>
           <point>
-            <x>164.0</x>
-            <y>-1.75</y>
+            <x>163.9785</x>
+            <y>6.1625</y>
           </point>
         </position>
         <steeringAngle>
@@ -2834,7 +3314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0122</exact>
         </orientation>
       </state>
       <state>
@@ -2843,8 +3323,8 @@
         </time>
         <position>
           <point>
-            <x>165.0</x>
-            <y>-1.75</y>
+            <x>164.9770</x>
+            <y>6.1516</y>
           </point>
         </position>
         <steeringAngle>
@@ -2854,7 +3334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0131</exact>
         </orientation>
       </state>
       <state>
@@ -2863,8 +3343,8 @@
         </time>
         <position>
           <point>
-            <x>166.0</x>
-            <y>-1.75</y>
+            <x>165.9755</x>
+            <y>6.1364</y>
           </point>
         </position>
         <steeringAngle>
@@ -2874,7 +3354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0139</exact>
         </orientation>
       </state>
       <state>
@@ -2883,8 +3363,8 @@
         </time>
         <position>
           <point>
-            <x>167.0</x>
-            <y>-1.75</y>
+            <x>166.9740</x>
+            <y>6.1211</y>
           </point>
         </position>
         <steeringAngle>
@@ -2894,7 +3374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0148</exact>
         </orientation>
       </state>
       <state>
@@ -2903,8 +3383,8 @@
         </time>
         <position>
           <point>
-            <x>168.0</x>
-            <y>-1.75</y>
+            <x>167.9725</x>
+            <y>6.1059</y>
           </point>
         </position>
         <steeringAngle>
@@ -2914,7 +3394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0156</exact>
         </orientation>
       </state>
       <state>
@@ -2923,8 +3403,8 @@
         </time>
         <position>
           <point>
-            <x>169.0</x>
-            <y>-1.75</y>
+            <x>168.9710</x>
+            <y>6.0906</y>
           </point>
         </position>
         <steeringAngle>
@@ -2934,7 +3414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0165</exact>
         </orientation>
       </state>
       <state>
@@ -2943,8 +3423,8 @@
         </time>
         <position>
           <point>
-            <x>170.0</x>
-            <y>-1.75</y>
+            <x>169.9695</x>
+            <y>6.0754</y>
           </point>
         </position>
         <steeringAngle>
@@ -2954,7 +3434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0174</exact>
         </orientation>
       </state>
       <state>
@@ -2963,8 +3443,8 @@
         </time>
         <position>
           <point>
-            <x>171.0</x>
-            <y>-1.75</y>
+            <x>170.9680</x>
+            <y>6.0559</y>
           </point>
         </position>
         <steeringAngle>
@@ -2974,7 +3454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0182</exact>
         </orientation>
       </state>
       <state>
@@ -2983,8 +3463,8 @@
         </time>
         <position>
           <point>
-            <x>172.0</x>
-            <y>-1.75</y>
+            <x>171.9665</x>
+            <y>6.0363</y>
           </point>
         </position>
         <steeringAngle>
@@ -2994,7 +3474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0191</exact>
         </orientation>
       </state>
       <state>
@@ -3003,8 +3483,8 @@
         </time>
         <position>
           <point>
-            <x>173.0</x>
-            <y>-1.75</y>
+            <x>172.9650</x>
+            <y>6.0168</y>
           </point>
         </position>
         <steeringAngle>
@@ -3014,7 +3494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0199</exact>
         </orientation>
       </state>
       <state>
@@ -3023,8 +3503,8 @@
         </time>
         <position>
           <point>
-            <x>174.0</x>
-            <y>-1.75</y>
+            <x>173.9635</x>
+            <y>5.9973</y>
           </point>
         </position>
         <steeringAngle>
@@ -3034,7 +3514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0208</exact>
         </orientation>
       </state>
       <state>
@@ -3043,8 +3523,8 @@
         </time>
         <position>
           <point>
-            <x>175.0</x>
-            <y>-1.75</y>
+            <x>174.9620</x>
+            <y>5.9778</y>
           </point>
         </position>
         <steeringAngle>
@@ -3054,7 +3534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0216</exact>
         </orientation>
       </state>
       <state>
@@ -3063,8 +3543,8 @@
         </time>
         <position>
           <point>
-            <x>176.0</x>
-            <y>-1.75</y>
+            <x>175.9605</x>
+            <y>5.9540</y>
           </point>
         </position>
         <steeringAngle>
@@ -3074,7 +3554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0225</exact>
         </orientation>
       </state>
       <state>
@@ -3083,8 +3563,8 @@
         </time>
         <position>
           <point>
-            <x>177.0</x>
-            <y>-1.75</y>
+            <x>176.9591</x>
+            <y>5.9303</y>
           </point>
         </position>
         <steeringAngle>
@@ -3094,7 +3574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0233</exact>
         </orientation>
       </state>
       <state>
@@ -3103,8 +3583,8 @@
         </time>
         <position>
           <point>
-            <x>178.0</x>
-            <y>-1.75</y>
+            <x>177.9576</x>
+            <y>5.9065</y>
           </point>
         </position>
         <steeringAngle>
@@ -3114,7 +3594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0242</exact>
         </orientation>
       </state>
       <state>
@@ -3123,8 +3603,8 @@
         </time>
         <position>
           <point>
-            <x>179.0</x>
-            <y>-1.75</y>
+            <x>178.9561</x>
+            <y>5.8827</y>
           </point>
         </position>
         <steeringAngle>
@@ -3134,7 +3614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0250</exact>
         </orientation>
       </state>
       <state>
@@ -3143,8 +3623,8 @@
         </time>
         <position>
           <point>
-            <x>180.0</x>
-            <y>-1.75</y>
+            <x>179.9547</x>
+            <y>5.8590</y>
           </point>
         </position>
         <steeringAngle>
@@ -3154,7 +3634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0258</exact>
         </orientation>
       </state>
       <state>
@@ -3163,8 +3643,8 @@
         </time>
         <position>
           <point>
-            <x>181.0</x>
-            <y>-1.75</y>
+            <x>180.9532</x>
+            <y>5.8311</y>
           </point>
         </position>
         <steeringAngle>
@@ -3174,7 +3654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0267</exact>
         </orientation>
       </state>
       <state>
@@ -3183,8 +3663,8 @@
         </time>
         <position>
           <point>
-            <x>182.0</x>
-            <y>-1.75</y>
+            <x>181.9518</x>
+            <y>5.8031</y>
           </point>
         </position>
         <steeringAngle>
@@ -3194,7 +3674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0275</exact>
         </orientation>
       </state>
       <state>
@@ -3203,8 +3683,8 @@
         </time>
         <position>
           <point>
-            <x>183.0</x>
-            <y>-1.75</y>
+            <x>182.9503</x>
+            <y>5.7752</y>
           </point>
         </position>
         <steeringAngle>
@@ -3214,7 +3694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0283</exact>
         </orientation>
       </state>
       <state>
@@ -3223,8 +3703,8 @@
         </time>
         <position>
           <point>
-            <x>184.0</x>
-            <y>-1.75</y>
+            <x>183.9489</x>
+            <y>5.7473</y>
           </point>
         </position>
         <steeringAngle>
@@ -3234,7 +3714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0291</exact>
         </orientation>
       </state>
       <state>
@@ -3243,8 +3723,8 @@
         </time>
         <position>
           <point>
-            <x>185.0</x>
-            <y>-1.75</y>
+            <x>184.9474</x>
+            <y>5.7194</y>
           </point>
         </position>
         <steeringAngle>
@@ -3254,7 +3734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0300</exact>
         </orientation>
       </state>
       <state>
@@ -3263,8 +3743,8 @@
         </time>
         <position>
           <point>
-            <x>186.0</x>
-            <y>-1.75</y>
+            <x>185.9460</x>
+            <y>5.6874</y>
           </point>
         </position>
         <steeringAngle>
@@ -3274,7 +3754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0308</exact>
         </orientation>
       </state>
       <state>
@@ -3283,8 +3763,8 @@
         </time>
         <position>
           <point>
-            <x>187.0</x>
-            <y>-1.75</y>
+            <x>186.9446</x>
+            <y>5.6554</y>
           </point>
         </position>
         <steeringAngle>
@@ -3294,7 +3774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0316</exact>
         </orientation>
       </state>
       <state>
@@ -3303,8 +3783,8 @@
         </time>
         <position>
           <point>
-            <x>188.0</x>
-            <y>-1.75</y>
+            <x>187.9432</x>
+            <y>5.6233</y>
           </point>
         </position>
         <steeringAngle>
@@ -3314,7 +3794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0324</exact>
         </orientation>
       </state>
       <state>
@@ -3323,8 +3803,8 @@
         </time>
         <position>
           <point>
-            <x>189.0</x>
-            <y>-1.75</y>
+            <x>188.9418</x>
+            <y>5.5913</y>
           </point>
         </position>
         <steeringAngle>
@@ -3334,7 +3814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0332</exact>
         </orientation>
       </state>
       <state>
@@ -3343,8 +3823,8 @@
         </time>
         <position>
           <point>
-            <x>190.0</x>
-            <y>-1.75</y>
+            <x>189.9404</x>
+            <y>5.5593</y>
           </point>
         </position>
         <steeringAngle>
@@ -3354,7 +3834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0340</exact>
         </orientation>
       </state>
       <state>
@@ -3363,8 +3843,8 @@
         </time>
         <position>
           <point>
-            <x>191.0</x>
-            <y>-1.75</y>
+            <x>190.9390</x>
+            <y>5.5233</y>
           </point>
         </position>
         <steeringAngle>
@@ -3374,7 +3854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0348</exact>
         </orientation>
       </state>
       <state>
@@ -3383,8 +3863,8 @@
         </time>
         <position>
           <point>
-            <x>192.0</x>
-            <y>-1.75</y>
+            <x>191.9376</x>
+            <y>5.4873</y>
           </point>
         </position>
         <steeringAngle>
@@ -3394,7 +3874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0356</exact>
         </orientation>
       </state>
       <state>
@@ -3403,8 +3883,8 @@
         </time>
         <position>
           <point>
-            <x>193.0</x>
-            <y>-1.75</y>
+            <x>192.9362</x>
+            <y>5.4513</y>
           </point>
         </position>
         <steeringAngle>
@@ -3414,7 +3894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0364</exact>
         </orientation>
       </state>
       <state>
@@ -3423,8 +3903,8 @@
         </time>
         <position>
           <point>
-            <x>194.0</x>
-            <y>-1.75</y>
+            <x>193.9348</x>
+            <y>5.4153</y>
           </point>
         </position>
         <steeringAngle>
@@ -3434,7 +3914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0372</exact>
         </orientation>
       </state>
       <state>
@@ -3443,8 +3923,8 @@
         </time>
         <position>
           <point>
-            <x>195.0</x>
-            <y>-1.75</y>
+            <x>194.9334</x>
+            <y>5.3793</y>
           </point>
         </position>
         <steeringAngle>
@@ -3454,7 +3934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0380</exact>
         </orientation>
       </state>
       <state>
@@ -3463,8 +3943,8 @@
         </time>
         <position>
           <point>
-            <x>196.0</x>
-            <y>-1.75</y>
+            <x>195.9321</x>
+            <y>5.3394</y>
           </point>
         </position>
         <steeringAngle>
@@ -3474,7 +3954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0387</exact>
         </orientation>
       </state>
       <state>
@@ -3483,8 +3963,8 @@
         </time>
         <position>
           <point>
-            <x>197.0</x>
-            <y>-1.75</y>
+            <x>196.9307</x>
+            <y>5.2994</y>
           </point>
         </position>
         <steeringAngle>
@@ -3494,7 +3974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0395</exact>
         </orientation>
       </state>
       <state>
@@ -3503,8 +3983,8 @@
         </time>
         <position>
           <point>
-            <x>198.0</x>
-            <y>-1.75</y>
+            <x>197.9294</x>
+            <y>5.2595</y>
           </point>
         </position>
         <steeringAngle>
@@ -3514,7 +3994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0403</exact>
         </orientation>
       </state>
       <state>
@@ -3523,8 +4003,8 @@
         </time>
         <position>
           <point>
-            <x>199.0</x>
-            <y>-1.75</y>
+            <x>198.9281</x>
+            <y>5.2196</y>
           </point>
         </position>
         <steeringAngle>
@@ -3534,7 +4014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0410</exact>
         </orientation>
       </state>
       <state>
@@ -3543,8 +4023,8 @@
         </time>
         <position>
           <point>
-            <x>200.0</x>
-            <y>-1.75</y>
+            <x>199.9267</x>
+            <y>5.1797</y>
           </point>
         </position>
         <steeringAngle>
@@ -3554,7 +4034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0418</exact>
         </orientation>
       </state>
       <state>
@@ -3563,8 +4043,8 @@
         </time>
         <position>
           <point>
-            <x>201.0</x>
-            <y>-1.75</y>
+            <x>200.9254</x>
+            <y>5.1360</y>
           </point>
         </position>
         <steeringAngle>
@@ -3574,7 +4054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0426</exact>
         </orientation>
       </state>
       <state>
@@ -3583,8 +4063,8 @@
         </time>
         <position>
           <point>
-            <x>202.0</x>
-            <y>-1.75</y>
+            <x>201.9241</x>
+            <y>5.0923</y>
           </point>
         </position>
         <steeringAngle>
@@ -3594,7 +4074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0433</exact>
         </orientation>
       </state>
       <state>
@@ -3603,8 +4083,8 @@
         </time>
         <position>
           <point>
-            <x>203.0</x>
-            <y>-1.75</y>
+            <x>202.9228</x>
+            <y>5.0486</y>
           </point>
         </position>
         <steeringAngle>
@@ -3614,7 +4094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0441</exact>
         </orientation>
       </state>
       <state>
@@ -3623,8 +4103,8 @@
         </time>
         <position>
           <point>
-            <x>204.0</x>
-            <y>-1.75</y>
+            <x>203.9215</x>
+            <y>5.0048</y>
           </point>
         </position>
         <steeringAngle>
@@ -3634,7 +4114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0448</exact>
         </orientation>
       </state>
       <state>
@@ -3643,8 +4123,8 @@
         </time>
         <position>
           <point>
-            <x>205.0</x>
-            <y>-1.75</y>
+            <x>204.9202</x>
+            <y>4.9611</y>
           </point>
         </position>
         <steeringAngle>
@@ -3654,7 +4134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0455</exact>
         </orientation>
       </state>
       <state>
@@ -3663,8 +4143,8 @@
         </time>
         <position>
           <point>
-            <x>206.0</x>
-            <y>-1.75</y>
+            <x>205.9189</x>
+            <y>4.9137</y>
           </point>
         </position>
         <steeringAngle>
@@ -3674,7 +4154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0463</exact>
         </orientation>
       </state>
       <state>
@@ -3683,8 +4163,8 @@
         </time>
         <position>
           <point>
-            <x>207.0</x>
-            <y>-1.75</y>
+            <x>206.9177</x>
+            <y>4.8664</y>
           </point>
         </position>
         <steeringAngle>
@@ -3694,7 +4174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0470</exact>
         </orientation>
       </state>
       <state>
@@ -3703,8 +4183,8 @@
         </time>
         <position>
           <point>
-            <x>208.0</x>
-            <y>-1.75</y>
+            <x>207.9164</x>
+            <y>4.8190</y>
           </point>
         </position>
         <steeringAngle>
@@ -3714,7 +4194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0477</exact>
         </orientation>
       </state>
       <state>
@@ -3723,8 +4203,8 @@
         </time>
         <position>
           <point>
-            <x>209.0</x>
-            <y>-1.75</y>
+            <x>208.9151</x>
+            <y>4.7716</y>
           </point>
         </position>
         <steeringAngle>
@@ -3734,7 +4214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0484</exact>
         </orientation>
       </state>
       <state>
@@ -3743,8 +4223,8 @@
         </time>
         <position>
           <point>
-            <x>210.0</x>
-            <y>-1.75</y>
+            <x>209.9139</x>
+            <y>4.7242</y>
           </point>
         </position>
         <steeringAngle>
@@ -3754,7 +4234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0492</exact>
         </orientation>
       </state>
       <state>
@@ -3763,8 +4243,8 @@
         </time>
         <position>
           <point>
-            <x>211.0</x>
-            <y>-1.75</y>
+            <x>210.9127</x>
+            <y>4.6733</y>
           </point>
         </position>
         <steeringAngle>
@@ -3774,7 +4254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0498</exact>
         </orientation>
       </state>
       <state>
@@ -3783,8 +4263,8 @@
         </time>
         <position>
           <point>
-            <x>212.0</x>
-            <y>-1.75</y>
+            <x>211.9115</x>
+            <y>4.6223</y>
           </point>
         </position>
         <steeringAngle>
@@ -3794,7 +4274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0505</exact>
         </orientation>
       </state>
       <state>
@@ -3803,8 +4283,8 @@
         </time>
         <position>
           <point>
-            <x>213.0</x>
-            <y>-1.75</y>
+            <x>212.9102</x>
+            <y>4.5714</y>
           </point>
         </position>
         <steeringAngle>
@@ -3814,7 +4294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0512</exact>
         </orientation>
       </state>
       <state>
@@ -3823,8 +4303,8 @@
         </time>
         <position>
           <point>
-            <x>214.0</x>
-            <y>-1.75</y>
+            <x>213.9090</x>
+            <y>4.5205</y>
           </point>
         </position>
         <steeringAngle>
@@ -3834,7 +4314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0519</exact>
         </orientation>
       </state>
       <state>
@@ -3843,8 +4323,8 @@
         </time>
         <position>
           <point>
-            <x>215.0</x>
-            <y>-1.75</y>
+            <x>214.9078</x>
+            <y>4.4695</y>
           </point>
         </position>
         <steeringAngle>
@@ -3854,7 +4334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0526</exact>
         </orientation>
       </state>
       <state>
@@ -3863,8 +4343,8 @@
         </time>
         <position>
           <point>
-            <x>216.0</x>
-            <y>-1.75</y>
+            <x>215.9067</x>
+            <y>4.4152</y>
           </point>
         </position>
         <steeringAngle>
@@ -3874,7 +4354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0533</exact>
         </orientation>
       </state>
       <state>
@@ -3883,8 +4363,8 @@
         </time>
         <position>
           <point>
-            <x>217.0</x>
-            <y>-1.75</y>
+            <x>216.9055</x>
+            <y>4.3609</y>
           </point>
         </position>
         <steeringAngle>
@@ -3894,7 +4374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0540</exact>
         </orientation>
       </state>
       <state>
@@ -3903,8 +4383,8 @@
         </time>
         <position>
           <point>
-            <x>218.0</x>
-            <y>-1.75</y>
+            <x>217.9043</x>
+            <y>4.3065</y>
           </point>
         </position>
         <steeringAngle>
@@ -3914,7 +4394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0546</exact>
         </orientation>
       </state>
       <state>
@@ -3923,8 +4403,8 @@
         </time>
         <position>
           <point>
-            <x>219.0</x>
-            <y>-1.75</y>
+            <x>218.9032</x>
+            <y>4.2522</y>
           </point>
         </position>
         <steeringAngle>
@@ -3934,7 +4414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0553</exact>
         </orientation>
       </state>
       <state>
@@ -3943,8 +4423,8 @@
         </time>
         <position>
           <point>
-            <x>220.0</x>
-            <y>-1.75</y>
+            <x>219.9020</x>
+            <y>4.1979</y>
           </point>
         </position>
         <steeringAngle>
@@ -3954,7 +4434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0559</exact>
         </orientation>
       </state>
       <state>
@@ -3963,8 +4443,8 @@
         </time>
         <position>
           <point>
-            <x>221.0</x>
-            <y>-1.75</y>
+            <x>220.9009</x>
+            <y>4.1403</y>
           </point>
         </position>
         <steeringAngle>
@@ -3974,7 +4454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0566</exact>
         </orientation>
       </state>
       <state>
@@ -3983,8 +4463,8 @@
         </time>
         <position>
           <point>
-            <x>222.0</x>
-            <y>-1.75</y>
+            <x>221.8998</x>
+            <y>4.0827</y>
           </point>
         </position>
         <steeringAngle>
@@ -3994,7 +4474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0572</exact>
         </orientation>
       </state>
       <state>
@@ -4003,8 +4483,8 @@
         </time>
         <position>
           <point>
-            <x>223.0</x>
-            <y>-1.75</y>
+            <x>222.8987</x>
+            <y>4.0251</y>
           </point>
         </position>
         <steeringAngle>
@@ -4014,7 +4494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0579</exact>
         </orientation>
       </state>
       <state>
@@ -4023,8 +4503,8 @@
         </time>
         <position>
           <point>
-            <x>224.0</x>
-            <y>-1.75</y>
+            <x>223.8976</x>
+            <y>3.9675</y>
           </point>
         </position>
         <steeringAngle>
@@ -4034,7 +4514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0585</exact>
         </orientation>
       </state>
       <state>
@@ -4043,8 +4523,8 @@
         </time>
         <position>
           <point>
-            <x>225.0</x>
-            <y>-1.75</y>
+            <x>224.8965</x>
+            <y>3.9099</y>
           </point>
         </position>
         <steeringAngle>
@@ -4054,7 +4534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0591</exact>
         </orientation>
       </state>
       <state>
@@ -4063,8 +4543,8 @@
         </time>
         <position>
           <point>
-            <x>226.0</x>
-            <y>-1.75</y>
+            <x>225.8954</x>
+            <y>3.8492</y>
           </point>
         </position>
         <steeringAngle>
@@ -4074,7 +4554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0597</exact>
         </orientation>
       </state>
       <state>
@@ -4083,8 +4563,8 @@
         </time>
         <position>
           <point>
-            <x>227.0</x>
-            <y>-1.75</y>
+            <x>226.8944</x>
+            <y>3.7885</y>
           </point>
         </position>
         <steeringAngle>
@@ -4094,7 +4574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0603</exact>
         </orientation>
       </state>
       <state>
@@ -4103,8 +4583,8 @@
         </time>
         <position>
           <point>
-            <x>228.0</x>
-            <y>-1.75</y>
+            <x>227.8933</x>
+            <y>3.7278</y>
           </point>
         </position>
         <steeringAngle>
@@ -4114,7 +4594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0609</exact>
         </orientation>
       </state>
       <state>
@@ -4123,8 +4603,8 @@
         </time>
         <position>
           <point>
-            <x>229.0</x>
-            <y>-1.75</y>
+            <x>228.8923</x>
+            <y>3.6671</y>
           </point>
         </position>
         <steeringAngle>
@@ -4134,7 +4614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0615</exact>
         </orientation>
       </state>
       <state>
@@ -4143,8 +4623,8 @@
         </time>
         <position>
           <point>
-            <x>230.0</x>
-            <y>-1.75</y>
+            <x>229.8912</x>
+            <y>3.6064</y>
           </point>
         </position>
         <steeringAngle>
@@ -4154,7 +4634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0621</exact>
         </orientation>
       </state>
       <state>
@@ -4163,8 +4643,8 @@
         </time>
         <position>
           <point>
-            <x>231.0</x>
-            <y>-1.75</y>
+            <x>230.8902</x>
+            <y>3.5427</y>
           </point>
         </position>
         <steeringAngle>
@@ -4174,7 +4654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0627</exact>
         </orientation>
       </state>
       <state>
@@ -4183,8 +4663,8 @@
         </time>
         <position>
           <point>
-            <x>232.0</x>
-            <y>-1.75</y>
+            <x>231.8892</x>
+            <y>3.4791</y>
           </point>
         </position>
         <steeringAngle>
@@ -4194,7 +4674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0633</exact>
         </orientation>
       </state>
       <state>
@@ -4203,8 +4683,8 @@
         </time>
         <position>
           <point>
-            <x>233.0</x>
-            <y>-1.75</y>
+            <x>232.8882</x>
+            <y>3.4155</y>
           </point>
         </position>
         <steeringAngle>
@@ -4214,7 +4694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0638</exact>
         </orientation>
       </state>
       <state>
@@ -4223,8 +4703,8 @@
         </time>
         <position>
           <point>
-            <x>234.0</x>
-            <y>-1.75</y>
+            <x>233.8872</x>
+            <y>3.3518</y>
           </point>
         </position>
         <steeringAngle>
@@ -4234,7 +4714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0644</exact>
         </orientation>
       </state>
       <state>
@@ -4243,8 +4723,8 @@
         </time>
         <position>
           <point>
-            <x>235.0</x>
-            <y>-1.75</y>
+            <x>234.8863</x>
+            <y>3.2882</y>
           </point>
         </position>
         <steeringAngle>
@@ -4254,7 +4734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0650</exact>
         </orientation>
       </state>
       <state>
@@ -4263,8 +4743,8 @@
         </time>
         <position>
           <point>
-            <x>236.0</x>
-            <y>-1.75</y>
+            <x>235.8853</x>
+            <y>3.2218</y>
           </point>
         </position>
         <steeringAngle>
@@ -4274,7 +4754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0655</exact>
         </orientation>
       </state>
       <state>
@@ -4283,8 +4763,8 @@
         </time>
         <position>
           <point>
-            <x>237.0</x>
-            <y>-1.75</y>
+            <x>236.8844</x>
+            <y>3.1554</y>
           </point>
         </position>
         <steeringAngle>
@@ -4294,7 +4774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0660</exact>
         </orientation>
       </state>
       <state>
@@ -4303,8 +4783,8 @@
         </time>
         <position>
           <point>
-            <x>238.0</x>
-            <y>-1.75</y>
+            <x>237.8835</x>
+            <y>3.0890</y>
           </point>
         </position>
         <steeringAngle>
@@ -4314,7 +4794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0666</exact>
         </orientation>
       </state>
       <state>
@@ -4323,8 +4803,8 @@
         </time>
         <position>
           <point>
-            <x>239.0</x>
-            <y>-1.75</y>
+            <x>238.8825</x>
+            <y>3.0226</y>
           </point>
         </position>
         <steeringAngle>
@@ -4334,7 +4814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0671</exact>
         </orientation>
       </state>
       <state>
@@ -4343,8 +4823,8 @@
         </time>
         <position>
           <point>
-            <x>240.0</x>
-            <y>-1.75</y>
+            <x>239.8816</x>
+            <y>2.9562</y>
           </point>
         </position>
         <steeringAngle>
@@ -4354,7 +4834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0676</exact>
         </orientation>
       </state>
       <state>
@@ -4363,8 +4843,8 @@
         </time>
         <position>
           <point>
-            <x>241.0</x>
-            <y>-1.75</y>
+            <x>240.8808</x>
+            <y>2.8873</y>
           </point>
         </position>
         <steeringAngle>
@@ -4374,7 +4854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0681</exact>
         </orientation>
       </state>
       <state>
@@ -4383,8 +4863,8 @@
         </time>
         <position>
           <point>
-            <x>242.0</x>
-            <y>-1.75</y>
+            <x>241.8799</x>
+            <y>2.8183</y>
           </point>
         </position>
         <steeringAngle>
@@ -4394,7 +4874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0686</exact>
         </orientation>
       </state>
       <state>
@@ -4403,8 +4883,8 @@
         </time>
         <position>
           <point>
-            <x>243.0</x>
-            <y>-1.75</y>
+            <x>242.8790</x>
+            <y>2.7493</y>
           </point>
         </position>
         <steeringAngle>
@@ -4414,7 +4894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0691</exact>
         </orientation>
       </state>
       <state>
@@ -4423,8 +4903,8 @@
         </time>
         <position>
           <point>
-            <x>244.0</x>
-            <y>-1.75</y>
+            <x>243.8782</x>
+            <y>2.6803</y>
           </point>
         </position>
         <steeringAngle>
@@ -4434,7 +4914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0696</exact>
         </orientation>
       </state>
       <state>
@@ -4443,8 +4923,8 @@
         </time>
         <position>
           <point>
-            <x>245.0</x>
-            <y>-1.75</y>
+            <x>244.8773</x>
+            <y>2.6114</y>
           </point>
         </position>
         <steeringAngle>
@@ -4454,7 +4934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0701</exact>
         </orientation>
       </state>
       <state>
@@ -4463,8 +4943,8 @@
         </time>
         <position>
           <point>
-            <x>246.0</x>
-            <y>-1.75</y>
+            <x>245.8765</x>
+            <y>2.5400</y>
           </point>
         </position>
         <steeringAngle>
@@ -4474,7 +4954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0706</exact>
         </orientation>
       </state>
       <state>
@@ -4483,8 +4963,8 @@
         </time>
         <position>
           <point>
-            <x>247.0</x>
-            <y>-1.75</y>
+            <x>246.8757</x>
+            <y>2.4686</y>
           </point>
         </position>
         <steeringAngle>
@@ -4494,7 +4974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0710</exact>
         </orientation>
       </state>
       <state>
@@ -4503,8 +4983,8 @@
         </time>
         <position>
           <point>
-            <x>248.0</x>
-            <y>-1.75</y>
+            <x>247.8749</x>
+            <y>2.3973</y>
           </point>
         </position>
         <steeringAngle>
@@ -4514,7 +4994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0715</exact>
         </orientation>
       </state>
       <state>
@@ -4523,8 +5003,8 @@
         </time>
         <position>
           <point>
-            <x>249.0</x>
-            <y>-1.75</y>
+            <x>248.8741</x>
+            <y>2.3259</y>
           </point>
         </position>
         <steeringAngle>
@@ -4534,7 +5014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0719</exact>
         </orientation>
       </state>
       <state>
@@ -4543,8 +5023,8 @@
         </time>
         <position>
           <point>
-            <x>250.0</x>
-            <y>-1.75</y>
+            <x>249.8733</x>
+            <y>2.2545</y>
           </point>
         </position>
         <steeringAngle>
@@ -4554,7 +5034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0724</exact>
         </orientation>
       </state>
       <state>
@@ -4563,8 +5043,8 @@
         </time>
         <position>
           <point>
-            <x>251.0</x>
-            <y>-1.75</y>
+            <x>250.8726</x>
+            <y>2.1810</y>
           </point>
         </position>
         <steeringAngle>
@@ -4574,7 +5054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0728</exact>
         </orientation>
       </state>
       <state>
@@ -4583,8 +5063,8 @@
         </time>
         <position>
           <point>
-            <x>252.0</x>
-            <y>-1.75</y>
+            <x>251.8719</x>
+            <y>2.1074</y>
           </point>
         </position>
         <steeringAngle>
@@ -4594,7 +5074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0732</exact>
         </orientation>
       </state>
       <state>
@@ -4603,8 +5083,8 @@
         </time>
         <position>
           <point>
-            <x>253.0</x>
-            <y>-1.75</y>
+            <x>252.8711</x>
+            <y>2.0339</y>
           </point>
         </position>
         <steeringAngle>
@@ -4614,7 +5094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0736</exact>
         </orientation>
       </state>
       <state>
@@ -4623,8 +5103,8 @@
         </time>
         <position>
           <point>
-            <x>254.0</x>
-            <y>-1.75</y>
+            <x>253.8704</x>
+            <y>1.9603</y>
           </point>
         </position>
         <steeringAngle>
@@ -4634,7 +5114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0740</exact>
         </orientation>
       </state>
       <state>
@@ -4643,8 +5123,8 @@
         </time>
         <position>
           <point>
-            <x>255.0</x>
-            <y>-1.75</y>
+            <x>254.8697</x>
+            <y>1.8867</y>
           </point>
         </position>
         <steeringAngle>
@@ -4654,7 +5134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0745</exact>
         </orientation>
       </state>
       <state>
@@ -4663,8 +5143,8 @@
         </time>
         <position>
           <point>
-            <x>256.0</x>
-            <y>-1.75</y>
+            <x>255.8690</x>
+            <y>1.8112</y>
           </point>
         </position>
         <steeringAngle>
@@ -4674,7 +5154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0748</exact>
         </orientation>
       </state>
       <state>
@@ -4683,8 +5163,8 @@
         </time>
         <position>
           <point>
-            <x>257.0</x>
-            <y>-1.75</y>
+            <x>256.8684</x>
+            <y>1.7356</y>
           </point>
         </position>
         <steeringAngle>
@@ -4694,7 +5174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0752</exact>
         </orientation>
       </state>
       <state>
@@ -4703,8 +5183,8 @@
         </time>
         <position>
           <point>
-            <x>258.0</x>
-            <y>-1.75</y>
+            <x>257.8677</x>
+            <y>1.6601</y>
           </point>
         </position>
         <steeringAngle>
@@ -4714,7 +5194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0756</exact>
         </orientation>
       </state>
       <state>
@@ -4723,8 +5203,8 @@
         </time>
         <position>
           <point>
-            <x>259.0</x>
-            <y>-1.75</y>
+            <x>258.8671</x>
+            <y>1.5845</y>
           </point>
         </position>
         <steeringAngle>
@@ -4734,7 +5214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0760</exact>
         </orientation>
       </state>
       <state>
@@ -4743,8 +5223,8 @@
         </time>
         <position>
           <point>
-            <x>260.0</x>
-            <y>-1.75</y>
+            <x>259.8664</x>
+            <y>1.5089</y>
           </point>
         </position>
         <steeringAngle>
@@ -4754,7 +5234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0763</exact>
         </orientation>
       </state>
       <state>
@@ -4763,8 +5243,8 @@
         </time>
         <position>
           <point>
-            <x>261.0</x>
-            <y>-1.75</y>
+            <x>260.8658</x>
+            <y>1.4316</y>
           </point>
         </position>
         <steeringAngle>
@@ -4774,7 +5254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0767</exact>
         </orientation>
       </state>
       <state>
@@ -4783,8 +5263,8 @@
         </time>
         <position>
           <point>
-            <x>262.0</x>
-            <y>-1.75</y>
+            <x>261.8652</x>
+            <y>1.3543</y>
           </point>
         </position>
         <steeringAngle>
@@ -4794,7 +5274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0770</exact>
         </orientation>
       </state>
       <state>
@@ -4803,8 +5283,8 @@
         </time>
         <position>
           <point>
-            <x>263.0</x>
-            <y>-1.75</y>
+            <x>262.8647</x>
+            <y>1.2769</y>
           </point>
         </position>
         <steeringAngle>
@@ -4814,7 +5294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0773</exact>
         </orientation>
       </state>
       <state>
@@ -4823,8 +5303,8 @@
         </time>
         <position>
           <point>
-            <x>264.0</x>
-            <y>-1.75</y>
+            <x>263.8641</x>
+            <y>1.1996</y>
           </point>
         </position>
         <steeringAngle>
@@ -4834,7 +5314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0777</exact>
         </orientation>
       </state>
       <state>
@@ -4843,8 +5323,8 @@
         </time>
         <position>
           <point>
-            <x>265.0</x>
-            <y>-1.75</y>
+            <x>264.8635</x>
+            <y>1.1222</y>
           </point>
         </position>
         <steeringAngle>
@@ -4854,7 +5334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0780</exact>
         </orientation>
       </state>
       <state>
@@ -4863,8 +5343,8 @@
         </time>
         <position>
           <point>
-            <x>266.0</x>
-            <y>-1.75</y>
+            <x>265.8630</x>
+            <y>1.0433</y>
           </point>
         </position>
         <steeringAngle>
@@ -4874,7 +5354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0783</exact>
         </orientation>
       </state>
       <state>
@@ -4883,8 +5363,8 @@
         </time>
         <position>
           <point>
-            <x>267.0</x>
-            <y>-1.75</y>
+            <x>266.8625</x>
+            <y>0.9644</y>
           </point>
         </position>
         <steeringAngle>
@@ -4894,7 +5374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0786</exact>
         </orientation>
       </state>
       <state>
@@ -4903,8 +5383,8 @@
         </time>
         <position>
           <point>
-            <x>268.0</x>
-            <y>-1.75</y>
+            <x>267.8620</x>
+            <y>0.8855</y>
           </point>
         </position>
         <steeringAngle>
@@ -4914,7 +5394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0789</exact>
         </orientation>
       </state>
       <state>
@@ -4923,8 +5403,8 @@
         </time>
         <position>
           <point>
-            <x>269.0</x>
-            <y>-1.75</y>
+            <x>268.8615</x>
+            <y>0.8065</y>
           </point>
         </position>
         <steeringAngle>
@@ -4934,7 +5414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0792</exact>
         </orientation>
       </state>
       <state>
@@ -4943,8 +5423,8 @@
         </time>
         <position>
           <point>
-            <x>270.0</x>
-            <y>-1.75</y>
+            <x>269.8610</x>
+            <y>0.7276</y>
           </point>
         </position>
         <steeringAngle>
@@ -4954,7 +5434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0795</exact>
         </orientation>
       </state>
       <state>
@@ -4963,8 +5443,8 @@
         </time>
         <position>
           <point>
-            <x>271.0</x>
-            <y>-1.75</y>
+            <x>270.8605</x>
+            <y>0.6473</y>
           </point>
         </position>
         <steeringAngle>
@@ -4974,7 +5454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0797</exact>
         </orientation>
       </state>
       <state>
@@ -4983,8 +5463,8 @@
         </time>
         <position>
           <point>
-            <x>272.0</x>
-            <y>-1.75</y>
+            <x>271.8601</x>
+            <y>0.5671</y>
           </point>
         </position>
         <steeringAngle>
@@ -4994,7 +5474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0800</exact>
         </orientation>
       </state>
       <state>
@@ -5003,8 +5483,8 @@
         </time>
         <position>
           <point>
-            <x>273.0</x>
-            <y>-1.75</y>
+            <x>272.8597</x>
+            <y>0.4868</y>
           </point>
         </position>
         <steeringAngle>
@@ -5014,7 +5494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0802</exact>
         </orientation>
       </state>
       <state>
@@ -5023,8 +5503,8 @@
         </time>
         <position>
           <point>
-            <x>274.0</x>
-            <y>-1.75</y>
+            <x>273.8592</x>
+            <y>0.4065</y>
           </point>
         </position>
         <steeringAngle>
@@ -5034,7 +5514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0804</exact>
         </orientation>
       </state>
       <state>
@@ -5043,8 +5523,8 @@
         </time>
         <position>
           <point>
-            <x>275.0</x>
-            <y>-1.75</y>
+            <x>274.8588</x>
+            <y>0.3262</y>
           </point>
         </position>
         <steeringAngle>
@@ -5054,7 +5534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0807</exact>
         </orientation>
       </state>
       <state>
@@ -5063,8 +5543,8 @@
         </time>
         <position>
           <point>
-            <x>276.0</x>
-            <y>-1.75</y>
+            <x>275.8584</x>
+            <y>0.2448</y>
           </point>
         </position>
         <steeringAngle>
@@ -5074,7 +5554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0809</exact>
         </orientation>
       </state>
       <state>
@@ -5083,8 +5563,8 @@
         </time>
         <position>
           <point>
-            <x>277.0</x>
-            <y>-1.75</y>
+            <x>276.8581</x>
+            <y>0.1634</y>
           </point>
         </position>
         <steeringAngle>
@@ -5094,7 +5574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0811</exact>
         </orientation>
       </state>
       <state>
@@ -5103,8 +5583,8 @@
         </time>
         <position>
           <point>
-            <x>278.0</x>
-            <y>-1.75</y>
+            <x>277.8577</x>
+            <y>0.0819</y>
           </point>
         </position>
         <steeringAngle>
@@ -5114,7 +5594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0813</exact>
         </orientation>
       </state>
       <state>
@@ -5123,8 +5603,8 @@
         </time>
         <position>
           <point>
-            <x>279.0</x>
-            <y>-1.75</y>
+            <x>278.8574</x>
+            <y>0.0005</y>
           </point>
         </position>
         <steeringAngle>
@@ -5134,7 +5614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0815</exact>
         </orientation>
       </state>
       <state>
@@ -5143,8 +5623,8 @@
         </time>
         <position>
           <point>
-            <x>280.0</x>
-            <y>-1.75</y>
+            <x>279.8570</x>
+            <y>-0.0808</y>
           </point>
         </position>
         <steeringAngle>
@@ -5154,7 +5634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0817</exact>
         </orientation>
       </state>
       <state>
@@ -5163,8 +5643,8 @@
         </time>
         <position>
           <point>
-            <x>281.0</x>
-            <y>-1.75</y>
+            <x>280.8567</x>
+            <y>-0.1632</y>
           </point>
         </position>
         <steeringAngle>
@@ -5174,7 +5654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0819</exact>
         </orientation>
       </state>
       <state>
@@ -5183,8 +5663,8 @@
         </time>
         <position>
           <point>
-            <x>282.0</x>
-            <y>-1.75</y>
+            <x>281.8565</x>
+            <y>-0.2455</y>
           </point>
         </position>
         <steeringAngle>
@@ -5194,7 +5674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0820</exact>
         </orientation>
       </state>
       <state>
@@ -5203,8 +5683,8 @@
         </time>
         <position>
           <point>
-            <x>283.0</x>
-            <y>-1.75</y>
+            <x>282.8562</x>
+            <y>-0.3278</y>
           </point>
         </position>
         <steeringAngle>
@@ -5214,7 +5694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0822</exact>
         </orientation>
       </state>
       <state>
@@ -5223,8 +5703,8 @@
         </time>
         <position>
           <point>
-            <x>284.0</x>
-            <y>-1.75</y>
+            <x>283.8559</x>
+            <y>-0.4102</y>
           </point>
         </position>
         <steeringAngle>
@@ -5234,7 +5714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0823</exact>
         </orientation>
       </state>
       <state>
@@ -5243,8 +5723,8 @@
         </time>
         <position>
           <point>
-            <x>285.0</x>
-            <y>-1.75</y>
+            <x>284.8556</x>
+            <y>-0.4925</y>
           </point>
         </position>
         <steeringAngle>
@@ -5254,7 +5734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0825</exact>
         </orientation>
       </state>
       <state>
@@ -5263,8 +5743,8 @@
         </time>
         <position>
           <point>
-            <x>286.0</x>
-            <y>-1.75</y>
+            <x>285.8554</x>
+            <y>-0.5755</y>
           </point>
         </position>
         <steeringAngle>
@@ -5274,7 +5754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0826</exact>
         </orientation>
       </state>
       <state>
@@ -5283,8 +5763,8 @@
         </time>
         <position>
           <point>
-            <x>287.0</x>
-            <y>-1.75</y>
+            <x>286.8552</x>
+            <y>-0.6586</y>
           </point>
         </position>
         <steeringAngle>
@@ -5294,7 +5774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0827</exact>
         </orientation>
       </state>
       <state>
@@ -5303,8 +5783,8 @@
         </time>
         <position>
           <point>
-            <x>288.0</x>
-            <y>-1.75</y>
+            <x>287.8550</x>
+            <y>-0.7416</y>
           </point>
         </position>
         <steeringAngle>
@@ -5314,7 +5794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0828</exact>
         </orientation>
       </state>
       <state>
@@ -5323,8 +5803,8 @@
         </time>
         <position>
           <point>
-            <x>289.0</x>
-            <y>-1.75</y>
+            <x>288.8548</x>
+            <y>-0.8246</y>
           </point>
         </position>
         <steeringAngle>
@@ -5334,7 +5814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0830</exact>
         </orientation>
       </state>
       <state>
@@ -5343,8 +5823,8 @@
         </time>
         <position>
           <point>
-            <x>290.0</x>
-            <y>-1.75</y>
+            <x>289.8546</x>
+            <y>-0.9077</y>
           </point>
         </position>
         <steeringAngle>
@@ -5354,7 +5834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0831</exact>
         </orientation>
       </state>
       <state>
@@ -5363,8 +5843,8 @@
         </time>
         <position>
           <point>
-            <x>291.0</x>
-            <y>-1.75</y>
+            <x>290.8545</x>
+            <y>-0.9912</y>
           </point>
         </position>
         <steeringAngle>
@@ -5374,7 +5854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0831</exact>
         </orientation>
       </state>
       <state>
@@ -5383,8 +5863,8 @@
         </time>
         <position>
           <point>
-            <x>292.0</x>
-            <y>-1.75</y>
+            <x>291.8544</x>
+            <y>-1.0747</y>
           </point>
         </position>
         <steeringAngle>
@@ -5394,7 +5874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0832</exact>
         </orientation>
       </state>
       <state>
@@ -5403,8 +5883,8 @@
         </time>
         <position>
           <point>
-            <x>293.0</x>
-            <y>-1.75</y>
+            <x>292.8543</x>
+            <y>-1.1582</y>
           </point>
         </position>
         <steeringAngle>
@@ -5414,7 +5894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0833</exact>
         </orientation>
       </state>
       <state>
@@ -5423,8 +5903,8 @@
         </time>
         <position>
           <point>
-            <x>294.0</x>
-            <y>-1.75</y>
+            <x>293.8542</x>
+            <y>-1.2417</y>
           </point>
         </position>
         <steeringAngle>
@@ -5434,7 +5914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0833</exact>
         </orientation>
       </state>
       <state>
@@ -5443,8 +5923,8 @@
         </time>
         <position>
           <point>
-            <x>295.0</x>
-            <y>-1.75</y>
+            <x>294.8541</x>
+            <y>-1.3252</y>
           </point>
         </position>
         <steeringAngle>
@@ -5454,7 +5934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0834</exact>
         </orientation>
       </state>
       <state>
@@ -5463,8 +5943,8 @@
         </time>
         <position>
           <point>
-            <x>296.0</x>
-            <y>-1.75</y>
+            <x>295.8540</x>
+            <y>-1.4089</y>
           </point>
         </position>
         <steeringAngle>
@@ -5474,7 +5954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0834</exact>
         </orientation>
       </state>
       <state>
@@ -5483,8 +5963,8 @@
         </time>
         <position>
           <point>
-            <x>297.0</x>
-            <y>-1.75</y>
+            <x>296.8540</x>
+            <y>-1.4926</y>
           </point>
         </position>
         <steeringAngle>
@@ -5494,7 +5974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5503,8 +5983,8 @@
         </time>
         <position>
           <point>
-            <x>298.0</x>
-            <y>-1.75</y>
+            <x>297.8539</x>
+            <y>-1.5764</y>
           </point>
         </position>
         <steeringAngle>
@@ -5514,7 +5994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5523,8 +6003,8 @@
         </time>
         <position>
           <point>
-            <x>299.0</x>
-            <y>-1.75</y>
+            <x>298.8539</x>
+            <y>-1.6601</y>
           </point>
         </position>
         <steeringAngle>
@@ -5534,7 +6014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5543,8 +6023,8 @@
         </time>
         <position>
           <point>
-            <x>300.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5554,7 +6034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5563,8 +6043,8 @@
         </time>
         <position>
           <point>
-            <x>301.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5574,7 +6054,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5583,8 +6063,8 @@
         </time>
         <position>
           <point>
-            <x>302.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5594,7 +6074,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5603,8 +6083,8 @@
         </time>
         <position>
           <point>
-            <x>303.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5614,7 +6094,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5623,8 +6103,8 @@
         </time>
         <position>
           <point>
-            <x>304.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5634,7 +6114,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5643,8 +6123,8 @@
         </time>
         <position>
           <point>
-            <x>305.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5654,7 +6134,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5663,8 +6143,8 @@
         </time>
         <position>
           <point>
-            <x>306.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5674,7 +6154,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5683,8 +6163,8 @@
         </time>
         <position>
           <point>
-            <x>307.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5694,7 +6174,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5703,8 +6183,8 @@
         </time>
         <position>
           <point>
-            <x>308.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5714,7 +6194,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5723,8 +6203,8 @@
         </time>
         <position>
           <point>
-            <x>309.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5734,7 +6214,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5743,8 +6223,8 @@
         </time>
         <position>
           <point>
-            <x>310.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5754,7 +6234,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5763,8 +6243,8 @@
         </time>
         <position>
           <point>
-            <x>311.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5774,7 +6254,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5783,8 +6263,8 @@
         </time>
         <position>
           <point>
-            <x>312.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5794,7 +6274,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5803,8 +6283,8 @@
         </time>
         <position>
           <point>
-            <x>313.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5814,7 +6294,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5823,8 +6303,8 @@
         </time>
         <position>
           <point>
-            <x>314.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5834,7 +6314,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5843,8 +6323,8 @@
         </time>
         <position>
           <point>
-            <x>315.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5854,7 +6334,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5863,8 +6343,8 @@
         </time>
         <position>
           <point>
-            <x>316.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5874,7 +6354,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5883,8 +6363,8 @@
         </time>
         <position>
           <point>
-            <x>317.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5894,7 +6374,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5903,8 +6383,8 @@
         </time>
         <position>
           <point>
-            <x>318.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5914,7 +6394,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5923,8 +6403,8 @@
         </time>
         <position>
           <point>
-            <x>319.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5934,7 +6414,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5943,8 +6423,8 @@
         </time>
         <position>
           <point>
-            <x>320.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5954,7 +6434,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5963,8 +6443,8 @@
         </time>
         <position>
           <point>
-            <x>321.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5974,7 +6454,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -5983,8 +6463,8 @@
         </time>
         <position>
           <point>
-            <x>322.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -5994,7 +6474,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6003,8 +6483,8 @@
         </time>
         <position>
           <point>
-            <x>323.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6014,7 +6494,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6023,8 +6503,8 @@
         </time>
         <position>
           <point>
-            <x>324.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6034,7 +6514,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6043,8 +6523,8 @@
         </time>
         <position>
           <point>
-            <x>325.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6054,7 +6534,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6063,8 +6543,8 @@
         </time>
         <position>
           <point>
-            <x>326.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6074,7 +6554,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6083,8 +6563,8 @@
         </time>
         <position>
           <point>
-            <x>327.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6094,7 +6574,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6103,8 +6583,8 @@
         </time>
         <position>
           <point>
-            <x>328.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6114,7 +6594,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6123,8 +6603,8 @@
         </time>
         <position>
           <point>
-            <x>329.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6134,7 +6614,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6143,8 +6623,8 @@
         </time>
         <position>
           <point>
-            <x>330.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6154,7 +6634,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6163,8 +6643,8 @@
         </time>
         <position>
           <point>
-            <x>331.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6174,7 +6654,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6183,8 +6663,8 @@
         </time>
         <position>
           <point>
-            <x>332.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6194,7 +6674,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6203,8 +6683,8 @@
         </time>
         <position>
           <point>
-            <x>333.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6214,7 +6694,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6223,8 +6703,8 @@
         </time>
         <position>
           <point>
-            <x>334.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6234,7 +6714,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6243,8 +6723,8 @@
         </time>
         <position>
           <point>
-            <x>335.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6254,7 +6734,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6263,8 +6743,8 @@
         </time>
         <position>
           <point>
-            <x>336.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6274,7 +6754,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6283,8 +6763,8 @@
         </time>
         <position>
           <point>
-            <x>337.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6294,7 +6774,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6303,8 +6783,8 @@
         </time>
         <position>
           <point>
-            <x>338.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6314,7 +6794,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6323,8 +6803,8 @@
         </time>
         <position>
           <point>
-            <x>339.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6334,7 +6814,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6343,8 +6823,8 @@
         </time>
         <position>
           <point>
-            <x>340.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6354,7 +6834,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6363,8 +6843,8 @@
         </time>
         <position>
           <point>
-            <x>341.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6374,7 +6854,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6383,8 +6863,8 @@
         </time>
         <position>
           <point>
-            <x>342.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6394,7 +6874,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6403,8 +6883,8 @@
         </time>
         <position>
           <point>
-            <x>343.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6414,7 +6894,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6423,8 +6903,8 @@
         </time>
         <position>
           <point>
-            <x>344.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6434,7 +6914,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6443,8 +6923,8 @@
         </time>
         <position>
           <point>
-            <x>345.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6454,7 +6934,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6463,8 +6943,8 @@
         </time>
         <position>
           <point>
-            <x>346.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6474,7 +6954,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6483,8 +6963,8 @@
         </time>
         <position>
           <point>
-            <x>347.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6494,7 +6974,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6503,8 +6983,8 @@
         </time>
         <position>
           <point>
-            <x>348.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6514,7 +6994,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6523,8 +7003,8 @@
         </time>
         <position>
           <point>
-            <x>349.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6534,7 +7014,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
       <state>
@@ -6543,8 +7023,8 @@
         </time>
         <position>
           <point>
-            <x>350.0</x>
-            <y>-1.75</y>
+            <x>299.8539</x>
+            <y>-1.7438</y>
           </point>
         </position>
         <steeringAngle>
@@ -6554,7 +7034,7 @@
           <exact>10.0</exact>
         </velocity>
         <orientation>
-          <exact>0.0</exact>
+          <exact>-0.0835</exact>
         </orientation>
       </state>
     </trajectory>
@@ -6566,12 +7046,12 @@
       </time>
       <position>
         <point>
-          <x>10.0</x>
-          <y>-1.75</y>
+          <x>10.1453</x>
+          <y>-0.9077</y>
         </point>
       </position>
       <orientation>
-        <exact>0.0</exact>
+        <exact>0.0831</exact>
       </orientation>
       <velocity>
         <exact>12.0</exact>
@@ -6595,11 +7075,11 @@
       <position>
         <rectangle>
           <length>60.0</length>
-          <width>7.0</width>
-          <orientation>0.0</orientation>
+          <width>10.5</width>
+          <orientation>-0.07638410262980382</orientation>
           <center>
             <x>260.0</x>
-            <y>0.0</y>
+            <y>3.2538</y>
           </center>
         </rectangle>
       </position>
