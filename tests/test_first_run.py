@@ -30,7 +30,7 @@ def test_scenario_names_gym_ids_and_paths_resolve():
         resolve_scenario("left-trun")
     with pytest.raises(ConfigError, match="did you mean 'HMPCLeftTurn-v0'"):
         resolve_scenario("HMPCLeftTrun-v0")
-    with pytest.raises(ConfigError, match="unknown scenario 'zzz' \\(scenarios: grid"):
+    with pytest.raises(ConfigError, match="unknown scenario 'zzz' \\(scenarios: commonroad, grid"):
         resolve_scenario("zzz")
 
 

@@ -31,7 +31,7 @@ class CommonRoadConfig(ScenarioConfig):
     vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
                           choices=tuple(VEHICLE_PRESETS))
     speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
-                                "times the start speed or the goal's largest speed when those are above it",
+                                "times the start speed and 1.1 times the goal's least speed where those are above it",
                                 min=0.0, max=50.0)
     default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
                                         min=0.0, max=50.0)
