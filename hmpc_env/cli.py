@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from hmpc_env import compare as compare_cli
+from hmpc_env.commonroad.command import register as register_commonroad
 from hmpc_env.config import ConfigError
 from hmpc_env.controllers import CONTROLLERS
 from hmpc_env.play import commands as play_commands
@@ -166,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune_cli.register(sub)
     compare_cli.register(sub)
     play_commands.register(sub)  # hmpc play, hmpc replay
+    register_commonroad(sub)
     return ap
 
 
