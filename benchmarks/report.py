@@ -35,6 +35,9 @@ class Benchmark:
     json_flag: str = "--json"
     plot: bool = False  # takes --plot PATH (a PNG the report links)
     timeout_s: float = 3600.0
+    output: str = "{name}.json"  # what json_flag names, inside --out
+    needs_env: str | None = None  # not run unless this environment variable is set (its data)
+    in_quick: bool = True  # False: not run with --quick (minutes whatever its arguments)
 
 
 BENCHMARKS = (
@@ -50,6 +53,9 @@ BENCHMARKS = (
               quick=("--repeat", "1")),
     Benchmark("cold_start", "time to the first planning cycle in a fresh process on an empty solver cache",
               args=("--runs", "2"), quick=("--runs", "1")),
+    Benchmark("commonroad", "hmpc beside CommonRoad's reactive planner on the CommonRoad scenarios of "
+              "$HMPC_COMMONROAD_DIR", json_flag="--out", output="{name}", needs_env="HMPC_COMMONROAD_DIR",
+              in_quick=False),
     Benchmark("sweep_throughput", "sweep episodes per minute on 1 and 2 workers and on Ray (the sweep engine's script)",
               quick=("--episodes", "1", "--no-ray", "--set", "duration=3")),
 )
@@ -116,12 +122,16 @@ def load() -> str:
 def run(bench: Benchmark, out: Path, quick: bool) -> Outcome:
     script = HERE / f"{bench.name}.py"
     cmd = [sys.executable, str(script.relative_to(ROOT)), *(bench.quick if quick else bench.args),
-           bench.json_flag, str(out / f"{bench.name}.json")]
+           bench.json_flag, str(out / bench.output.format(name=bench.name))]
     plot = out / f"{bench.name}.png" if bench.plot else None
     if plot is not None:
         cmd += ["--plot", str(plot)]
     if not script.is_file():
         return Outcome(bench, cmd, 0.0, None, "", "", f"not run: benchmarks/{script.name} is not in this checkout")
+    if quick and not bench.in_quick:
+        return Outcome(bench, cmd, 0.0, None, "", "", "not run with --quick (it takes minutes)")
+    if bench.needs_env and not os.environ.get(bench.needs_env):
+        return Outcome(bench, cmd, 0.0, None, "", "", f"not run: ${bench.needs_env} is not set (the data it runs on)")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("SDL_VIDEODRIVER", "dummy")

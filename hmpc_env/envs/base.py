@@ -26,8 +26,6 @@ clipped to the action space's bounds (``intervention_*``).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
@@ -112,6 +110,7 @@ class HMPCEnv(AbstractEnv):
         self.tracker: RouteTracker | None = None
         self.route_position = None
         self.human = None
+        self.driver = None  # a HumanDriver used instead of the scenario's `human` (a keyboard, a recording)
         self.overlay = None  # callable(surface) drawn over each rendered frame
         self.route_targets: dict = {}  # (from, to) -> lane index the route wants on that edge
         self._human_action = np.zeros(2)
@@ -167,7 +166,7 @@ class HMPCEnv(AbstractEnv):
         self._update_route_position()
         self._prev_progress = self.route_position.progress
         self._prev_accel = 0.0
-        self.human = make_human(self.scenario.human, self.scenario)
+        self.human = self.driver if self.driver is not None else make_human(self.scenario.human, self.scenario)
         self.human.reset(self, rng)
         self._human_action = self.human.act(self)
 
@@ -230,21 +229,14 @@ class HMPCEnv(AbstractEnv):
         self.road.vehicles = keep
 
     def render(self):
-        """highway-env's rendering, with ``self.overlay(surface)`` (e.g. the planner's paths) on top."""
-        if self.viewer is None and self.render_mode == "rgb_array" and os.environ.get("SDL_VIDEODRIVER") in (None, "dummy"):
-            # highway-env draws nothing under the dummy driver and needs no window: pygame's display
-            # starts with the offscreen driver, and the process's environment is left as it was
-            saved = os.environ.get("SDL_VIDEODRIVER")
-            os.environ["SDL_VIDEODRIVER"] = "offscreen"
-            try:
-                frame = super().render()
-            finally:
-                if saved is None:
-                    os.environ.pop("SDL_VIDEODRIVER", None)
-                else:
-                    os.environ["SDL_VIDEODRIVER"] = saved
-        else:
-            frame = super().render()
+        """``rgb_array``: the road of :mod:`hmpc_env.play.view` (asphalt, the driving area, the
+        vehicles and ``self.overlay``, e.g. the planner's paths) from the camera on the ego, drawn
+        without a window or a display. ``human``: highway-env's window, the overlay on top."""
+        if self.render_mode == "rgb_array":
+            from hmpc_env.play.view import draw_road, to_array
+
+            return to_array(draw_road(self))
+        frame = super().render()
         overlay = getattr(self, "overlay", None)
         if overlay is None or self.viewer is None or not self.viewer.enabled:
             return frame
@@ -254,7 +246,7 @@ class HMPCEnv(AbstractEnv):
 
             self.viewer.screen.blit(self.viewer.sim_surface, (0, 0))
             pygame.display.flip()
-        return self.viewer.get_image() if self.render_mode == "rgb_array" else None
+        return None
 
     def nearby_vehicles(self, radius: float) -> list:
         ego = self.vehicle
