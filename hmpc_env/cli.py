@@ -131,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help="run closed-loop episodes of a scenario and report their metrics")
     ev.add_argument("scenario", help="a scenario name (see `hmpc list`), its gym id (HMPCLeftTurn-v0) or a YAML path")
     ev.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
-    ev.add_argument("--human", help="scripted human driver (overrides the scenario's)")
+    ev.add_argument("--human", help="the human driver (overrides the scenario's): a scripted name or model:PATH, "
+                                    "a learned one (model:PATH?sample samples its actions)")
     ev.add_argument("--episodes", type=_positive, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
     ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -150,10 +151,16 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--seed", type=int, default=0, help="seeds the drawn settings; episode k runs env seed S+k")
     st.add_argument("--workers", type=_positive, default=1, help="processes running episodes in parallel")
     st.add_argument("--controller", default="hmpc", choices=("hmpc", "auto", "human", "blend"))
+    st.add_argument("--human", action="append", metavar="NAME",
+                    help="drive with this human instead of a drawn one (a scripted name or model:PATH); "
+                         "repeat to take them in turn")
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a key for every episode and scenario, over the drawn ones (e.g. duration=10)")
     st.add_argument("--json", help="write the table, the failures and every episode's settings and metrics")
     st.set_defaults(func=_cmd_stress)
+    from hmpc_env.rl.train import register as register_train_human
+
+    register_train_human(sub)
     ls = sub.add_parser("list", help="list the scenarios (or one scenario's keys)")
     ls.add_argument("--keys", metavar="SCENARIO", nargs="?", const="",
                     help="print every key (of SCENARIO, with its values) with type, default, range and meaning")

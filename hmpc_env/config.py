@@ -56,13 +56,40 @@ def section(cls, doc: str):
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """The env's reward per step: progress * (route progress / distance at the speed limit)
-    - collision * [collided] - offroad * [left the driving area]."""
+    """The env's reward per step (the README's formula, ``HMPCEnv._rewards``): progress along the
+    route up to the distance at the speed limit, minus speeding, comfort (longitudinal jerk,
+    lateral acceleration) and lane-keeping terms, minus collision / off-road penalties, plus an
+    arrival bonus."""
 
-    progress: float = option(1.0, "weight of the progress per step over the distance at the speed limit",
-                             min=0.0, max=1e3)
-    collision: float = option(10.0, "penalty on a collision", min=0.0, max=1e6)
-    offroad: float = option(5.0, "penalty on leaving the driving area", min=0.0, max=1e6)
+    progress: float = option(1.0, "weight of min(route progress, distance at the speed limit) per step over the "
+                             "distance at the speed limit (about 1 per step at or above the limit)", min=0.0, max=1e3)
+    speeding: float = option(1.0, "penalty per step on max(v - v_limit, 0) / v_limit", min=0.0, max=1e3)
+    jerk: float = option(0.01, "penalty per step on (longitudinal jerk / 10 m/s^3)^2", min=0.0, max=1e3)
+    lat_acc: float = option(0.05, "penalty per step on (lateral acceleration / 2 m/s^2)^2", min=0.0, max=1e3)
+    lane: float = option(0.02, "penalty per step on (offset from the lane centre / half the lane width)^2",
+                         min=0.0, max=1e3)
+    collision: float = option(50.0, "penalty on a collision", min=0.0, max=1e6)
+    offroad: float = option(50.0, "penalty on leaving the driving area", min=0.0, max=1e6)
+    arrival: float = option(10.0, "bonus on arriving at the route's end", min=0.0, max=1e6)
+
+
+@dataclass(frozen=True)
+class HumanLikenessConfig:
+    """What makes a learned driver an imperfect human (hmpc_env.humans.likeness): its actions
+    applied late and noisy, and attention lapses that freeze what it sees."""
+
+    delay_steps: int = option(0, "reaction delay: an action is applied this many policy steps late", min=0, max=50)
+    action_noise: float = option(0.0, "std of Gaussian noise on each action, as a share of the half range "
+                                 "of each axis (acceleration, steering angle)", min=0.0, max=1.0)
+    lapse_rate: float = option(0.0, "attention lapses per second (Poisson): the observation stays frozen",
+                               min=0.0, max=10.0)
+    lapse_min_s: float = option(0.3, "shortest lapse [s]", min=0.0, max=10.0)
+    lapse_max_s: float = option(1.0, "longest lapse [s]", min=0.0, max=10.0)
+
+    def __post_init__(self):
+        if self.lapse_max_s < self.lapse_min_s:
+            raise ConfigError(f"key 'lapse_max_s' ({self.lapse_max_s}) must be at least 'lapse_min_s' "
+                              f"({self.lapse_min_s})")
 
 
 @dataclass(frozen=True)
@@ -71,7 +98,8 @@ class ScenarioConfig:
 
     env: str = option("", "registered env id this scenario runs in")
     description: str = option("", "one line shown by `hmpc list`")
-    human: str = option("lane-keep", "scripted human driver proposing u^h (hmpc_env.humans)")
+    human: str = option("lane-keep", "human driver proposing u^h (hmpc_env.humans): a scripted one by name, or a "
+                        "learned one, model:PATH (an SB3 zip; model:PATH?sample samples its actions)")
     human_speed: float = option(0.0, "target speed of the scripted human [m/s]; 0 = the ego's start speed", min=0.0, max=30.0)
     traffic: int = option(0, "number of extra IDM vehicles", min=0, max=50)
     policy_frequency: int = option(10, "planner / action rate [Hz]", min=1, max=100)
@@ -81,6 +109,16 @@ class ScenarioConfig:
     randomize: bool = option(True, "randomise the scenario per seed within the documented ranges")
     arrive_margin: float = option(5.0, "distance before the route's end that counts as arrival [m]", min=0.0, max=100.0)
     observed_vehicles: int = option(5, "nearby vehicles in the observation", min=0, max=50)
+    action: str = option("physical", "the action space: physical (acceleration [m/s^2], steering angle [rad]) or "
+                         "normalized ([-1, 1]^2, 0 = no acceleration and straight wheels)",
+                         choices=("physical", "normalized"))
+    observation: str = option("vector", "the observation: vector (ego and nearby vehicles, flat), preview (vector "
+                              "and the route ahead) or kinematics (highway-env style rows of the nearest vehicles)",
+                              choices=("vector", "preview", "kinematics"))
+    normalize_observation: bool = option(False, "scale every feature to [-1, 1] (the space's bounds); false: "
+                                         "physical units")
+    human_likeness: HumanLikenessConfig = section(HumanLikenessConfig, "reaction delay, action noise and attention "
+                                                  "lapses of a learned driver (hmpc_env.humans.likeness)")
     planner: PlannerConfig = section(PlannerConfig, "the planner (planners.hierarchical.PlannerConfig)")
     adapter: AdapterConfig = section(AdapterConfig, "what the planner sees of the env, the junction rule "
                                      "(hmpc_env.adapter.AdapterConfig)")
@@ -91,10 +129,9 @@ class ScenarioConfig:
             raise ConfigError(
                 f"simulation_frequency ({self.simulation_frequency}) must be a multiple of "
                 f"policy_frequency ({self.policy_frequency})")
-        from hmpc_env.humans import HUMANS  # drivers register at run time
+        from hmpc_env.humans import check_human  # drivers register at run time
 
-        if self.human not in HUMANS:
-            raise ConfigError(f"key 'human' = {self.human!r} is not a driver; known: {', '.join(sorted(HUMANS))}")
+        check_human(self.human)
 
 
 # ---- the pydantic models derived from the dataclasses ---------------------------------------------

@@ -34,9 +34,16 @@ def planner_config_for(env, mode: str | None = None, config: PlannerConfig | Non
 
 def policy_for(env, mode: str | None = None, config: PlannerConfig | None = None) -> HMPCPolicy:
     """An :class:`HMPCPolicy` observing ``env`` through a :class:`PlannerAdapter`, its command
-    clipped to the env's action space; ``policy.reset()`` also resets the adapter."""
+    clipped to the ego's physical bounds; ``policy.reset()`` also resets the adapter. Given no
+    human action, ``predict`` takes the env's human's proposal (``info["human_action"]``), so
+    SB3's ``evaluate_policy`` runs it on a VecEnv of this one env. Its command is physical: an env
+    with ``action: normalized`` takes ``env.unwrapped.action_from_command(command)``."""
     config = planner_config_for(env, mode, config)
     adapter = PlannerAdapter(env, horizon=config.lower.horizon, config=getattr(env.unwrapped.scenario, "adapter", None))
-    policy = HMPCPolicy(adapter.planning_input, config, env.action_space.low, env.action_space.high)
+    space = env.unwrapped.physical_space()  # the planner commands in physical units, whatever the env's action key
+    base = env.unwrapped
+    policy = HMPCPolicy(adapter.planning_input, config, space.low, space.high,
+                        observation_shape=env.observation_space.shape,
+                        default_human=lambda: base.human_proposal())
     policy.resets.append(adapter.reset)
     return policy

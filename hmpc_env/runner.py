@@ -77,7 +77,7 @@ def _run_episode(env, controller, seed: int, frames: list | None, max_steps: int
     done, k = False, 0
     while not done and (max_steps is None or k < max_steps):
         action, extra = controller.act(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(env.unwrapped.action_from_command(action))
         step = {**info, **{key: val for key, val in extra.items() if not key.startswith("_")}}
         step.pop("applied_action", None), step.pop("human_action", None), step.pop("rewards", None)
         step["human_steer"] = float(info["human_action"][1])

@@ -50,15 +50,17 @@ def episode_rng(seed: int, scenario: str, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(scenario.encode()), index]))
 
 
-def draw_settings(scenario: str, fields: dict, rng: np.random.Generator) -> tuple[str, dict]:
+def draw_settings(scenario: str, fields: dict, rng: np.random.Generator, human: str | None = None) -> tuple[str, dict]:
     """(human kind, scenario key -> value) for one episode; values are rounded so that the
-    reproduction command's ``--set key=value`` gives exactly the same episode."""
+    reproduction command's ``--set key=value`` gives exactly the same episode. ``human`` fixes
+    the driver (e.g. a learned one, ``model:PATH``) instead of drawing it."""
 
     def clip(key, value):
         _, lo, hi = fields[key]
         return min(max(value, lo if lo is not None else value), hi if hi is not None else value)
 
-    human = str(rng.choice(HUMAN_KINDS, p=HUMAN_WEIGHTS))
+    drawn = str(rng.choice(HUMAN_KINDS, p=HUMAN_WEIGHTS))
+    human = human or drawn
     limit = fields.get("speed_limit", fields.get("default_speed_limit", (None,)))[0]
     top = float(limit) if limit else 1.2 * float(fields["ego_speed"][0])
     out: dict = {"ego_speed": round(clip("ego_speed", float(rng.uniform(0.3, 1.0)) * top), 1),
@@ -189,14 +191,18 @@ def run_job(job: dict) -> dict:
 
 
 # ---- the whole run ---------------------------------------------------------------------------
-def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, fixed: dict) -> list[dict]:
+def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, fixed: dict,
+              humans: list[str] | None = None) -> list[dict]:
+    """The episodes to run; ``humans`` (``--human``, repeatable) replace the drawn driver, episode
+    k taking the k-th of them in turn."""
     from hmpc_env.config import merge as _merge
 
     jobs = []
     for scenario in scenarios:
         fields = scenario_fields(scenario)
         for k in range(episodes):
-            human, settings = draw_settings(scenario, fields, episode_rng(seed, scenario, k))
+            fixed_human = humans[k % len(humans)] if humans else None
+            human, settings = draw_settings(scenario, fields, episode_rng(seed, scenario, k), fixed_human)
             overrides = _merge(settings, fixed)  # the user's --set wins over a drawn value
             jobs.append({"scenario": scenario, "index": k, "seed": seed + k, "human": human, "controller": controller,
                          "settings": settings, "overrides": overrides, "fixed": fixed,
@@ -342,8 +348,16 @@ def cmd_stress(args) -> int:
         raise ConfigError(f"hmpc stress: human driver(s) {missing} are not registered")
     fixed, labels = parse_sets_labelled(args.set)
     if "human" in fixed:
-        raise ConfigError("hmpc stress: --set human=... is drawn per episode; leave it out")
-    jobs = make_jobs(scenarios, args.episodes, args.seed, args.controller, fixed)
+        raise ConfigError("hmpc stress: --set human=... is drawn per episode; fix it with --human instead")
+    from hmpc_env.humans import check_human
+
+    humans = getattr(args, "human", None) or []
+    for name in humans:
+        try:
+            check_human(name)
+        except ConfigError as err:
+            raise ConfigError(f"--human {name}: {err}") from None
+    jobs = make_jobs(scenarios, args.episodes, args.seed, args.controller, fixed, humans)
     for scenario in scenarios:  # a bad --set fails here, naming the item, before any worker starts
         load_scenario(scenario, overrides=fixed, labels=labels, source="--set")
         _env_and_controller(scenario, args.controller, fixed)
@@ -354,6 +368,7 @@ def cmd_stress(args) -> int:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
         doc = {"seed": args.seed, "episodes_per_scenario": args.episodes, "controller": args.controller,
+               "humans": humans or None,
                "scenarios": scenarios, "set": args.set, "rows": rows, "failures": fails,
                "episodes": [{k: r[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
                             | {"metrics": r["metrics"], "collision": r.get("collision")} for r in results]}

@@ -1,19 +1,18 @@
 """The base of every hmpc scenario env: highway-env's AbstractEnv with the paper's ego.
 
-**Action**: ``Box([-7, -0.628], [3, 0.628])``, a vehicle command in physical units:
-acceleration [m/s^2] and steering angle [rad, positive left] (bounds of Sec. 4.1.3). The
-same kind of input a human gives, so humans, RL agents and the planner act in one space
-(wrap with ``gymnasium.wrappers.RescaleAction`` for a normalised [-1, 1] space).
+**Action** (the ``action`` key, :mod:`hmpc_env.envs.spaces`): ``physical``,
+``Box([-7, -0.628], [3, 0.628])``, a vehicle command in physical units: acceleration [m/s^2]
+and steering angle [rad, positive left] (bounds of Sec. 4.1.3), the same kind of input a human
+gives, so humans and the planner act in one space; or ``normalized``, [-1, 1]^2 with 0 = no
+acceleration and straight wheels, for learning agents. ``info["human_action"]`` and
+``info["applied_action"]`` are physical either way (:meth:`HMPCEnv.action_from_command`).
 
-**Observation**: a flat float32 vector, cheap to build (no pandas):
-``[v, delta, a_cmd, lateral_offset, heading_error, lane_width, speed_limit, route_remaining]``
-of the ego (offsets to the route lane's centre, positive left), then for each of the
-``observed_vehicles`` nearest vehicles ``[present, x, y, vx, vy, heading]`` in the ego frame
-(ISO 8855: x forward, y left), zeros where absent.
+**Observation** (the ``observation`` and ``normalize_observation`` keys): a flat float32
+vector, cheap to build (no pandas), optionally with a preview of the route, or highway-env
+style kinematics rows (:class:`hmpc_env.envs.spaces.EgoObservation`).
 
-**Reward**: progress along the route per step divided by the distance at the speed limit
-(about 1 per step at the limit), -10 on collision, -5 on leaving the driving area (the
-``reward:`` keys, :class:`hmpc_env.config.RewardConfig`).
+**Reward**: :meth:`HMPCEnv._rewards` (the ``reward:`` keys, :class:`hmpc_env.config.RewardConfig`,
+the formula in the README).
 
 **Episode end**: terminated on collision, off-road (any body corner outside the driving area)
 or arrival (within ``arrive_margin`` of the route's end); truncated at ``duration``.
@@ -29,14 +28,20 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
-from highway_env.envs.common.action import ActionType
-from highway_env.envs.common.observation import ObservationType
 from highway_env.road.road import Road
 
 from hmpc_env.config import ConfigError, ScenarioConfig, apply, load_scenario
-from hmpc_env.frames import sim_to_ego
+from hmpc_env.envs.spaces import (
+    EGO_FEATURES,
+    OBS_BOUND,
+    PERCEPTION_RADIUS,
+    VEHICLE_FEATURES,
+    CommandAction,
+    EgoObservation,
+    action_box,
+    to_normalized,
+)
 from hmpc_env.humans import make_human
 from hmpc_env.metrics import clearance
 from hmpc_env.road.builders import BuiltRoad
@@ -45,55 +50,10 @@ from hmpc_env.vehicles import ConstantSpeedVehicle, EgoVehicle, TrafficVehicle
 from planners.geometry import body_corners
 from planners.types import VehicleParams
 
-EGO_FEATURES = ("v", "delta", "a_cmd", "lateral_offset", "heading_error", "lane_width", "speed_limit", "route_remaining")
-VEHICLE_FEATURES = ("present", "x", "y", "vx", "vy", "heading")
-PERCEPTION_RADIUS = 80.0  # [m]
-OBS_BOUND = 1e4  # every feature is clipped to +/- this
-
-
-class CommandAction(ActionType):
-    """(acceleration, steering angle) in physical units, applied to the ego's actuators."""
-
-    def space(self) -> spaces.Box:
-        p = self.env.params
-        return spaces.Box(np.array([p.accel_min, -p.steer_max], dtype=np.float32),
-                          np.array([p.accel_max, p.steer_max], dtype=np.float32), dtype=np.float32)
-
-    @property
-    def vehicle_class(self):
-        return EgoVehicle
-
-    def act(self, action) -> None:
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be 2 finite numbers (acceleration, steering angle), got {action!r}")
-        self.controlled_vehicle.act({"acceleration": a[0], "steering": a[1]})
-
-
-class EgoObservation(ObservationType):
-    """See the module docstring."""
-
-    def space(self) -> spaces.Box:
-        n = len(EGO_FEATURES) + len(VEHICLE_FEATURES) * self.env.scenario.observed_vehicles
-        return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n,), dtype=np.float32)
-
-    def observe(self) -> np.ndarray:
-        env, ego = self.env, self.env.vehicle
-        pos = env.route_position
-        lane = env.road.network.lane(pos.index)
-        feats = [ego.speed, ego.delta, ego.command[0], pos.lateral_left, pos.heading_error,
-                 lane.width_at(pos.longitudinal), lane.speed_limit, pos.remaining]
-        n = env.scenario.observed_vehicles
-        table = np.zeros((n, len(VEHICLE_FEATURES)))
-        if n:
-            others = env.nearby_vehicles(PERCEPTION_RADIUS)[:n]
-            pose = (ego.position[0], ego.position[1], ego.heading)
-            for row, v in zip(table, others):
-                x, y, h = sim_to_ego(v.position[0], v.position[1], v.heading, pose)
-                speed = getattr(v, "speed", 0.0)
-                row[:] = (1.0, x, y, speed * np.cos(h), speed * np.sin(h), h)
-        obs = np.concatenate([np.asarray(feats, dtype=float), table.ravel()])
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+JERK_SCALE = 10.0  # [m/s^3] the reward's comfort scales
+LAT_ACC_SCALE = 2.0  # [m/s^2]
+__all__ = ["EGO_FEATURES", "OBS_BOUND", "PERCEPTION_RADIUS", "VEHICLE_FEATURES", "CommandAction", "EgoObservation",
+           "HMPCEnv"]
 
 
 class HMPCEnv(AbstractEnv):
@@ -127,7 +87,8 @@ class HMPCEnv(AbstractEnv):
 
     def configure(self, config: dict | None) -> None:
         if config:
-            if "hmpc" in config or "observation" in config:  # a highway-env style dict
+            if "hmpc" in config or any(isinstance(config.get(k), dict) for k in ("observation", "action")):
+                # a highway-env style dict
                 raise ConfigError("config override: pass scenario keys directly, e.g. config={'ego_speed': 6}")
             self.scenario = apply(self.scenario, dict(config), "config override")
         super().configure(None)
@@ -135,7 +96,7 @@ class HMPCEnv(AbstractEnv):
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
 
     def define_spaces(self) -> None:
-        self.observation_type = EgoObservation(self)
+        self.observation_type = EgoObservation.of_scenario(self, self.scenario)
         self.action_type = CommandAction(self)
         self.observation_space = self.observation_type.space()
         self.action_space = self.action_type.space()
@@ -204,7 +165,8 @@ class HMPCEnv(AbstractEnv):
         action = self.check_action(action)
         # the intervention is measured against what the actuators could do of the human's
         # command: a drifting driver's angle grows past 36 deg, which no controller follows
-        human_now = np.clip(self._human_action, self.action_space.low, self.action_space.high)
+        space = self.physical_space()
+        human_now = np.clip(self._human_action, space.low, space.high)
         obs, reward, terminated, truncated, info = super().step(action)
         info["intervention_accel"] = float(self.vehicle.command[0] - human_now[0])
         info["intervention_steer"] = float(self.vehicle.command[1] - human_now[1])
@@ -283,19 +245,48 @@ class HMPCEnv(AbstractEnv):
             "steer_angle": float(ego.delta),
             "time_s": float(self.time),
         }
-        m["progress_reward"] = (self.route_position.progress - self._prev_progress) / max(
-            self.road.network.lane(self.route_position.index).speed_limit * dt, 1e-6)
+        limit = self.road.network.lane(self.route_position.index).speed_limit
+        at_limit = max(limit * dt, 1e-6)
+        m["progress_reward"] = min(self.route_position.progress - self._prev_progress, at_limit) / at_limit
+        m["speed_limit_mps"] = float(limit)
+        lane = self.road.network.lane(self.route_position.index)
+        m["lane_offset"] = float(self.route_position.lateral_left / max(0.5 * lane.width_at(
+            self.route_position.longitudinal), 1e-6))
         self._prev_progress, self._prev_accel = self.route_position.progress, accel
         return m
 
     def _rewards(self, action) -> dict[str, float]:
+        """The reward's terms before their weights (README, "Reward")."""
         m = getattr(self, "_step_metrics", None) or {}
-        return {"progress": m.get("progress_reward", 0.0), "collision": float(m.get("collided", False)),
-                "offroad": float(m.get("offroad", False))}
+        limit = max(m.get("speed_limit_mps", 1.0), 1e-6)
+        return {"progress": m.get("progress_reward", 0.0),
+                "speeding": max(m.get("speed_mps", 0.0) - limit, 0.0) / limit,
+                "jerk": (m.get("jerk_mps3", 0.0) / JERK_SCALE) ** 2,
+                "lat_acc": (m.get("lat_acc_mps2", 0.0) / LAT_ACC_SCALE) ** 2,
+                "lane": min(m.get("lane_offset", 0.0) ** 2, 4.0),
+                "collision": float(m.get("collided", False)), "offroad": float(m.get("offroad", False)),
+                "arrival": float(m.get("arrived", False))}
 
     def _reward(self, action) -> float:
         r, w = self._rewards(action), self.scenario.reward
-        return float(w.progress * r["progress"] - w.collision * r["collision"] - w.offroad * r["offroad"])
+        return float(w.progress * r["progress"] - w.speeding * r["speeding"] - w.jerk * r["jerk"]
+                     - w.lat_acc * r["lat_acc"] - w.lane * r["lane"] - w.collision * r["collision"]
+                     - w.offroad * r["offroad"] + w.arrival * r["arrival"])
+
+    def human_proposal(self) -> np.ndarray:
+        """The human driver's proposal for the next step (``info["human_action"]``), physical."""
+        return np.asarray(self._human_action, dtype=np.float32).copy()
+
+    def physical_space(self):
+        """The physical command's Box, whatever the ``action`` key."""
+        return action_box("physical", self.params)
+
+    def action_from_command(self, command) -> np.ndarray:
+        """A physical command (acceleration, steering angle) as an action of this env's space."""
+        command = np.asarray(command, dtype=np.float32)
+        if self.scenario.action == "normalized":
+            return to_normalized(command, self.params).astype(np.float32)
+        return command
 
     def _is_terminated(self) -> bool:
         m = self._step_metrics

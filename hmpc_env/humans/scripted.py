@@ -114,3 +114,15 @@ class Aggressive(HumanDriver):
 
 
 SCRIPTED = {cls.name: cls for cls in (LaneKeep, StepSteer, Drift, Aggressive)}
+
+
+class Idle(HumanDriver):
+    """No input at all (0, 0): the scripted human of an env whose agent is the human (training)."""
+
+    name = "idle"
+
+    def act(self, env) -> np.ndarray:
+        return np.zeros(2)
+
+
+SCRIPTED[Idle.name] = Idle
