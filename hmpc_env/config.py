@@ -117,6 +117,8 @@ class ScenarioConfig:
                               choices=("vector", "preview", "kinematics"))
     normalize_observation: bool = option(False, "scale every feature to [-1, 1] (the space's bounds); false: "
                                          "physical units")
+    measure_clearance: bool = option(True, "compute info['clearance_m'] (body to body) every step; false saves "
+                                     "about a fifth of a step where training needs no such metric (NaN then)")
     human_likeness: HumanLikenessConfig = section(HumanLikenessConfig, "reaction delay, action noise and attention "
                                                   "lapses of a learned driver (hmpc_env.humans.likeness)")
     planner: PlannerConfig = section(PlannerConfig, "the planner (planners.hierarchical.PlannerConfig)")

@@ -114,8 +114,8 @@ class ConstantSpeedVehicle(QuickCollisionCheck, IDMVehicle):
                          route, enable_lane_change=False, timer=timer)
 
     def act(self, action=None):
-        if self.crashed:
-            return
+        if self.crashed or (self.target_speed <= 0.0 and self.speed <= 0.0):
+            return  # a stationary vehicle stays put (step() does not move it): no lane following to compute
         self.follow_road()
         steering = self.steering_control(self.target_lane_index)
         steering = float(np.clip(steering, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))

@@ -57,9 +57,11 @@ class HumanLikeness(gym.Wrapper):
 
     def __init__(self, env: gym.Env, config=None):
         super().__init__(env)
-        base = env.unwrapped
-        self.imperfections = Imperfections(config or base.scenario.human_likeness, 1.0 / base.scenario.policy_frequency,
-                                           env.action_space.low, env.action_space.high)
+        scenario = env.unwrapped.scenario  # type: ignore[attr-defined]  # an hmpc env
+        space = env.action_space
+        assert isinstance(space, gym.spaces.Box), "a Box action space"
+        self.imperfections = Imperfections(config or scenario.human_likeness, 1.0 / scenario.policy_frequency,
+                                           space.low, space.high)
         self._rng = np.random.default_rng()
 
     def reset(self, *, seed=None, options=None):

@@ -235,7 +235,8 @@ class HMPCEnv(AbstractEnv):
             "offroad": bool(margin < 0.0),
             "arrived": bool(self.route_position.remaining <= self.scenario.arrive_margin),
             "boundary_margin_m": margin,
-            "clearance_m": clearance(ego, self.road.vehicles + self.road.objects),
+            "clearance_m": clearance(ego, self.road.vehicles + self.road.objects)
+            if self.scenario.measure_clearance else float("nan"),
             "speed_mps": float(ego.speed),
             "lat_acc_mps2": float(ego.speed * ego.yaw_rate),  # |v * yaw rate| of (17e)
             "jerk_mps3": (accel - self._prev_accel) * self.scenario.policy_frequency,
@@ -278,8 +279,11 @@ class HMPCEnv(AbstractEnv):
         return np.asarray(self._human_action, dtype=np.float32).copy()
 
     def physical_space(self):
-        """The physical command's Box, whatever the ``action`` key."""
-        return action_box("physical", self.params)
+        """The physical command's Box, whatever the ``action`` key (built once: it is read every step)."""
+        key = (self.params, "physical")
+        if getattr(self, "_physical_box", (None,))[0] != key:
+            self._physical_box = (key, action_box("physical", self.params))
+        return self._physical_box[1]
 
     def action_from_command(self, command) -> np.ndarray:
         """A physical command (acceleration, steering angle) as an action of this env's space."""

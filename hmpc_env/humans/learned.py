@@ -23,12 +23,16 @@ import functools
 import json
 import zipfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hmpc_env.errors import ConfigError
 from hmpc_env.humans.likeness import Imperfections
 from hmpc_env.humans.scripted import HumanDriver
+
+if TYPE_CHECKING:
+    from hmpc_env.envs.spaces import EgoObservation
 
 FORMAT = "hmpc-human/1"
 ENV_KEYS = ("action", "observation", "normalize_observation", "observed_vehicles", "policy_frequency")
@@ -97,14 +101,15 @@ def _load(path: str, mtime: float):
         algo = meta.get("algo")
         if algo not in algos:
             raise ConfigError(f"{sidecar_path(path)}: key 'algo' = {algo!r}; known: {', '.join(algos)}")
-        order = [algo]
+        order = [str(algo)]
     else:
         order = list(algos)
     errors = []
     for name in order:
         try:
             return algos[name].load(path, device="cpu"), meta
-        except Exception as err:  # the zip of another algorithm, or not an SB3 model at all
+        except (KeyError, ValueError, TypeError, AttributeError, RuntimeError, OSError, EOFError) as err:
+            # the zip of another algorithm, or not an SB3 model at all
             errors.append(f"{name}: {type(err).__name__}: {err}")
     raise ConfigError(f"{path}: could not load it as an SB3 {' or '.join(order)} model ({'; '.join(errors)})")
 
@@ -134,7 +139,7 @@ class LearnedHuman(HumanDriver):
         super().__init__(config)
         self.path, self.sample = parse_spec(arg)
         self.model, self.meta = load_model(self.path)
-        self.obs_type = None
+        self.obs_type: EgoObservation | None = None
 
     def _keys(self, scenario) -> dict:
         env = dict((self.meta or {}).get("env", {}))
@@ -144,14 +149,17 @@ class LearnedHuman(HumanDriver):
 
     def reset(self, env, rng: np.random.Generator) -> None:
         from hmpc_env.config import HumanLikenessConfig, build
-        from hmpc_env.envs.spaces import EgoObservation, action_box
+        from hmpc_env.envs.spaces import action_box
 
         super().reset(env, rng)
         keys = self._keys(env.scenario)
         self.keys = keys
-        self.obs_type = EgoObservation(env, keys["observation"], bool(keys["normalize_observation"]),
-                                       int(keys["observed_vehicles"]))
-        want_obs = self.obs_type.space()
+        from hmpc_env.envs.spaces import EgoObservation
+
+        obs_type = EgoObservation(env, keys["observation"], bool(keys["normalize_observation"]),
+                                  int(keys["observed_vehicles"]))
+        self.obs_type = obs_type
+        want_obs = obs_type.space()
         if not _same_box(want_obs, self.model.observation_space):
             raise ConfigError(f"{self.path}: the model was trained for the observation space "
                               f"{_space_text(self.model.observation_space)}; this env's {keys['observation']} "
@@ -175,6 +183,7 @@ class LearnedHuman(HumanDriver):
     def act(self, env) -> np.ndarray:
         from hmpc_env.envs.spaces import to_physical
 
+        assert self.obs_type is not None, "reset() builds the observation"
         obs = self.imperfections.observe(self.obs_type.observe())
         action, _ = self.model.predict(obs, deterministic=not self.sample)
         action = self.imperfections.act(np.asarray(action, dtype=np.float32).reshape(-1))

@@ -113,7 +113,7 @@ class Aggressive(HumanDriver):
         return np.array([accel, steer])
 
 
-SCRIPTED = {cls.name: cls for cls in (LaneKeep, StepSteer, Drift, Aggressive)}
+SCRIPTED: dict[str, type[HumanDriver]] = {cls.name: cls for cls in (LaneKeep, StepSteer, Drift, Aggressive)}
 
 
 class Idle(HumanDriver):

@@ -15,7 +15,8 @@ from hmpc_env.config import merge
 
 UNDER = ("none", "hmpc", "blend")
 # what a learning agent needs by default; --set wins over each
-TRAINING_DEFAULTS = {"action": "normalized", "observation": "preview", "normalize_observation": True, "human": "idle"}
+TRAINING_DEFAULTS = {"action": "normalized", "observation": "preview", "normalize_observation": True, "human": "idle",
+                     "measure_clearance": False}
 
 
 def training_overrides(overrides: dict | None) -> dict:

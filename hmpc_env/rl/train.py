@@ -12,14 +12,17 @@ from __future__ import annotations
 import functools
 import shlex
 import sys
+import warnings
 from pathlib import Path
 
 from hmpc_env.errors import ConfigError
 
 # hyperparameters per algorithm: PPO with short rollouts per env (episodes are 100-500 steps)
-HYPER = {
+HYPER: dict[str, dict] = {
     "ppo": {"n_steps": 512, "batch_size": 128, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
-            "learning_rate": 3e-4, "ent_coef": 0.0, "clip_range": 0.2},
+            "learning_rate": 3e-4, "ent_coef": 0.0, "clip_range": 0.2,
+            # exploration std 0.37 of the normalized range: std 1 steers off a lane within a second
+            "policy_kwargs": {"log_std_init": -1.0}},
     "sac": {"learning_starts": 1000, "buffer_size": 200_000, "batch_size": 256, "gamma": 0.99,
             "train_freq": 1, "gradient_steps": 1},
 }
@@ -71,8 +74,10 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
                                   log_path=str(stem) + "-eval", best_model_save_path=None, verbose=0),
                      CheckpointCallback(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
                                         save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
-        model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress,
-                    tb_log_name=stem.name)
+        with warnings.catch_warnings():  # a DummyVecEnv evaluates beside SubprocVecEnv workers, on purpose
+            warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+            model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress,
+                        tb_log_name=stem.name)
     finally:
         vec.close()
         eval_env.close()
