@@ -191,9 +191,12 @@ def test_learned_human_errors_name_the_file(trained, tmp_path):
     side = json.loads(trained["path"].with_suffix(".json").read_text())
     side["env"]["observation"] = "kinematics"
     copy.with_suffix(".json").write_text(json.dumps(side))
-    env = gym.make("HMPCSharedControl-v0", config={"human": f"model:{copy}"})
     with pytest.raises(ConfigError, match=r"copy.zip: the model was trained for the observation space"):
-        env.reset(seed=0)
+        gym.make("HMPCSharedControl-v0", config={"human": f"model:{copy}"}).reset(seed=0)
+    side["env"].update(observation="preview", action="physical")
+    copy.with_suffix(".json").write_text(json.dumps(side))
+    with pytest.raises(ConfigError, match=r"copy.zip: the model was trained for the action space"):
+        gym.make("HMPCSharedControl-v0", config={"human": f"model:{copy}"}).reset(seed=0)
 
 
 def test_learned_human_in_eval_and_stress(trained, capsys, tmp_path):

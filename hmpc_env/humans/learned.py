@@ -91,7 +91,7 @@ def algorithms() -> dict:
 
 
 @functools.cache
-def _load(path: str, mtime: float):
+def _load(path: str, version: tuple):
     import torch
 
     torch.set_num_threads(1)  # one small MLP per step: threads only add overhead
@@ -115,10 +115,12 @@ def _load(path: str, mtime: float):
 
 
 def load_model(path: str | Path):
-    """(the SB3 model, its sidecar or None), cached per file and modification time."""
+    """(the SB3 model, its sidecar or None), cached per file and the zip's and sidecar's versions."""
     path = Path(path)
     check_spec(str(path))
-    return _load(str(path.resolve()), path.stat().st_mtime)
+    side = sidecar_path(path)
+    version = (path.stat().st_mtime_ns, side.stat().st_mtime_ns if side.exists() else None)
+    return _load(str(path.resolve()), version)
 
 
 def _space_text(space) -> str:

@@ -5,7 +5,8 @@ it while the planner shares control. K envs run in SubprocVecEnv workers (DummyV
 K = 1), SB3's progress bar shows, EvalCallback evaluates every ``--eval-freq`` steps on envs
 seeded apart from the training ones and CheckpointCallback saves beside ``--out``. The model is
 saved with ``model.save(--out)`` plus its sidecar (:mod:`hmpc_env.humans.learned`), so that
-``human: model:OUT`` drives with it. With one env the same ``--seed`` gives the same model.
+``human: model:OUT`` drives with it; so are the checkpoints and the best evaluated model
+(``OUT-best/best_model.zip``). With one env the same ``--seed`` gives the same model.
 """
 from __future__ import annotations
 
@@ -70,10 +71,24 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         model = algos[algo]("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                             **{**HYPER[algo], **(hyper or {})})
         stem = out.with_suffix("")
+        sidecar = functools.partial(write_sidecar, algo=algo, scenario_config=config, scenario=scenario, under=under,
+                                    command=command, timesteps=timesteps, seed=seed, envs=envs)
+
+        class Checkpoints(CheckpointCallback):
+            """SB3's checkpoints, each with its sidecar: any of them drives as ``model:PATH``."""
+
+            def _on_step(self) -> bool:
+                saved = self.n_calls % self.save_freq == 0
+                ok = super()._on_step()
+                if saved:
+                    sidecar(self._checkpoint_path(extension="zip"))
+                return ok
+
+        best = Path(str(stem) + "-best")
         callbacks = [EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1),
-                                  log_path=str(stem) + "-eval", best_model_save_path=None, verbose=0),
-                     CheckpointCallback(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
-                                        save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
+                                  log_path=str(stem) + "-eval", best_model_save_path=str(best), verbose=0),
+                     Checkpoints(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
+                                 save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
         with warnings.catch_warnings():  # a DummyVecEnv evaluates beside SubprocVecEnv workers, on purpose
             warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
             model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress,
@@ -82,7 +97,9 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         vec.close()
         eval_env.close()
     model.save(out)
-    write_sidecar(out, algo, config, scenario, under, command, timesteps=timesteps, seed=seed, envs=envs)
+    sidecar(out)
+    if (best / "best_model.zip").exists():
+        sidecar(best / "best_model.zip")
     return model
 
 
