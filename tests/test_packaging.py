@@ -36,3 +36,17 @@ def test_wheel_ships_the_scenarios_maps_and_their_licence(wheel):
             assert used in wheel.read(maps + "NOTICE.md").decode()
     assert "Mozilla Public License Version 2.0" in wheel.read(maps + "LICENSE-MPL-2.0.txt").decode()
     assert not [n for n in names if n.startswith(("tests/", "benchmarks/"))]
+
+
+def test_wheel_ships_the_learned_surrogates_with_their_sidecars(wheel):
+    import json
+
+    names = set(wheel.namelist())
+    models = sorted((ROOT / "hmpc_env" / "humans" / "models").glob("*.zip"))
+    assert models
+    for model in models:
+        zip_name, side_name = f"hmpc_env/humans/models/{model.name}", f"hmpc_env/humans/models/{model.stem}.json"
+        assert {zip_name, side_name} <= names
+        side = json.loads(wheel.read(side_name))
+        assert side["format"] == "hmpc-human/1" and side["command"].startswith("hmpc train-human")
+        assert len(wheel.read(zip_name)) < 1_000_000

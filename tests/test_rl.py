@@ -273,3 +273,10 @@ def test_hmpc_policy_predict_honours_the_sb3_contract():
         warnings.simplefilter("ignore", UserWarning)  # "not wrapped with a Monitor"
         mean, std = evaluate_policy(policy, vec, n_eval_episodes=1)
     assert np.isfinite(mean) and mean > 0
+
+
+def test_the_shipped_surrogate_keeps_its_lane():
+    """model:shared-control (hmpc_env/humans/models/) over its scenario's 15 s, without the step."""
+    total, info = _episode_return("HMPCSharedControl-v0", {"human": "model:shared-control"},
+                                  lambda i, n: i["human_action"], seed=900)
+    assert not (info["collided"] or info["offroad"]) and info["time_s"] >= 15.0 - 1e-6 and total > 100

@@ -15,7 +15,8 @@ normalisation, vehicles; :class:`hmpc_env.envs.spaces.EgoObservation`), applies 
 human-likeness (:class:`hmpc_env.humans.likeness.Imperfections`) and maps its action back to
 physical units. Without a sidecar the algorithm is found by trying PPO then SAC, and the env's
 own keys stand in for the training ones. ``model:PATH`` acts deterministically (the policy's
-mean); ``model:PATH?sample`` samples its actions (torch's generator seeded per episode).
+mean); ``model:PATH?sample`` samples its actions (torch's generator seeded per episode). A bare name
+that is no file, ``model:shared-control``, is a surrogate shipped in ``hmpc_env/humans/models/``.
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
 FORMAT = "hmpc-human/1"
 ENV_KEYS = ("action", "observation", "normalize_observation", "observed_vehicles", "policy_frequency")
 SAMPLE_SUFFIX = "?sample"
+SHIPPED = Path(__file__).parent / "models"  # surrogates shipped in the package (README, "Learned human drivers")
 
 
 def parse_spec(arg: str) -> tuple[Path, bool]:
@@ -48,6 +50,9 @@ def parse_spec(arg: str) -> tuple[Path, bool]:
     path = Path(text).expanduser()
     if not path.exists() and path.suffix != ".zip" and path.with_name(path.name + ".zip").exists():
         path = path.with_name(path.name + ".zip")  # model.save("x") writes x.zip
+    shipped = SHIPPED / f"{text}.zip"
+    if not path.exists() and "/" not in text and shipped.exists():
+        path = shipped  # a surrogate shipped with hmpc, by name: model:shared-control
     return path, sample
 
 

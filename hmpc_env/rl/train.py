@@ -85,6 +85,8 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
                 return ok
 
         best = Path(str(stem) + "-best")
+        best.mkdir(parents=True, exist_ok=True)
+        sidecar(best / "best_model.zip")  # before EvalCallback writes the zip: a run stopped early keeps both
         callbacks = [EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1),
                                   log_path=str(stem) + "-eval", best_model_save_path=str(best), verbose=0),
                      Checkpoints(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
@@ -98,8 +100,6 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         eval_env.close()
     model.save(out)
     sidecar(out)
-    if (best / "best_model.zip").exists():
-        sidecar(best / "best_model.zip")
     return model
 
 
