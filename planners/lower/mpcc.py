@@ -107,10 +107,16 @@ class MPCCConfig:
     fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
     fallback_safe_stop: bool = True  # then a solve that stops within the driving area
     budget_ms: float = 18.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    # wall: budget_ms (and PlannerConfig.budget_ms) bound a solve, so which level serves depends on the
+    # machine's load; iterations: no wall-clock check, only the iteration caps (solver.max_iter,
+    # solver.fallback_max_iter, max_window_resolves): the same inputs give the same plan on any machine (sweeps)
+    budget: Literal["wall", "iterations"] = "wall"
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:
+        if self.budget not in ("wall", "iterations"):
+            raise ValueError(f"MPCCConfig.budget must be 'wall' or 'iterations', got {self.budget!r}")
         if self.decay_index not in ("step", "time"):
             raise ValueError(f"MPCCConfig.decay_index must be 'step' or 'time', got {self.decay_index!r}")
         positive = ("slack_l1", "slack_l2", "slack_tol", "safety_tol", "brake_decel", "ellipse_growth", "ellipse_rate")
@@ -264,19 +270,22 @@ class MPCC:
         weights: MPCCWeights | Mapping[str, float] | None = None,
         limits: Limits | None = None,
         budget_ms: float | None = None,
+        auto_weights: MPCCWeights | None = None,
     ) -> Plan:
         """One cycle of eq. (17) in the ego frame, through the fallback chain of
         :class:`planners.types.PlanLevel`: the shared-control solve (or the automation solve when
         ``weights`` have no human term), the automation solve warm-started from the failed one, a
         safe-stop solve, the previous plan shifted, a braking plan. Each level is tried only when
         the one before fails, and no SQP solve starts that would end past ``budget_ms`` (default
-        ``config.budget_ms``). Never raises."""
+        ``config.budget_ms``; with ``config.budget == "iterations"`` only the iteration caps
+        bound the solves). ``auto_weights``: the automation level's weights (default:
+        ``weights`` without J_h). Never raises."""
         t0 = time.perf_counter()
         human = human or HumanInput()
         limits = limits or Limits()
         budget = self.config.budget_ms if budget_ms is None else budget_ms
         try:
-            plan = self._chain(ego, path, obstacles, human, self._weights(weights), limits, t0, budget)
+            plan = self._chain(ego, path, obstacles, human, self._weights(weights), limits, t0, budget, auto_weights)
         except Exception as exc:  # noqa: BLE001 - the planner must always return a command
             self._warm = None
             plan = self._fallback(ego, path, None, None, t0, f"error: {type(exc).__name__}: {exc}", 0, math.nan, math.nan)
@@ -353,6 +362,7 @@ class MPCC:
         limits: Limits,
         t0: float,
         budget_ms: float,
+        auto_weights: MPCCWeights | None = None,
     ) -> Plan:
         cfg = self.config
         order = int(np.asarray(path.coeffs).shape[2]) - 1
@@ -360,6 +370,8 @@ class MPCC:
         t_build = time.perf_counter()
         solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
         deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
+        if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
+            deadline = math.inf
         ocp, shape = solver.ocp, solver.ocp.shape
         z0 = clip_initial_state(ego.as_array(), cfg.vehicle)
         obs_data, active = obstacle_params(
@@ -377,7 +389,7 @@ class MPCC:
         iters, failed, last = 0, None, None
         self.trace = []
         for level in levels:
-            w = weights if level is PlanLevel.SHARED else weights.automation()
+            w = weights if level is PlanLevel.SHARED else (auto_weights or weights.automation())
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
             w_t, w_h = stage_factors(dts, w.beta5, w.beta6, cfg.decay_index)
             data: _Data = (w.tracking_vector(), w_t, w_h, (cfg.slack_l1, cfg.slack_l2), obs_data)
@@ -414,8 +426,11 @@ class MPCC:
                 # a rejected real-time iteration is converged from at the same level; from one rejected
                 # for slack (a basin that needs it) that takes a full solve, from an unsafe replay ~3 iterations
                 rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
+                # in a streak of fallbacks the rescue runs even past the budget: skipped for time cycle
+                # after cycle (CPU load), the shifted plan would serve until the car crawls
+                streak = self._last is not None and not self._last.status.solved
                 if one and not out.ok and out.guess is not None and \
-                        time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline:
+                        (streak or time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline):
                     iters += out.iterations
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
