@@ -17,8 +17,10 @@ import sys
 from pathlib import Path
 
 from hmpc_env import compare as compare_cli
+from hmpc_env.commonroad.command import register as register_commonroad
 from hmpc_env.config import ConfigError
 from hmpc_env.controllers import CONTROLLERS
+from hmpc_env.play import commands as play_commands
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
 from hmpc_env.report import print_table
@@ -171,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep_cli.register(sub)
     tune_cli.register(sub)
     compare_cli.register(sub)
+    play_commands.register(sub)  # hmpc play, hmpc replay
+    register_commonroad(sub)
     return ap
 
 
