@@ -145,6 +145,13 @@ def test_play_records_and_replay_draws_a_video(tmp_path, capsys):
     assert main(["replay", str(path), "--video", str(video)]) == 0
     out = capsys.readouterr().out
     assert "bit-exact over 15 steps" in out and video.stat().st_size > 0
+    # the drive trains a surrogate (behaviour cloning) that drives as human: model:PATH
+    model = tmp_path / "clone"
+    assert main(["train-human", "--from-recordings", str(path), "--out", str(model), "--epochs", "3"]) == 0
+    assert main(["eval", "shared-control", "--controller", "hmpc", "--human", f"model:{model}.zip",
+                 "--set", "duration=1.5"]) == 0
+    assert main(["train-human", "shared-control", "--from-recordings", str(path), "--out", str(model)]) == 2
+    assert "come from the recordings" in capsys.readouterr().err
 
 
 def test_bad_recordings_and_a_missing_gamepad_are_clear_errors(tmp_path, capsys):

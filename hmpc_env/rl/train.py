@@ -115,6 +115,10 @@ def _positive(text: str) -> int:
 def cmd_train_human(args) -> int:
     from hmpc_env.scenario_args import parse_sets_labelled, resolve_scenario
 
+    if args.from_recordings:
+        return _clone(args)
+    if args.scenario is None:
+        raise ConfigError("hmpc train-human: give a SCENARIO to train on, or --from-recordings PATH ...")
     scenario = resolve_scenario(args.scenario)
     overrides, labels = parse_sets_labelled(args.set)
     command = shlex.join(["hmpc", "train-human", *sys.argv[2:]]) if sys.argv[1:2] == ["train-human"] else ""
@@ -128,11 +132,27 @@ def cmd_train_human(args) -> int:
     return 0
 
 
+def _clone(args) -> int:
+    """Behaviour cloning from ``hmpc play --record`` drives (:func:`hmpc_env.play.bc.fit_bc`)."""
+    from hmpc_env.play.bc import fit_bc
+
+    if args.scenario is not None or args.set or args.under != "none":
+        raise ConfigError("hmpc train-human --from-recordings: the scenario, its keys and the controller come "
+                          "from the recordings (drop SCENARIO, --set and --under)")
+    out = fit_bc(args.from_recordings, args.out, epochs=args.epochs, seed=args.seed,
+                 command=shlex.join(["hmpc", "train-human", *sys.argv[2:]]))
+    print(f"wrote {out} and {out.with_suffix('.json')}; drive with it: --human model:{out}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("train-human", help="train a human-driver surrogate with stable-baselines3 (PPO or SAC)",
                        description="Trains an SB3 policy whose action is the human's command, optionally while "
                                    "the planner shares control, and saves it for `human: model:PATH`.")
-    p.add_argument("scenario", help="a scenario name (see `hmpc list`), its gym id or a YAML path")
+    p.add_argument("scenario", nargs="?", help="a scenario name (see `hmpc list`), its gym id or a YAML path")
+    p.add_argument("--from-recordings", nargs="+", metavar="PATH",
+                   help="instead of RL: behaviour cloning of the human in these `hmpc play --record` drives")
+    p.add_argument("--epochs", type=_positive, default=200, help="with --from-recordings: passes over the data")
     p.add_argument("--algo", default="ppo", choices=("ppo", "sac"))
     p.add_argument("--timesteps", type=_positive, default=100_000)
     p.add_argument("--under", default="none", choices=("none", "hmpc", "blend"),
