@@ -161,12 +161,17 @@ def plot_comparison(summary: list[dict], path: str | Path, title: str) -> Path:
     return path
 
 
-def _model(path: str | None, flag: str) -> str | None:
-    if path is None:
+def _model(spec: str | None, flag: str) -> str | None:
+    """A learned driver's path (or the name of a shipped one, ``shared-control``), checked now."""
+    if spec is None:
         return None
-    if not Path(path).exists():
-        raise ConfigError(f"{flag} {path}: no such file (train one with `hmpc train-human`)")
-    return str(path)
+    from hmpc_env.humans.learned import check_spec
+
+    try:
+        check_spec(spec)
+    except ConfigError as err:
+        raise ConfigError(f"{flag} {spec}: {err} (train one with `hmpc train-human`)") from None
+    return spec
 
 
 def cmd_compare(args) -> int:
@@ -217,7 +222,8 @@ def register(sub) -> None:
     p = sub.add_parser("compare", help="a scripted and a learned human, alone and under each kind of shared control",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="a scenario name, gym id or YAML path")
-    p.add_argument("--human-model", metavar="PATH", help="a learned human driver (hmpc train-human)")
+    p.add_argument("--human-model", metavar="PATH", help="a learned human driver (hmpc train-human), or the name of "
+                                                         "one shipped with hmpc (shared-control)")
     p.add_argument("--under-model", metavar="PATH",
                    help="a learned human trained under shared control (hmpc train-human --under hmpc)")
     add_run_arguments(p)
