@@ -26,7 +26,7 @@ from hmpc_env.report import fmt as _format
 from hmpc_env.report import print_table
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
-from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, resolve_scenario
+from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, positive_int, resolve_scenario
 from hmpc_env.sweep import cli as sweep_cli
 from hmpc_env.sweep import tune as tune_cli
 from hmpc_env.sweep.plots import register as register_plot_sweep
@@ -36,15 +36,6 @@ def version() -> str:
     from hmpc_env.provenance import package_version
 
     return package_version()
-
-
-def _positive(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
-
-
 
 
 def cmd_eval(args) -> int:
@@ -138,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     ev.add_argument("--human", help="the human driver (overrides the scenario's): a scripted name or model:PATH, "
                                     "a learned one (model:PATH?sample samples its actions)")
-    ev.add_argument("--episodes", type=_positive, default=1)
+    ev.add_argument("--episodes", type=positive_int, default=1)
     ev.add_argument("--seed", type=int, default=0, help="episodes use seeds S, S+1, ...")
     ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario key: planner.KEY, planner.lower.KEY, adapter.KEY, reward.KEY "
@@ -152,9 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "own keys from a Generator seeded by --seed, runs them closed loop and reports "
                                     "failures with the `hmpc eval` command that reproduces each.")
     st.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario names (default: every `hmpc list` one)")
-    st.add_argument("--episodes", type=_positive, default=6, help="episodes per scenario")
+    st.add_argument("--episodes", type=positive_int, default=6, help="episodes per scenario")
     st.add_argument("--seed", type=int, default=0, help="seeds the drawn settings; episode k runs env seed S+k")
-    st.add_argument("--workers", type=_positive, default=1, help="processes running episodes in parallel")
+    st.add_argument("--workers", type=positive_int, default=1, help="processes running episodes in parallel")
     st.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
     st.add_argument("--human", action="append", metavar="NAME",
                     help="drive with this human instead of a drawn one (a scripted name or model:PATH); "

@@ -177,11 +177,10 @@ def _model(spec: str | None, flag: str) -> str | None:
 def cmd_compare(args) -> int:
     from hmpc_env.provenance import package_version
     from hmpc_env.scenario_args import resolve_scenario
-    from hmpc_env.sweep.backends import make_backend
     from hmpc_env.sweep.cli import run_settings
-    from hmpc_env.sweep.run import interrupted_message, run_tasks
+    from hmpc_env.sweep.run import run_all
     from hmpc_env.sweep.spec import Point, validate
-    from hmpc_env.sweep.store import Store, read_rows
+    from hmpc_env.sweep.store import Store
 
     scenario = resolve_scenario(args.scenario)
     args.scenarios = [scenario]
@@ -196,16 +195,9 @@ def cmd_compare(args) -> int:
             "created": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     store = Store(out, spec)
     tasks = compare_tasks(scenario, arm_list, seeds, fixed)
-    backend = make_backend(args.backend, args.workers, args.address)
-    try:
-        run_tasks(tasks, backend, store, progress=not args.quiet, label=f"compare {Path(scenario).stem}")
-    except KeyboardInterrupt:
-        interrupted_message(store, len(tasks))
+    rows = run_all(tasks, args, store, label=f"compare {Path(scenario).stem}")
+    if rows is None:
         return 130
-    finally:
-        backend.close()
-    ids = {t["task_id"] for t in tasks}
-    rows = [r for r in read_rows(out).to_pylist() if r["task_id"] in ids]
     summary = summarize(rows, arm_list)
     title = f"{Path(scenario).stem}: {args.episodes} seeds from {args.seed}"
     print_comparison(summary, title)

@@ -43,6 +43,16 @@ def parse_sets_labelled(items: list[str]) -> tuple[dict, dict]:
     return out, labels
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (``--episodes``, ``--workers``, ...)."""
+    import argparse
+
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
 def make_env(scenario: str, overrides: dict, render: bool, labels: dict | None = None):
     """The env of a scenario with ``overrides`` on top; the file and then the overrides are
     validated first, so an error names the file or the ``--set`` item (``labels``)."""

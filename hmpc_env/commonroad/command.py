@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hmpc_env.scenario_args import positive_int
+
 COLUMNS = ("scenario", "tag", "solved", "reason", "cost", "cycle_ms_p50", "cycle_ms_max", "steps", "wall_s")
 
 
@@ -111,14 +113,6 @@ def cmd_commonroad(args) -> int:
     return 0
 
 
-def _positive(text: str) -> int:
-    import argparse
-
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return int(text)
-
-
 def register(sub) -> None:
     """The ``hmpc commonroad`` subcommand."""
     p = sub.add_parser("commonroad", help="drive CommonRoad scenarios, write and check their solution files",
@@ -128,7 +122,7 @@ def register(sub) -> None:
                                    "a table. Needs the commonroad extra.")
     p.add_argument("paths", nargs="+", metavar="PATH", help="scenario files (.xml) or folders of them")
     p.add_argument("--out", required=True, help="folder for the solution files and results.json")
-    p.add_argument("--workers", type=_positive, default=1, help="processes running scenarios in parallel")
+    p.add_argument("--workers", type=positive_int, default=1, help="processes running scenarios in parallel")
     p.add_argument("--controller", default="auto", choices=("auto", "hmpc"))
     p.add_argument("--human", help="scripted human driver (default: the commonroad scenario's, lane-keep)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a key for every scenario")

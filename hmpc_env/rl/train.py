@@ -17,6 +17,7 @@ import warnings
 from pathlib import Path
 
 from hmpc_env.errors import ConfigError
+from hmpc_env.scenario_args import positive_int
 
 # hyperparameters per algorithm: PPO with short rollouts per env (episodes are 100-500 steps)
 HYPER: dict[str, dict] = {
@@ -103,15 +104,6 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     return model
 
 
-def _positive(text: str) -> int:
-    import argparse
-
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
-
-
 def cmd_train_human(args) -> int:
     from hmpc_env.scenario_args import parse_sets_labelled, resolve_scenario
 
@@ -152,17 +144,17 @@ def register(sub) -> None:
     p.add_argument("scenario", nargs="?", help="a scenario name (see `hmpc list`), its gym id or a YAML path")
     p.add_argument("--from-recordings", nargs="+", metavar="PATH",
                    help="instead of RL: behaviour cloning of the human in these `hmpc play --record` drives")
-    p.add_argument("--epochs", type=_positive, default=200, help="with --from-recordings: passes over the data")
+    p.add_argument("--epochs", type=positive_int, default=200, help="with --from-recordings: passes over the data")
     p.add_argument("--algo", default="ppo", choices=("ppo", "sac"))
-    p.add_argument("--timesteps", type=_positive, default=100_000)
+    p.add_argument("--timesteps", type=positive_int, default=100_000)
     p.add_argument("--under", default="none", choices=("none", "hmpc", "blend"),
                    help="train while the planner shares control in this mode (the reward is on what the car did)")
-    p.add_argument("--envs", type=_positive, default=1, help="parallel envs (SubprocVecEnv above 1)")
+    p.add_argument("--envs", type=positive_int, default=1, help="parallel envs (SubprocVecEnv above 1)")
     p.add_argument("--out", required=True, help="the model zip to write (and its .json sidecar)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard logs here")
-    p.add_argument("--eval-freq", type=_positive, default=10_000, help="evaluate and checkpoint every F steps")
-    p.add_argument("--eval-episodes", type=_positive, default=5)
+    p.add_argument("--eval-freq", type=positive_int, default=10_000, help="evaluate and checkpoint every F steps")
+    p.add_argument("--eval-episodes", type=positive_int, default=5)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a scenario key (over the training defaults action=normalized, observation=preview, "

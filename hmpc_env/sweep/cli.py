@@ -15,13 +15,7 @@ from pathlib import Path
 
 from hmpc_env.controllers import CONTROLLERS
 from hmpc_env.errors import ConfigError
-
-
-def _positive(text: str) -> int:
-    n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
+from hmpc_env.scenario_args import positive_int
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,13 +23,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--human", action="append", default=[], metavar="NAME[,NAME...]",
                    help="human driver(s), repeatable or comma separated (default: the scenario's own)")
     p.add_argument("--controller", default="hmpc", choices=CONTROLLERS)
-    p.add_argument("--episodes", type=_positive, default=3, help="seeds per setting: S, S+1, ..., S+N-1")
+    p.add_argument("--episodes", type=positive_int, default=3, help="seeds per setting: S, S+1, ..., S+N-1")
     p.add_argument("--seed", type=int, default=0, help="the first episode seed (and the random points' seed)")
     p.add_argument("--backend", default="local", choices=("local", "ray"),
                    help="local: a process pool here; ray: Ray actors (needs the ray extra)")
     p.add_argument("--address", help="with --backend ray: an existing cluster (auto, or ray://HOST:10001); "
                                      "default: a local Ray")
-    p.add_argument("--workers", type=_positive, default=1, help="parallel workers (processes or Ray actors)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel workers (processes or Ray actors)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a fixed scenario or planner key for every episode (like hmpc eval's)")
     p.add_argument("--budget", default="iterations", choices=("iterations", "wall"),
@@ -54,7 +48,7 @@ def register(sub) -> None:
                    help="with --random: a key's interval (uniform, or log-uniform)")
     add_run_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder: sweep.json, rows/, rows.csv")
-    p.add_argument("--batch", type=_positive, default=4, help="rows per Parquet part (flushed together)")
+    p.add_argument("--batch", type=positive_int, default=4, help="rows per Parquet part (flushed together)")
     p.add_argument("--plot", action="store_true", help="then draw the sweep's figures into DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
@@ -83,9 +77,8 @@ def run_settings(args) -> tuple[list[str], list[str | None], list[int], dict, di
 def cmd_sweep(args) -> int:
     from hmpc_env.provenance import package_version
     from hmpc_env.sweep import spec as sp
-    from hmpc_env.sweep.backends import make_backend
-    from hmpc_env.sweep.run import interrupted_message, run_tasks
-    from hmpc_env.sweep.store import Store, read_rows
+    from hmpc_env.sweep.run import run_all
+    from hmpc_env.sweep.store import Store
     from hmpc_env.sweep.summary import print_summary, summarize_rows
     from hmpc_env.sweep.tasks import make_tasks
 
@@ -112,16 +105,9 @@ def cmd_sweep(args) -> int:
     skipped = sum(t["task_id"] in store.done for t in tasks)
     if skipped:
         print(f"resuming {args.out}: {skipped} of {len(tasks)} episodes are done", file=sys.stderr)
-    backend = make_backend(args.backend, args.workers, args.address)
-    try:
-        run_tasks(tasks, backend, store, progress=not args.quiet)
-    except KeyboardInterrupt:
-        interrupted_message(store, len(tasks))
+    rows = run_all(tasks, args, store)
+    if rows is None:
         return 130
-    finally:
-        backend.close()
-    ids = {t["task_id"] for t in tasks}
-    rows = [r for r in read_rows(args.out).to_pylist() if r["task_id"] in ids]
     print_summary(summarize_rows(rows))
     errors = [r for r in rows if r.get("error")]
     for r in errors[:5]:

@@ -44,3 +44,22 @@ def run_tasks(tasks: list[dict], backend, store, progress: bool = True, label: s
 def interrupted_message(store, total: int) -> None:
     print(f"hmpc: interrupted: {len(store.done)} of {total} episodes are in {store.out}; "
           f"run the same command again to resume", file=sys.stderr)
+
+
+def run_all(tasks: list[dict], args, store, label: str = "sweep") -> list[dict] | None:
+    """A command's whole run: the backend of ``args`` (``--backend``, ``--workers``, ``--address``),
+    every task not done, then the stored rows of ``tasks`` (finished earlier or now); None after a
+    Ctrl-C, with the finished rows kept and the resume said on stderr."""
+    from hmpc_env.sweep.backends import make_backend
+    from hmpc_env.sweep.store import read_rows
+
+    backend = make_backend(args.backend, args.workers, args.address)
+    try:
+        run_tasks(tasks, backend, store, progress=not args.quiet, label=label)
+    except KeyboardInterrupt:
+        interrupted_message(store, len(tasks))
+        return None
+    finally:
+        backend.close()
+    ids = {t["task_id"] for t in tasks}
+    return [r for r in read_rows(store.out).to_pylist() if r["task_id"] in ids]

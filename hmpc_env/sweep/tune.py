@@ -22,7 +22,8 @@ import sys
 from datetime import datetime, timezone
 
 from hmpc_env.errors import ConfigError
-from hmpc_env.sweep.cli import _positive, add_run_arguments
+from hmpc_env.scenario_args import positive_int
+from hmpc_env.sweep.cli import add_run_arguments
 
 # Table 2's betas around the paper's values (1, 1, 0.25, 6), when no --range is given
 DEFAULT_RANGES = ("planner.beta41=0.1:10:log", "planner.beta42=0.1:10:log", "planner.beta5=0.02:1:log",
@@ -38,7 +39,7 @@ def register(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     p.add_argument("--search", default="optuna", choices=("optuna",))
-    p.add_argument("--trials", type=_positive, default=20, help="finished trials the study should have")
+    p.add_argument("--trials", type=positive_int, default=20, help="finished trials the study should have")
     p.add_argument("--objective", default="intervention",
                    help=f"a per-episode metric (or an alias: {', '.join(ALIASES)}); its mean over a trial's episodes")
     p.add_argument("--direction", default="minimize", choices=("minimize", "maximize"))
