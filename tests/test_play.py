@@ -142,6 +142,7 @@ def test_play_records_and_replay_draws_a_video(tmp_path, capsys):
     assert main(["play", "shared-control", "--controller", "human", "--max-steps", "15", "--fast",
                  "--record", str(path)]) == 0
     assert path.exists()
+    assert load(path).meta["config"]["planner"]["lower"]["budget"] == "iterations"  # --record: replayable
     assert main(["replay", str(path), "--video", str(video)]) == 0
     out = capsys.readouterr().out
     assert "bit-exact over 15 steps" in out and video.stat().st_size > 0

@@ -59,6 +59,11 @@ def cmd_play(args) -> int:
 
     scenario = resolve_scenario(args.scenario)
     overrides, labels = parse_sets_labelled(args.set)
+    if args.record and "budget" not in overrides.get("planner", {}).get("lower", {}):
+        # a recorded drive replays bit for bit: the planner's iteration budget, not the load-dependent
+        # wall clock, decides its fallbacks (a --set planner.lower.budget=wall keeps the wall clock)
+        overrides.setdefault("planner", {}).setdefault("lower", {})["budget"] = "iterations"
+        labels[("planner", "lower", "budget")] = "--record (planner.lower.budget=iterations)"
     if args.human is not None and args.human not in INPUTS:
         overrides["human"] = args.human
         labels[("human",)] = f"--human {args.human}"
