@@ -57,6 +57,9 @@ def test_bad_specs_are_clear_errors_naming_the_spec(tmp_path, capsys, args, word
 def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     """The deterministic budget: every row but its timings is the same on any backend and worker
     count; a worker retunes its planner between points instead of building another."""
+    from hmpc_env.sweep import tasks as worker
+
+    worker._ENVS.clear(), worker._CONTROLLERS.clear()  # what earlier tests (compare) left in this process
     grid = ["--grid", "planner.beta41=0.2,5", "--grid", "planner.beta6=4", "--episodes", "2"]
     outs = {}
     for name, extra in (("one", []), ("two", ["--workers", "2"]), ("ray", ["--backend", "ray", "--workers", "2"])):
@@ -78,8 +81,6 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     assert spec["swept"] == ["planner.beta41", "planner.beta6"] and spec["grid"]["planner.beta41"] == [0.2, 5]
     assert ds.dataset(outs["one"] / "rows", format="parquet").to_table().num_rows == 4  # the plots' reader
     assert "planner.beta41=5 planner.beta6=4" in capsys.readouterr().out  # the summary table
-    from hmpc_env.sweep import tasks as worker
-
     assert len({k for k in worker._CONTROLLERS if k[0] == "shared-control"}) == 1  # retuned, never rebuilt
     # a different sweep in the same folder is refused
     assert main(["sweep", *SMALL, "--grid", "planner.beta41=1", "--out", str(outs["one"])]) == 2
