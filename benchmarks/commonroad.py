@@ -22,7 +22,6 @@ os.environ.setdefault("PROTOCOL_BUFFERS_PYTHON_IMPLEMENTATION", "python")  # bef
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -116,7 +115,7 @@ def run_reactive(job: dict) -> dict:
 
 def main() -> int:
     from hmpc_env.commonroad.command import run_scenario, scenario_files, summary
-    from hmpc_env.report import finite, print_table
+    from hmpc_env.report import print_table, write_json
     from hmpc_env.stress import run_jobs
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -148,8 +147,7 @@ def main() -> int:
     else:
         print("reactive planner: not installed (pip install commonroad-reactive-planner)")
     doc = {"hmpc": hmpc, "reactive": peer, "summary": {"hmpc": s_h, "reactive": s_p}}
-    (out / "benchmark.json").write_text(json.dumps(finite(doc), indent=2, allow_nan=False))
-    print(f"wrote {out / 'benchmark.json'}")
+    write_json(out / "benchmark.json", doc)
     return 0
 
 

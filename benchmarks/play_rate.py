@@ -10,9 +10,7 @@ Run: ``SDL_VIDEODRIVER=dummy python benchmarks/play_rate.py [SCENARIO ...] [--st
 from __future__ import annotations
 
 import argparse
-import json
 import os
-from pathlib import Path
 
 import numpy as np
 
@@ -22,7 +20,7 @@ from hmpc_env.controllers import make_controller
 from hmpc_env.humans.interactive import KeyboardHuman
 from hmpc_env.play.recording import drive
 from hmpc_env.play.window import KeyTracker, Window
-from hmpc_env.report import finite, print_table
+from hmpc_env.report import print_table, write_json
 from hmpc_env.scenario_args import make_env
 
 
@@ -59,10 +57,7 @@ def main(argv=None) -> list[dict]:
     args = ap.parse_args(argv)
     rows = [measure(s, args.steps, args.paced) for s in args.scenarios]
     print_table(rows, keys=list(rows[0]), short={}, left=("scenario",))
-    path = Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(finite(rows), indent=2))
-    print(f"wrote {path}")
+    write_json(args.json, rows)
     return rows
 
 

@@ -11,7 +11,6 @@ Run: ``SDL_VIDEODRIVER=dummy python benchmarks/replay_exact.py [--scenario multi
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
@@ -25,7 +24,7 @@ from hmpc_env.controllers import make_controller
 from hmpc_env.humans.interactive import KeyboardHuman
 from hmpc_env.play.recording import drive, load, replay
 from hmpc_env.play.window import KeyTracker
-from hmpc_env.report import finite, print_table
+from hmpc_env.report import print_table, write_json
 from hmpc_env.scenario_args import make_env
 
 
@@ -89,10 +88,7 @@ def main(argv=None) -> dict:
            "intervention_steer_max_deg": episode.metrics.get("intervention_steer_max_deg", float("nan"))}
     print_table([row], keys=list(row), short={}, left=("scenario", "controller"))
     print(result)
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(finite(row), indent=2))
-    print(f"wrote {out}")
+    write_json(args.json, row)
     return row
 
 

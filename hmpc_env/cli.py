@@ -12,7 +12,6 @@ Examples::
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from hmpc_env.controllers import CONTROLLERS
 from hmpc_env.play import commands as play_commands
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
-from hmpc_env.report import print_table
+from hmpc_env.report import print_table, write_json
 from hmpc_env.road.opendrive.errors import OpenDriveError
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, positive_int, resolve_scenario
@@ -68,14 +67,11 @@ def cmd_eval(args) -> int:
     print("summary: " + ", ".join(f"{k}={_format(v)}" for k, v in summary.items()))
     base = env.unwrapped
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
         from hmpc_env.provenance import provenance
 
         doc = {"scenario": args.scenario, "controller": args.controller, "human": base.scenario.human,
                **provenance(base.scenario, overrides, args.seed), "episodes": rows, "summary": summary}
-        path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
-        print(f"wrote {path}")
+        write_json(args.json, doc)
     if args.plot:
         from hmpc_env.plots import plot_cycle_times, plot_steering, plot_trajectory
 

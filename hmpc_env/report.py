@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -14,6 +15,17 @@ SHORT = {"min_boundary_margin_m": "margin_m", "min_clearance_m": "clear_m", "mea
          "intervention_steer_max_deg": "d_steer_max", "intervention_accel_mean": "d_acc_mean",
          "intervention_accel_max": "d_acc_max", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
          "fallback_share": "fb_share"}
+
+
+def write_json(path, doc) -> Path:
+    """``doc`` as indented JSON (inf / nan as null) at ``path``, its folder made; says so on stdout."""
+    import json
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(finite(doc), indent=2, allow_nan=False))
+    print(f"wrote {path}")
+    return path
 
 
 def finite(obj):

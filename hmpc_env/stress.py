@@ -331,11 +331,10 @@ def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
 
 
 def cmd_stress(args) -> int:
-    import json
 
     from hmpc_env.config import ConfigError, load_scenario
     from hmpc_env.humans import HUMANS
-    from hmpc_env.report import finite as _finite
+    from hmpc_env.report import write_json
     from hmpc_env.scenario_args import parse_sets_labelled
     from scenarios import scenario_names
 
@@ -367,13 +366,10 @@ def cmd_stress(args) -> int:
     rows, fails = table_rows(results), failures(results)
     print_report(rows, fails)
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
         doc = {"seed": args.seed, "episodes_per_scenario": args.episodes, "controller": args.controller,
                "humans": humans or None,
                "scenarios": scenarios, "set": args.set, "rows": rows, "failures": fails,
                "episodes": [{k: r[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
                             | {"metrics": r["metrics"], "collision": r.get("collision")} for r in results]}
-        path.write_text(json.dumps(_finite(doc), indent=2, allow_nan=False))
-        print(f"wrote {path}")
+        write_json(args.json, doc)
     return 0

@@ -9,7 +9,6 @@ time step with the others replayed; the ego's states become KS states
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -91,7 +90,7 @@ def summary(rows: list[dict]) -> dict:
 
 
 def cmd_commonroad(args) -> int:
-    from hmpc_env.report import finite, print_table
+    from hmpc_env.report import print_table, write_json
     from hmpc_env.scenario_args import parse_sets
     from hmpc_env.stress import run_jobs
 
@@ -108,8 +107,8 @@ def cmd_commonroad(args) -> int:
     print(f"solved {s['solved']} of {s['counted']} counted scenarios ({100 * s['solved_share']:.0f} %), "
           f"{s['files'] - s['counted']} not counted")
     doc = {"controller": args.controller, "overrides": overrides, "rows": rows, "summary": s}
-    (out / "results.json").write_text(json.dumps(finite(doc), indent=2, allow_nan=False))
-    print(f"wrote {out / 'results.json'} and {len([r for r in rows if 'solution' in r])} solution files in {out}")
+    write_json(out / "results.json", doc)
+    print(f"wrote {len([r for r in rows if 'solution' in r])} solution files in {out}")
     return 0
 
 
