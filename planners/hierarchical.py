@@ -14,6 +14,7 @@ from typing import Literal, get_args
 import numpy as np
 
 from planners.lower.envelope import Limits
+from planners.lower.fallback import braking_plan
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
 from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
@@ -144,7 +145,10 @@ class HierarchicalPlanner:
 
         for obstacle in (False, True):
             self.reset()
-            self.plan(straight_input(self.config.lower.horizon.times, obstacle=obstacle))
+            result = self.plan(straight_input(self.config.lower.horizon.times, obstacle=obstacle))
+        if result.path is not None:  # the braking fallback's rollout function, built for this path shape
+            lower = self.config.lower
+            braking_plan(np.zeros(6), result.path, np.asarray(lower.horizon.dts), lower.vehicle, lower.brake_decel)
         self.reset()
 
     def retune(self, config: PlannerConfig) -> bool:

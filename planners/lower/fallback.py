@@ -3,20 +3,29 @@
 A solve fails when the solver does not converge, returns non-finite numbers, or needs slack
 above a small threshold on the boundary or collision constraints (L1 slack keeps the problem
 feasible but can hide a collision).  The chain is then: the previous plan shifted by one cycle,
-if it still satisfies the constraints in numpy, else a braking plan along the reference path.
-Both are plain numpy and always finite.
+if it still satisfies the constraints in numpy, else a braking plan along the reference path
+(rolled out by one CasADi function, :class:`BrakeRollouts`). Both are always finite.
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
 
 from planners.lower.model import NX, rk4_step, yaw_rate
-from planners.lower.problem import reference_point
 from planners.lower.solvers import BufferedFunction
-from planners.lower.terms import boundary_terms, circle_layout, collision_terms, contouring, corner_terms, path_rows
+from planners.lower.terms import (
+    Rows,
+    boundary_terms,
+    circle_layout,
+    collision_terms,
+    contouring,
+    corner_terms,
+    path_rows,
+    window_rows,
+)
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -77,33 +86,86 @@ def plan_is_safe(
     )
 
 
+def _brake_input(zk: ca.SX, rows: Rows, dt: ca.SX, vehicle: VehicleParams, decel: ca.SX, lookahead: float,
+                 lat_limit: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """(steering rate, acceleration) of one braking step from state zk: pure pursuit of the
+    path at look-ahead max(3 m, lookahead * v) from the reference point s_c of (13), the
+    curvature limited to lat_limit / v^2 of (17e) (below 0.1 m/s no limit), the steering rate
+    within its bound; braking at ``decel`` to v = 0 exactly, never reversing."""
+    x, y, v, phi, delta = (zk[i] for i in range(5))
+    s_c = contouring(zk, rows)["s_c"]
+    ld = ca.fmax(3.0, lookahead * v)
+    tx, ty = rows(s_c + ld, (0, 1))
+    alpha = ca.atan2(ty - y, tx - x) - phi
+    target = ca.atan2(2 * vehicle.wheelbase * ca.sin(alpha), ld)
+    limit = ca.fmin(vehicle.steer_max, ca.atan(lat_limit * vehicle.wheelbase / ca.fmax(v**2, 1e-2)))
+    target = ca.fmin(ca.fmax(target, -limit), limit)
+    ddelta = ca.fmin(ca.fmax((target - delta) / dt, -vehicle.steer_rate_max), vehicle.steer_rate_max)
+    return ddelta, -ca.fmin(decel, v / dt)
+
+
+class BrakeRollouts:
+    """``n`` braking rollouts (:func:`_brake_input` per step, RK4) as one CasADi function of
+    (z0, the whole path's breaks and coefficients, decel (n,), lat_limit (n,)) -> states
+    (n, m + 1, 6), inputs (n, m, 2). Evaluated in CasADi's virtual machine, no compiler: about
+    30x faster than the same rollouts stepped in numpy. Built once per (grid, vehicle, path
+    shape, look-ahead)."""
+
+    def __init__(self, dts: Sequence[float], vehicle: VehicleParams, pieces: int, order: int, lookahead: float,
+                 n: int) -> None:
+        zk = ca.SX.sym("z", NX)
+        params = ca.SX.sym("path", pieces + 1 + 5 * pieces * (order + 1))
+        decel, lat, dt = ca.SX.sym("decel"), ca.SX.sym("lat_limit"), ca.SX.sym("dt")
+        rows = window_rows(params, pieces, order)  # the whole path as one window
+        ddelta, acc = _brake_input(zk, rows, dt, vehicle, decel, lookahead, lat)
+        uk = ca.vertcat(ddelta, acc)
+        nxt = rk4_step(zk, uk, dt, vehicle)
+        nxt = ca.vertcat(nxt[:2], ca.fmax(nxt[2], 0.0), nxt[3:])
+        # one step as an SX function, accumulated over the grid (the step's dt an input) and mapped
+        # over the rollouts: the expression graph of one step only, built in milliseconds
+        step = ca.Function("brake_step", [zk, params, decel, lat, dt], [nxt, uk])
+        m = len(dts)
+        acc_fn = step.mapaccum("brake_steps", m, [0], [0])  # state accumulated, path and the rest per step
+        z0 = ca.MX.sym("z0", NX)
+        p_mx, d_mx, l_mx = ca.MX.sym("path", params.numel()), ca.MX.sym("decel"), ca.MX.sym("lat_limit")
+        zs, us = acc_fn(z0, ca.repmat(p_mx, 1, m), ca.repmat(d_mx, 1, m), ca.repmat(l_mx, 1, m),
+                        ca.DM(np.asarray(dts, dtype=float)).T)
+        one = ca.Function("brake", [z0, p_mx, d_mx, l_mx], [ca.horzcat(z0, zs), us])
+        self._m, self._n = m, n
+        self._fn = BufferedFunction(one.map(n))
+
+    def __call__(self, z0: np.ndarray, path: ReferencePath, decel: np.ndarray, lat_limit: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        params = np.concatenate([np.asarray(path.breaks, dtype=float), np.asarray(path.coeffs, dtype=float).ravel()])
+        lat = np.minimum(np.asarray(lat_limit, dtype=float), 1e9)  # inf: no limit (arctan -> pi / 2)
+        out, _ = self._fn([np.tile(z0, self._n), np.tile(params, self._n), decel, lat])
+        z, u = out.values()  # column-major (6, m + 1) blocks side by side, one per rollout
+        return (z.reshape(self._n, self._m + 1, NX), u.reshape(self._n, self._m, 2))
+
+
+@functools.lru_cache(maxsize=16)
+def _rollouts(dts: tuple[float, ...], vehicle: VehicleParams, pieces: int, order: int, lookahead: float,
+              n: int) -> BrakeRollouts:
+    return BrakeRollouts(dts, vehicle, pieces, order, lookahead, n)
+
+
 def _brake_rollouts(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams,
                     decel: np.ndarray, lookahead: float, lat_limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """B braking rollouts at once, one per (decel, lat_limit) pair (lat_limit inf: no curvature
     limit): states (B, m + 1, 6), inputs (B, m, 2)."""
-    m, nb = len(dts), len(decel)
-    z = np.empty((nb, m + 1, 6))
-    u = np.zeros((nb, m, 2))
+    _, pieces, k = np.asarray(path.coeffs).shape
+    fn = _rollouts(tuple(float(d) for d in dts), vehicle, int(pieces), int(k) - 1, float(lookahead), len(decel))
+    z, u = fn(z0, path, np.asarray(decel, dtype=float), lat_limit)
+    if np.all(np.isfinite(z)):
+        return z, u
+    # a broken path (non-finite pursuit target): brake straight
+    z = np.empty((len(decel), len(dts) + 1, NX))
+    u = np.zeros((len(decel), len(dts), 2))
     z[:, 0] = z0
-    for k, dt in enumerate(dts):
-        zk = z[:, k]
-        try:
-            s_c = reference_point(path, zk)["s_c"]
-            ld = np.maximum(3.0, lookahead * zk[:, 2])
-            tx, ty = path.evaluate(s_c + ld)[:2]
-            alpha = np.arctan2(ty - zk[:, 1], tx - zk[:, 0]) - zk[:, 3]
-            target = np.arctan2(2 * vehicle.wheelbase * np.sin(alpha), ld)
-            v2 = np.maximum(zk[:, 2] ** 2, 1e-2)  # (17e): v^2 tan(delta) / L <= lat_max, below 0.1 m/s no limit
-            limit = np.minimum(vehicle.steer_max, np.arctan(lat_limit * vehicle.wheelbase / v2))
-            target = np.clip(target, -limit, limit)
-            ddelta = np.clip((target - zk[:, 4]) / dt, -vehicle.steer_rate_max, vehicle.steer_rate_max)
-            ddelta = np.where(np.isfinite(ddelta), ddelta, 0.0)
-        except Exception:  # noqa: BLE001 - a broken path must not stop the brake
-            ddelta = np.zeros(nb)
-        u[:, k, 0] = ddelta
-        u[:, k, 1] = -np.minimum(decel, zk[:, 2] / dt)  # reach v = 0 exactly, never reverse
-        z[:, k + 1] = rk4_step(zk, u[:, k], dt, vehicle)
-        z[:, k + 1, 2] = np.maximum(z[:, k + 1, 2], 0.0)
+    for k_, dt in enumerate(dts):
+        u[:, k_, 1] = -np.minimum(decel, z[:, k_, 2] / dt)
+        z[:, k_ + 1] = rk4_step(z[:, k_], u[:, k_], dt, vehicle)
+        z[:, k_ + 1, 2] = np.maximum(z[:, k_ + 1, 2], 0.0)
     return z, u
 
 

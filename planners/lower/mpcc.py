@@ -111,6 +111,10 @@ class MPCCConfig:
     # machine's load; iterations: no wall-clock check, only the iteration caps (solver.max_iter,
     # solver.fallback_max_iter, max_window_resolves): the same inputs give the same plan on any machine (sweeps)
     budget: Literal["wall", "iterations"] = "wall"
+    # a cycle that starts cold (no previous plan) or follows a fallback may take this many budgets:
+    # serving one more fallback costs more than the time (a shifted plan warm-starts the next cycle
+    # into the same failure, cycle after cycle, when the rescue's window re-solves are cut short)
+    recovery_budget_factor: float = 2.0
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
@@ -156,6 +160,8 @@ class MPCCConfig:
             raise ValueError(f"MPCCConfig.n_circles must be >= 2 (one circle does not cover the body), got {self.n_circles!r}")
         if not isinstance(self.budget_ms, (int, float)) or not 2.0 <= self.budget_ms <= 1000.0:
             raise ValueError(f"MPCCConfig.budget_ms must be in [2, 1000] ms, got {self.budget_ms!r}")
+        if not isinstance(self.recovery_budget_factor, (int, float)) or not 1.0 <= self.recovery_budget_factor <= 5.0:
+            raise ValueError(f"MPCCConfig.recovery_budget_factor must be in [1, 5], got {self.recovery_budget_factor!r}")
         stop_time = self.vehicle.speed_max / self.brake_decel
         if sum(self.horizon.dts) < stop_time:
             raise ValueError(f"MPCCConfig.horizon.dts must span at least a stop from full speed at brake_decel "
@@ -369,6 +375,10 @@ class MPCC:
         chosen = self._select_obstacles(obstacles)
         t_build = time.perf_counter()
         solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
+        # a cold cycle or one after a fallback (a streak) gets the recovery budget
+        streak = self._warm is None or (self._last is not None and not self._last.status.solved)
+        if streak:
+            budget_ms *= cfg.recovery_budget_factor
         deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
         if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
             deadline = math.inf
@@ -428,7 +438,6 @@ class MPCC:
                 rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
                 # in a streak of fallbacks the rescue runs even past the budget: skipped for time cycle
                 # after cycle (CPU load), the shifted plan would serve until the car crawls
-                streak = self._last is not None and not self._last.status.solved
                 if one and not out.ok and out.guess is not None and \
                         (streak or time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline):
                     iters += out.iterations
