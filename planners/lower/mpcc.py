@@ -433,6 +433,16 @@ class MPCC:
                 out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
                                     short)
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
+                if one and out.why == "unsafe replay" and out.guess is not None and \
+                        time.perf_counter() + 1e-3 * self._expected_ms(1) <= deadline:
+                    # a second real-time iteration from the first's iterate and duals: the replay of a
+                    # single step often misses (14)/(16)/(17e) by the linearisation error only, which
+                    # one more step removes at a fraction of a converged rescue's cost
+                    iters += out.iterations
+                    t_a = time.perf_counter()
+                    out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
+                                        True, deadline)
+                    self.trace.append((level, "rti2", out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
                 # a rejected real-time iteration is converged from at the same level; from one rejected
                 # for slack (a basin that needs it) that takes a full solve, from an unsafe replay ~3 iterations
                 rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
