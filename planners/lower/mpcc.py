@@ -114,7 +114,7 @@ class MPCCConfig:
     # a cycle that starts cold (no previous plan) or follows a fallback may take this many budgets:
     # serving one more fallback costs more than the time (a shifted plan warm-starts the next cycle
     # into the same failure, cycle after cycle, when the rescue's window re-solves are cut short)
-    recovery_budget_factor: float = 2.0
+    recovery_budget_factor: float = field(default=2.0, metadata={"min": 1.0, "max": 5.0})
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
