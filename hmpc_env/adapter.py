@@ -42,6 +42,10 @@ class AdapterConfig:
     selection: Literal["nearest", "relevance"] = "nearest"
     relevance_time_weight: float = 2.0  # [m/s]: one second later counts as this much farther
     follow_gap: float = 2.0  # a vehicle behind the ego in its lane is predicted to stop this far behind it [m]
+    # a braking vehicle is predicted to keep its deceleration until it stops (never to reverse), not
+    # its present speed: a car slowing in a queue ahead was predicted to drive on at 1.3 m/s while it
+    # stopped, and the ego's accepted plans braked too late; accelerating vehicles keep their speed
+    predict_braking: bool = True
     # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
     # area (its connector), see hmpc_env.junction.JunctionRule._decide; while the ego yields it sees a stop
     # line, a stationary virtual obstacle, stop_line_gap before the area
@@ -244,7 +248,8 @@ class PlannerAdapter:
 
     def predict(self, vehicle, times: np.ndarray) -> np.ndarray:
         """Map-frame (x, y, heading, v) at ``times``: constant speed along the vehicle's lane
-        (and its route, when it has one), keeping its lateral offset.
+        (and its route, when it has one), keeping its lateral offset; a braking vehicle keeps its
+        deceleration until it stops (``AdapterConfig.predict_braking``).
 
         A vehicle behind the ego in its lane follows the ego: its prediction stops a gap behind
         the ego's present position instead of driving through it. Keeping the distance is the
@@ -265,6 +270,10 @@ class PlannerAdapter:
         spans = net.chain_ahead(index, lon, speed * times[-1] + 1.0, route)
         offsets = np.concatenate(([0.0], np.cumsum([sp.s_to - sp.s_from for sp in spans])))
         dist = speed * times
+        accel = float((getattr(vehicle, "action", None) or {}).get("acceleration", 0.0))
+        if self.config.predict_braking and accel < 0.0:  # constant deceleration, at rest after v / |a|
+            t = np.minimum(times, speed / -accel)
+            dist = speed * t + 0.5 * accel * t**2
         ego = self.env.vehicle
         ego_index = getattr(ego, "lane_index", None)
         for k, sp in enumerate(spans):  # the ego ahead on this vehicle's way: follow it
