@@ -97,7 +97,8 @@ def summarize(steps: list[dict], dt: float) -> dict:
                 out[f"{key}_max"] = float(values.max())
     # the fallback chain (planners.types.PlanLevel): which level served each planner cycle
     # (a cycle not served by the mode's first level is a fallback), and the lateral acceleration
-    # the ego reached under solved plans, which keep (17e), beside the one under fallbacks
+    # the ego reached under solved plans, which keep (17e), beside the one under fallbacks that
+    # keep it too and the one under braking plans that left it to miss an obstacle or the edge
     level = [None if s.get("plan_level") is None else PlanLevel(s["plan_level"]) for s in steps]
     fallback = np.array([bool(s.get("plan_fallback", False)) for s in steps])
     counts = Counter(lv for lv in level if lv is not None)
@@ -106,7 +107,9 @@ def summarize(steps: list[dict], dt: float) -> dict:
     out["fallback_share"] = out["fallbacks"] / sum(counts.values()) if counts else float("nan")
     lat = np.abs(col("lat_acc_mps2"))
     solved = np.array([lv is not None and lv.solved for lv in level])
-    for name, mask in (("solved", solved), ("fallback", fallback)):
+    hard = np.array([bool(s.get("plan_obstacle_brake", False)) for s in steps])
+    out["obstacle_brakes"] = int(hard.sum())
+    for name, mask in (("solved", solved), ("fallback", fallback & ~hard), ("obstacle_brake", hard)):
         vals = lat[mask & np.isfinite(lat)]
         out[f"max_lat_acc_{name}_mps2"] = float(vals.max()) if vals.size else float("nan")
     return out

@@ -116,7 +116,7 @@ def summary_over(episodes: list[Episode]) -> dict:
         vals = [r[key] for r in rows if key in r and np.isfinite(r[key])]
         if vals:
             out[key] = float(np.mean(vals))
-    for key in ("max_lat_acc_mps2", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
+    for key in ("max_lat_acc_mps2", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2", "max_lat_acc_obstacle_brake_mps2",
                 "intervention_steer_max_deg", "intervention_accel_max", "cycle_ms_p99", "cycle_ms_max"):
         vals = [r[key] for r in rows if key in r and np.isfinite(r[key])]
         if vals:

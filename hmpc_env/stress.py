@@ -266,6 +266,8 @@ def table_rows(results: list[dict]) -> list[dict]:
             "fallback_share": fallbacks / sum(levels.values()) if levels else float("nan"),
             "max_lat_acc_solved_mps2": _max(m.get("max_lat_acc_solved_mps2") for m in ms),
             "max_lat_acc_fallback_mps2": _max(m.get("max_lat_acc_fallback_mps2") for m in ms),
+            "obstacle_brakes": sum(m.get("obstacle_brakes", 0) for m in ms),
+            "max_lat_acc_obstacle_brake_mps2": _max(m.get("max_lat_acc_obstacle_brake_mps2") for m in ms),
             "cycle_ms_p50": float(np.percentile(cycles, 50)) if cycles.size else float("nan"),
             "cycle_ms_p99": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
             "cycle_ms_max": float(cycles.max()) if cycles.size else float("nan"),
@@ -306,10 +308,12 @@ def failure_line(f: dict) -> str:
 LEVEL_COLUMNS = tuple(f"level_{name}" for name in ("shared", "auto", "safe_stop", "shifted", "brake", "human"))
 STRESS_KEYS = ("scenario", "human", "episodes", "collisions", "unavoidable", "offroad", "arrival_rate",
                *LEVEL_COLUMNS, "fallback_share", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
+               "obstacle_brakes", "max_lat_acc_obstacle_brake_mps2",
                "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max")
 STRESS_SHORT = {"episodes": "eps", "collisions": "coll", "unavoidable": "unavoid", "arrival_rate": "arrive",
                 "fallback_share": "fb_share", "max_lat_acc_solved_mps2": "lat_solved",
-                "max_lat_acc_fallback_mps2": "lat_fb", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
+                "max_lat_acc_fallback_mps2": "lat_fb", "obstacle_brakes": "ob_brk",
+                "max_lat_acc_obstacle_brake_mps2": "lat_ob", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
                 "cycle_ms_max": "ms_max", "level_human": "as_human",
                 **{k: k[len("level_"):] for k in LEVEL_COLUMNS if k != "level_human"}}
 

@@ -301,6 +301,9 @@ class Plan:
     max_slack: float = 0.0
     solve_ms: float = 0.0
     cost: float = float("nan")
+    # a braking plan that left (17e)'s curvature limit or braked harder than brake_decel, because
+    # the comfortable one would collide or leave the road (planners.lower.fallback.braking_plan)
+    obstacle_brake: bool = False
 
     @property
     def ok(self) -> bool:

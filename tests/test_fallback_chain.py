@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from planners.lower.envelope import EnvelopeConfig, Limits, speed_envelope
-from planners.lower.fallback import braking_plan
+from planners.lower.fallback import boundary_margin, braking_plan
 from planners.lower.model import yaw_rate
 from planners.lower.mpcc import MPCC
 from planners.lower.paths import arc_path, straight_path
@@ -97,10 +97,15 @@ def test_over_budget_hands_over_without_solving_again(planner: MPCC, monkeypatch
 def test_braking_plan_keeps_the_rollover_bound_unless_that_collides() -> None:
     path = arc_path(radius=15.0, straight=2.0, angle=np.pi / 2, b_left=6.0, b_right=-6.0, v_ref=8.0)
     z0 = np.array([0.0, 0.0, 9.0, 0.0, 0.0, 0.0])
-    z, _ = braking_plan(z0, path, np.asarray(DTS), VEH, 5.0)
+    z, _, hard = braking_plan(z0, path, np.asarray(DTS), VEH, 5.0)
     lat = np.abs(z[:, 2] * yaw_rate(z[:, 2], z[:, 4], VEH))
-    assert lat.max() <= VEH.lat_max + 1e-6
+    assert lat.max() <= VEH.lat_max + 1e-6 and not hard
     assert z[-1, 2] == 0.0
+    # a lane too narrow for the wide arc within (17e): it brakes harder or steers tighter, stays on
+    # the road, and says that it left the comfortable plan (Plan.obstacle_brake)
+    narrow = arc_path(radius=15.0, straight=2.0, angle=np.pi / 2, b_left=1.6, b_right=-1.6, v_ref=8.0)
+    z, _, hard = braking_plan(z0, narrow, np.asarray(DTS), VEH, 5.0)
+    assert hard and np.min(boundary_margin(z[1:], narrow, VEH)) >= 0.0
 
 
 def test_speed_envelope_is_the_rollover_speed_reached_at_the_comfortable_deceleration() -> None:

@@ -116,6 +116,12 @@ def test_summarize_values_on_hand_made_steps():
     for key, value in expected.items():
         assert out[key] == pytest.approx(value), key
     assert "cycle_upper_ms_p50" not in out  # no step reported the upper level's time
+    assert out["obstacle_brakes"] == 0 and math.isnan(out["max_lat_acc_obstacle_brake_mps2"])
+    # the same braking cycle, but one that left (17e) to miss an obstacle: counted apart
+    steps[1]["plan_obstacle_brake"] = True
+    out = summarize(steps, dt=0.1)
+    assert out["obstacle_brakes"] == 1 and out["max_lat_acc_obstacle_brake_mps2"] == pytest.approx(2.0)
+    assert math.isnan(out["max_lat_acc_fallback_mps2"]) and out["fallbacks"] == 1
     assert out["cycle_ms_p99"] == pytest.approx(np.percentile([4.0, 10.0, 6.0], 99))
 
 

@@ -45,11 +45,12 @@ def _metric_types() -> dict[str, str]:
     """The per-episode metrics of :func:`hmpc_env.metrics.summarize` and their Arrow types."""
     from planners.types import PlanLevel
 
-    types = {"steps": "int64", "collided": "bool", "offroad": "bool", "arrived": "bool", "fallbacks": "int64"}
+    types = {"steps": "int64", "collided": "bool", "offroad": "bool", "arrived": "bool", "fallbacks": "int64",
+             "obstacle_brakes": "int64"}
     for key in ("min_boundary_margin_m", "min_clearance_m", "mean_speed_mps", "time_to_goal_s", "max_lat_acc_mps2",
                 "jerk_rms", "intervention_steer_mean_deg", "intervention_steer_max_deg", "intervention_accel_mean",
                 "intervention_accel_max", "intervention_share", "fallback_share", "max_lat_acc_solved_mps2",
-                "max_lat_acc_fallback_mps2"):
+                "max_lat_acc_fallback_mps2", "max_lat_acc_obstacle_brake_mps2"):
         types[key] = "float64"
     for stage in ("cycle_ms", "cycle_upper_ms", "cycle_lower_ms"):
         for q in ("p50", "p99", "max"):

@@ -172,12 +172,13 @@ def _brake_rollouts(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicl
 def braking_plan(
     z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams, decel: float, lookahead: float = 1.0,
     obstacle_data: np.ndarray | None = None, active: np.ndarray | None = None, n_circles: int = 4,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
     with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
     limited to lat_max / v^2 of (17e); the limit is dropped, and then the deceleration raised to
     the ego's full braking, only while the plan would collide or leave the road; the least bad
-    plan of the four (rolled out together) is returned.  Never raises."""
+    plan of the four (rolled out together) is returned, with True when it is not the first
+    (braking for an obstacle or the road's edge).  Never raises."""
     z0 = np.nan_to_num(np.asarray(z0, dtype=float))
     z0[2] = max(z0[2], 0.0)
     full = max(-vehicle.accel_min, decel)
@@ -197,7 +198,7 @@ def braking_plan(
         bad = np.full(nb, np.inf)
     ok = np.flatnonzero(bad <= 0.0)
     best = int(ok[0]) if ok.size else int(np.argmin(bad))  # argmin of all-inf is the first plan
-    return z[best], u[best]
+    return z[best], u[best], best != 0
 
 
 class Replay:

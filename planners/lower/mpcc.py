@@ -395,7 +395,7 @@ class MPCC:
             levels.append(PlanLevel.SAFE_STOP)
         warm = self._guess(shape, z0, path)
         brake_guess = None
-        brake_plan: tuple[np.ndarray, np.ndarray] | None = None
+        brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
         self.trace = []
         for level in levels:
@@ -423,9 +423,9 @@ class MPCC:
                     continue  # over budget: hand over to the next level
                 if guess is None:
                     if brake_guess is None:
-                        zb, ub = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data,
-                                              active=active, n_circles=cfg.n_circles)
-                        brake_plan = (zb, ub)
+                        zb, ub, hard = braking_plan(z0, path, dts, cfg.vehicle, cfg.brake_decel,
+                                                    obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
+                        brake_plan = (zb, ub, hard)
                         brake_guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
                     guess = brake_guess
                 kind = "rti" if one else ("warm" if first else ("brake" if guess is brake_guess else "failed"))
@@ -565,14 +565,14 @@ class MPCC:
         iters: int,
         max_slack: float,
         cost: float,
-        brake: tuple[np.ndarray, np.ndarray] | None = None,
+        brake: tuple[np.ndarray, np.ndarray, bool] | None = None,
     ) -> Plan:
         """Shifted previous plan if it is still safe in numpy, else braking along the path
         (``brake``: the braking plan of this cycle, when the chain already made it)."""
         cfg = self.config
         times, dts = cfg.horizon.times, np.asarray(cfg.horizon.dts)
         z0 = np.nan_to_num(clip_initial_state(ego.as_array(), cfg.vehicle))
-        status, z, u = PlanLevel.BRAKE, None, None
+        status, z, u, hard = PlanLevel.BRAKE, None, None, False
         last = self._last
         if last is not None and last.z.shape == (len(times), NX) and np.all(np.isfinite(last.u)):
             try:
@@ -584,7 +584,7 @@ class MPCC:
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
         if z is None or u is None:  # both or neither
-            z, u = brake if brake is not None else braking_plan(
+            z, u, hard = brake if brake is not None else braking_plan(
                 z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
         return Plan(
             times=times,
@@ -596,4 +596,5 @@ class MPCC:
             max_slack=max_slack,
             solve_ms=(time.perf_counter() - t0) * 1e3,
             cost=cost,
+            obstacle_brake=hard,
         )
