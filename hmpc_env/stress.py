@@ -239,13 +239,16 @@ def _max(values) -> float:
     return float(max(vals)) if vals else float("nan")
 
 
-def table_rows(results: list[dict]) -> list[dict]:
-    """One row per scenario and human kind (in the order first met)."""
+def table_rows(results: list[dict], total: bool = True) -> list[dict]:
+    """One row per scenario and human kind (in the order first met), then (``total``) one row
+    "all" over every episode: the stress run's overall fallback share and cycle times."""
     from planners.types import PlanLevel
 
     groups: dict = defaultdict(list)
     for r in results:
         groups[(r["scenario"], r["human"])].append(r)
+    if total and len(groups) > 1:
+        groups[("all", "all")] = list(results)
     rows = []
     for (scenario, human), rs in groups.items():
         ms = [r["metrics"] for r in rs]

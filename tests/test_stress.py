@@ -64,8 +64,13 @@ def test_small_stress_run_prints_and_writes_the_table(tmp_path, capsys):
     assert {"fb_share", "lat_solved", "lat_fb", "ms_p50", "ms_p99", "ms_max"} <= set(head)
     doc = json.loads(out.read_text())  # strict JSON: NaN would not parse with the default hook either way
     assert doc["seed"] == 3 and doc["scenarios"] == ["shared-control", "left-turn"]
-    assert sum(r["episodes"] for r in doc["rows"]) == 4 and len(doc["episodes"]) == 4
-    for row in doc["rows"]:
+    *rows, total = doc["rows"]
+    assert sum(r["episodes"] for r in rows) == 4 and len(doc["episodes"]) == 4
+    # the last row totals the run: every episode, every cycle
+    assert (total["scenario"], total["human"], total["episodes"]) == ("all", "all", 4)
+    assert sum(total["levels"].values()) == sum(sum(r["levels"].values()) for r in rows)
+    assert total["fallbacks"] == sum(r["fallbacks"] for r in rows)
+    for row in rows:
         assert ROW_KEYS <= set(row), ROW_KEYS - set(row)
         assert row["scenario"] in ("shared-control", "left-turn") and row["human"] in HUMAN_KINDS
         assert sum(row["levels"].values()) > 0 and row["cycle_ms_p50"] > 0
