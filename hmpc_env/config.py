@@ -3,8 +3,8 @@
 Every key is defined once, as a field of a frozen stdlib dataclass with its default and its
 meaning: the scenario's keys here and in :mod:`hmpc_env.envs.scenarios` (``option(...)``
 carries the meaning, range and choices), the planner's in ``planners`` (their comments carry
-the meaning, ``typing.Literal`` the choices, ``metadata={"min": .., "max": ..}`` a range;
-their ``__post_init__`` checks stay the enforcement), :class:`hmpc_env.adapter.AdapterConfig`
+the meaning, ``typing.Literal`` the choices, ``planners.types.bounded`` a range; their
+``__post_init__`` checks stay the enforcement for values built in code), :class:`hmpc_env.adapter.AdapterConfig`
 and :class:`RewardConfig`. :func:`model_for` derives a pydantic model from each dataclass
 (``extra="forbid"``, numbers coerced, so YAML 1.1's string ``1e6`` is a float); its JSON
 schema drives ``hmpc list --keys`` and the README's key table.
@@ -192,7 +192,8 @@ def _annotation(hint, meta: dict):
     if meta.get("choices") is not None:
         return Literal[tuple(meta["choices"])]
     if hint in (int, float):
-        bounds = {k: meta[m] for k, m in (("ge", "min"), ("le", "max")) if meta.get(m) is not None}
+        bounds = {k: meta[m] for k, m in (("ge", "min"), ("le", "max"), ("gt", "gt"), ("lt", "lt"))
+                  if meta.get(m) is not None}
         return Annotated[hint, BeforeValidator(_not_bool), AfterValidator(_not_nan), Field(**bounds)]
     return hint
 
@@ -262,18 +263,20 @@ def model_for(cls):
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
-        meta = dict(f.metadata)
-        extra = {k: meta[k] for k in ("min", "max") if meta.get(k) is not None and get_origin(hints[f.name]) is tuple}
-        fields[f.name] = (_annotation(hints[f.name], meta),
-                          Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, ""),
-                                json_schema_extra={"item_range": [extra.get("min"), extra.get("max")]} if extra else None))
+        fields[f.name] = (_annotation(hints[f.name], dict(f.metadata)),
+                          Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, "")))
     if cls in SHORTCUTS:
         path, target = SHORTCUTS[cls]
         for f in dataclasses.fields(target):
             fields[f.name] = (_annotation(get_type_hints(target)[f.name], dict(f.metadata)) | None,
                               Field(default=None, description=f"shortcut for {'.'.join(path)}.{f.name}"))
     config = ConfigDict(extra="forbid", ser_json_inf_nan="strings", title=cls.__name__)
-    return create_model(f"{cls.__name__}Keys", __config__=config, **fields)
+    model = create_model(f"{cls.__name__}Keys", __config__=config, **fields)
+    _CLASS_OF[model] = cls
+    return model
+
+
+_CLASS_OF: dict[type, type] = {}  # model_for's model -> its dataclass
 
 
 # ---- errors ---------------------------------------------------------------------------------------
@@ -322,10 +325,14 @@ def _describe_error(err: dict, model, prefix: tuple, source: str, labels: dict |
     index = [p for p in loc if isinstance(p, int)]
     entry = f" entry {index[-1]}" if index else ""
     ctx = err.get("ctx") or {}
-    if kind in ("greater_than_equal", "greater_than"):
-        text = f"= {value!r} is below its minimum {ctx.get('ge', ctx.get('gt'))}"
-    elif kind in ("less_than_equal", "less_than"):
-        text = f"= {value!r} is above its maximum {ctx.get('le', ctx.get('lt'))}"
+    if kind == "greater_than_equal":
+        text = f"= {value!r} is below its minimum {_fmt(ctx.get('ge'))}"
+    elif kind == "greater_than":
+        text = f"= {value!r} must be above {_fmt(ctx.get('gt'))}"
+    elif kind == "less_than_equal":
+        text = f"= {value!r} is above its maximum {_fmt(ctx.get('le'))}"
+    elif kind == "less_than":
+        text = f"= {value!r} must be below {_fmt(ctx.get('lt'))}"
     elif kind in ("model_type", "dict_type", "model_attributes_type"):
         sub = _model_at(model, keys)
         names = f" ({', '.join(_keys_of(sub))})" if sub is not None else ""
@@ -337,6 +344,28 @@ def _describe_error(err: dict, model, prefix: tuple, source: str, labels: dict |
         msg = "must be " + msg[len("Input should be "):] if msg.startswith("Input should be ") else msg
         text = f"{msg}, got {value!r}"
     return f"{where}: key '{dotted}'{entry} {text}"
+
+
+RANGE_ERRORS = ("greater_than_equal", "greater_than", "less_than_equal", "less_than")
+
+
+def _own_check(err: dict, model, prefix: tuple, source: str, labels: dict | None) -> str | None:
+    """For a value out of its key's range: the message of its dataclass's own check
+    (``__post_init__``), which says why (a safety key's guard), when that check rejects the
+    value too; else None."""
+    keys = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    if err["type"] not in RANGE_ERRORS or not all(isinstance(p, str) for p in keys):
+        return None
+    cls = _CLASS_OF.get(_model_at(model, keys[:-1]))
+    if cls is None or keys[-1] not in {f.name for f in dataclasses.fields(cls)}:
+        return None
+    try:
+        dataclasses.replace(cls(), **{keys[-1]: err["input"]})
+    except (ValueError, TypeError, ArithmeticError) as own:
+        path = prefix + keys[:-1]
+        msg = _post_init_message(own, cls, path)
+        return f"{_blame(path + keys[-1:], source, labels, str(own))}: {msg}"
+    return None
 
 
 def _post_init_message(err: Exception, cls, path: tuple) -> str:
@@ -401,7 +430,8 @@ def apply(base, values: dict | None, source: str, labels: dict | None = None, pa
         checked = model.model_validate(values).model_dump(exclude_unset=True)
     except ValidationError as err:
         errors = err.errors()
-        msg = _describe_error(errors[0], model, path, source, labels)
+        msg = _own_check(errors[0], model, path, source, labels) or _describe_error(errors[0], model, path, source,
+                                                                                     labels)
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
         raise ConfigError(msg + more) from None
     return _build(base, checked, path, source, labels)
@@ -488,9 +518,13 @@ def _schema_range(prop: dict) -> str:
             return " | ".join(str(v) for v in p["enum"])
         if "const" in p:
             return str(p["const"])
-        lo, hi = p.get("minimum", p.get("ge")), p.get("maximum", p.get("le"))
+        # pydantic names the bounds of a validated number ge / gt / le / lt (not minimum, ...)
+        lo = next((p[k] for k in ("minimum", "ge", "exclusiveMinimum", "gt") if k in p), None)
+        hi = next((p[k] for k in ("maximum", "le", "exclusiveMaximum", "lt") if k in p), None)
         if lo is not None or hi is not None:
-            return f"[{'' if lo is None else _fmt(lo)}, {'' if hi is None else _fmt(hi)}]"
+            left = "(" if lo is None or {"exclusiveMinimum", "gt"} & set(p) else "["
+            right = ")" if hi is None or {"exclusiveMaximum", "lt"} & set(p) else "]"
+            return f"{left}{'-inf' if lo is None else _fmt(lo)}, {'inf' if hi is None else _fmt(hi)}{right}"
     return ""
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from planners.lower.envelope import Limits
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
-from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView
+from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView, bounded
 from planners.upper.planner import UpperConfig, plan_reference
 
 Mode = Literal["hmpc", "auto", "human", "blend", "filter"]
@@ -40,16 +40,16 @@ class PlannerConfig:
     lower: MPCCConfig = field(default_factory=lambda: MPCCConfig(solver=SolverOptions(backend="rti")))
     mode: Mode = "hmpc"  # hmpc: shared control; auto: beta41 = beta42 = 0; human: pass through; blend: linear
     # blend; filter: a minimal-intervention safety filter (only J_h as cost, all constraints)
-    blend_lambda: float = field(default=0.5, metadata={"min": 0.0, "max": 1.0})  # lambda of mode blend
+    blend_lambda: float = bounded(0.5, min=0.0, max=1.0)  # lambda of mode blend
     # beta5 of J_h in mode filter: the human's command weighs e^{-filter_decay k} at node k, so the
     # filter keeps the first commands and leaves the rest of the horizon free to find a safe continuation
-    filter_decay: float = field(default=1.0, metadata={"min": 0.0, "max": 10.0})
-    replan_period: int = field(default=1, metadata={"min": 1})  # upper-level runs every N cycles
-    command_dt: float | None = field(default=None, metadata={"min": 0.0, "max": 1.0})  # how long the command is
+    filter_decay: float = bounded(1.0, min=0.0, max=10.0)
+    replan_period: int = bounded(1, min=1)  # upper-level runs every N cycles
+    command_dt: float | None = bounded(None, gt=0.0, max=1.0)  # how long the command is
     # held (the env's policy period) [s]; None: dts[0]
-    reuse_max_offset: float = 1.0  # a kept reference path must pass within this of the ego [m]
+    reuse_max_offset: float = bounded(1.0, min=0.0)  # a kept reference path must pass within this of the ego [m]
     # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]
-    budget_ms: float = field(default=20.0, metadata={"min": 5.0, "max": 1000.0})
+    budget_ms: float = bounded(20.0, min=5.0, max=1000.0)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

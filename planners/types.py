@@ -8,28 +8,41 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from math import radians
+from math import pi, radians
+from typing import TypeVar
 
 import numpy as np
 
 from planners.poly import evaluate as poly_evaluate
+
+T = TypeVar("T")
+
+
+def bounded(default: T, *, min: float | None = None, max: float | None = None,
+            gt: float | None = None, lt: float | None = None) -> T:
+    """A config field's default with its valid range (min / max inclusive, gt / lt exclusive;
+    for a tuple, of each entry): the config layer (hmpc_env.config) shows it in `hmpc list --keys`
+    and rejects values outside it where they come in, naming the key. The class's ``__post_init__``
+    stays the check for values built in code."""
+    meta = {k: v for k, v in (("min", min), ("max", max), ("gt", gt), ("lt", lt)) if v is not None}
+    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
 class VehicleParams:
     """Ego geometry and bounds, Sec. 4.1.3 (defaults are the paper's values)."""
 
-    l_f: float = 1.5  # front axle to centroid [m]
-    l_r: float = 1.4  # rear axle to centroid [m]
-    length: float = 4.7  # L_v [m]
-    width: float = 1.8  # W_v [m]
-    steer_max: float = radians(36.0)  # |delta| bound, (4c) [rad]
-    steer_rate_max: float = radians(10.0)  # |delta_dot| bound, (4b) [rad/s]
-    accel_min: float = -7.0  # (4b) [m/s^2]
-    accel_max: float = 3.0  # (4b) [m/s^2]
-    speed_max: float = 16.67  # (4c) [m/s]
-    lat_max: float = 0.6  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
-    xy_max: float = 150.0  # workspace bound on |x|, |y|, (4c) [m]
+    l_f: float = bounded(1.5, gt=0.0)  # front axle to centroid [m]
+    l_r: float = bounded(1.4, gt=0.0)  # rear axle to centroid [m]
+    length: float = bounded(4.7, gt=0.0)  # L_v [m]
+    width: float = bounded(1.8, gt=0.0)  # W_v [m]
+    steer_max: float = bounded(radians(36.0), gt=0.0, lt=pi / 2)  # |delta| bound, (4c) [rad]
+    steer_rate_max: float = bounded(radians(10.0), gt=0.0)  # |delta_dot| bound, (4b) [rad/s]
+    accel_min: float = bounded(-7.0, min=-20.0, lt=0.0)  # (4b) [m/s^2]
+    accel_max: float = bounded(3.0, gt=0.0)  # (4b) [m/s^2]
+    speed_max: float = bounded(16.67, gt=0.0)  # (4c) [m/s]
+    lat_max: float = bounded(0.6, gt=0.0)  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
+    xy_max: float = bounded(150.0, gt=0.0)  # workspace bound on |x|, |y|, (4c) [m]
 
     def __post_init__(self) -> None:
         for name in ("l_f", "l_r", "length", "width", "steer_max", "steer_rate_max", "accel_max", "speed_max",
@@ -80,7 +93,7 @@ def vehicle_preset(name: str, **overrides: float) -> VehicleParams:
 class Horizon:
     """Time grid of the lower level, Sec. 4.1.1: m = 30 steps, 10 of 0.1 s then 20 of 0.2 s."""
 
-    dts: tuple[float, ...] = (0.1,) * 10 + (0.2,) * 20
+    dts: tuple[float, ...] = bounded((0.1,) * 10 + (0.2,) * 20, gt=0.0)  # step lengths [s]
 
     @property
     def m(self) -> int:

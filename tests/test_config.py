@@ -16,6 +16,7 @@ from hmpc_env.config import (
     ConfigError,
     RewardConfig,
     apply,
+    key_rows,
     load_scenario,
     readme_table,
 )
@@ -137,6 +138,41 @@ def test_list_keys_shows_types_defaults_ranges_and_planner_keys(capsys):
     line = next(x for x in out.splitlines() if x.startswith("oncoming_speed "))
     assert "[0, 16.67]" in line and "oncoming vehicle" in line
     assert "adapter.yield_margin" in out and "reward.offroad" in out
+
+
+@pytest.mark.parametrize("item, message", [
+    ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
+    ("planner.upper.alpha_route=-1", r"key 'planner\.upper\.alpha_route' = -1 is below its minimum 0$"),
+    ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
+    ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708"),
+    ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
+    ("planner.beta41=-1", r"key 'planner\.beta41' = -1 is below its minimum 0"),
+    # a key whose class checks it too keeps that check's reason
+    ("planner.lower.slack_l1=10", r"planner\.lower\.slack_l1 must be >= 100 \(a small L1 penalty buys constraint"),
+    ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be in \(0, 1\]"),
+])
+def test_out_of_range_values_are_rejected_naming_the_key(item, message):
+    with pytest.raises(ConfigError, match=message):
+        _set("left-turn", item)
+
+
+NUMBER = re.compile(r"(int|float|list\[(\d+ x )?(int|float)\])( \| null)?")
+
+
+def test_every_number_key_has_a_range():
+    """`hmpc list --keys` shows a range for every number of every scenario (planner, adapter,
+    vehicle, reward, ...): each is a documented bound, not an unchecked float."""
+    for name in scenario_names():
+        if name.startswith("map-"):
+            continue
+        rows = key_rows(type(load_scenario(name)))
+        unranged = [r["key"] for r in rows if NUMBER.fullmatch(r["type"]) and not r["range"]]
+        assert not unranged, (name, unranged)
+    rows = {r["key"]: r for r in key_rows(type(load_scenario("left-turn")))}
+    assert rows["planner.upper.q_min"]["range"] == "[1, inf)"
+    assert rows["planner.lower.boundary_margin"]["range"] == "[0, 1)"
+    assert rows["planner.lower.vehicle.accel_min"]["range"] == "[-20, 0)"
+    assert rows["planner.lower.horizon.dts"]["range"] == "(0, inf)"
 
 
 def test_readme_key_table_is_current(capsys):

@@ -34,22 +34,32 @@ from planners.lower.problem import (
     windows_cover,
 )
 from planners.lower.solvers import NLPSolver, SolveResult, SolverOptions
-from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, Plan, PlanLevel, ReferencePath, VehicleParams
+from planners.types import (
+    EgoState,
+    Horizon,
+    HumanInput,
+    ObstacleTrack,
+    Plan,
+    PlanLevel,
+    ReferencePath,
+    VehicleParams,
+    bounded,
+)
 
 
 @dataclass(frozen=True)
 class MPCCWeights:
     """The trajectory planner's coefficients, Table 2 (defaults are the paper's values)."""
 
-    beta1: float = 1.0  # J_r: contouring error e'_c, eq. (7)
-    beta21: float = 0.8  # J_c: acceleration v_dot, eq. (9)
-    beta22: float = 0.8  # J_c: steering rate delta_dot, eq. (9)
-    beta23: float = 0.1  # J_c: yaw rate phi_dot, eq. (9)
-    beta3: float = 0.06  # J_s: speed error v - v_ref, eq. (10)
-    beta41: float = 1.0  # J_h: acceleration vs. the human's, eq. (11); 0 with beta42 = 0: full automation
-    beta42: float = 1.0  # J_h: steering angle vs. the human's, eq. (11)
-    beta5: float = 0.25  # decay rate of the human term over the horizon, eq. (12)
-    beta6: float = 6.0  # weight of the human term, eq. (12)
+    beta1: float = bounded(1.0, min=0.0)  # J_r: contouring error e'_c, eq. (7)
+    beta21: float = bounded(0.8, min=0.0)  # J_c: acceleration v_dot, eq. (9)
+    beta22: float = bounded(0.8, min=0.0)  # J_c: steering rate delta_dot, eq. (9)
+    beta23: float = bounded(0.1, min=0.0)  # J_c: yaw rate phi_dot, eq. (9)
+    beta3: float = bounded(0.06, min=0.0)  # J_s: speed error v - v_ref, eq. (10)
+    beta41: float = bounded(1.0, min=0.0)  # J_h: acceleration vs. the human's, eq. (11); 0 with beta42 = 0: full automation
+    beta42: float = bounded(1.0, min=0.0)  # J_h: steering angle vs. the human's, eq. (11)
+    beta5: float = bounded(0.25, min=0.0)  # decay rate of the human term over the horizon, eq. (12)
+    beta6: float = bounded(6.0, min=0.0)  # weight of the human term, eq. (12)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -80,33 +90,33 @@ class MPCCConfig:
     # "step": k is the node number; "time": k = t_k / dts[0] (faster decay on the 0.2 s tail).
     decay_index: Literal["step", "time"] = "step"
     terminal_cost: bool = True  # J_r + J_s + yaw-rate term also on z_m (the sum of (17a) stops at m - 1)
-    n_obstacles: int = 4  # obstacle slots of eq. (16); unused slots are inactive, extra obstacles dropped (farthest first)
+    n_obstacles: int = bounded(4, min=1)  # obstacle slots of eq. (16); unused slots are inactive, extra obstacles dropped (farthest first)
     slot_buckets: bool = True  # solve with the smallest of 1, 2, 4, .. slots that holds the obstacles (QP cost grows with slots)
-    ellipse_a_min: float | None = None  # a_min of eq. (15); None: the obstacle's length / sqrt(2)
-    ellipse_b_min: float | None = None  # b of eq. (15); None: the obstacle's width / sqrt(2)
-    ellipse_growth: float = 3.0  # the factor 3 of eq. (15)
-    ellipse_rate: float = 0.05  # the rate 0.05 of eq. (15) [s/m]
-    n_circles: int = 4  # circles covering the ego, Sec. 3.2.2 / Fig. 7
+    ellipse_a_min: float | None = bounded(None, gt=0.0)  # a_min of eq. (15); None: the obstacle's length / sqrt(2)
+    ellipse_b_min: float | None = bounded(None, gt=0.0)  # b of eq. (15); None: the obstacle's width / sqrt(2)
+    ellipse_growth: float = bounded(3.0, gt=0.0)  # the factor 3 of eq. (15)
+    ellipse_rate: float = bounded(0.05, gt=0.0)  # the rate 0.05 of eq. (15) [s/m]
+    n_circles: int = bounded(4, min=2)  # circles covering the ego, Sec. 3.2.2 / Fig. 7
     body_corners: bool = True  # beyond eq. (14): every body corner inside B_l / B_r (problem.corner_terms)
     # beyond the paper: a margin inside B_l / B_r that absorbs the fitted boundaries' error (about
     # 1 cm, planners.upper.fit) and the accepted slack (slack_tol)
-    boundary_margin: float = 0.1
-    abs_smoothing: float = 1e-3  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
-    path_window: int = 3  # reference pieces each node sees (problem.select_windows); 3 keeps the body corners'
+    boundary_margin: float = bounded(0.1, min=0.0, lt=1.0)
+    abs_smoothing: float = bounded(1e-3, gt=0.0)  # |phi - Phi'| of eq. (13) as sqrt(d^2 + eps^2) >= |d| (smooth, conservative) [rad]
+    path_window: int = bounded(3, min=1)  # reference pieces each node sees (problem.select_windows); 3 keeps the body corners'
     # own reference points (L_v / 2 either side) inside it
-    slack_l1: float = 1e4  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
+    slack_l1: float = bounded(1e4, min=1e2)  # L1 penalty on the per-stage slack of (14) and (16); exact only above the
     # multipliers: at 1e3 the Scenario II loop bought 3 cm of ellipse rather than brake against the human
-    slack_l2: float = 1e2  # L2 penalty on the same slack
-    slack_tol: float = 0.02  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
-    safety_tol: float = 0.02  # tolerance of the numpy check of a shifted fallback plan
-    brake_decel: float = 5.0  # deceleration of the braking fallback [m/s^2]
-    cycle_dt: float | None = None  # time between solves for the warm-start shift; None: dts[0]
-    max_window_resolves: int = 2  # re-solves when a node left its reference window
+    slack_l2: float = bounded(1e2, gt=0.0)  # L2 penalty on the same slack
+    slack_tol: float = bounded(0.02, gt=0.0, max=0.2)  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
+    safety_tol: float = bounded(0.02, gt=0.0, max=0.2)  # tolerance of the numpy check of a shifted fallback plan
+    brake_decel: float = bounded(5.0, min=2.0, max=20.0)  # deceleration of the braking fallback [m/s^2]
+    cycle_dt: float | None = bounded(None, gt=0.0)  # time between solves for the warm-start shift; None: dts[0]
+    max_window_resolves: int = bounded(2, min=0)  # re-solves when a node left its reference window
     retry_from_brake: bool = True  # on failure, solve again from the braking plan (a non-convex problem's second start)
     # the fallback chain (PlanLevel): shared -> auto -> safe stop -> shifted plan -> braking plan
     fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
     fallback_safe_stop: bool = True  # then a solve that stops within the driving area
-    budget_ms: float = 18.0  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    budget_ms: float = bounded(18.0, min=2.0, max=1000.0)  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
     # wall: budget_ms (and PlannerConfig.budget_ms) bound a solve, so which level serves depends on the
     # machine's load; iterations: no wall-clock check, only the iteration caps (solver.max_iter,
     # solver.fallback_max_iter, max_window_resolves): the same inputs give the same plan on any machine (sweeps)

@@ -23,6 +23,7 @@ import numpy as np
 
 from planners.lower.codegen import start_library
 from planners.lower.problem import OCP, gauss_newton_hessian
+from planners.types import bounded
 
 BACKENDS = ("sqp", "rti", "ipopt")
 SQP_FUNCTIONS = ("nlp_fg", "nlp_jac_fg", "nlp_grad")
@@ -34,17 +35,17 @@ class SolverOptions:
     """How the OCP is solved (separate from what is solved)."""
 
     backend: Literal["sqp", "rti", "ipopt"] = "sqp"  # sqpmethod + hpipm, its real-time iteration, or ipopt
-    max_iter: int = 8  # SQP iterations per full solve (also "rti"'s cold starts and rescues)
-    tol_pr: float = 1e-5  # sqpmethod primal tolerance
-    tol_du: float = 0.1  # sqpmethod dual tolerance; over the Scenario II loop the first command stays within
+    max_iter: int = bounded(8, min=1)  # SQP iterations per full solve (also "rti"'s cold starts and rescues)
+    tol_pr: float = bounded(1e-5, gt=0.0)  # sqpmethod primal tolerance
+    tol_du: float = bounded(0.1, gt=0.0)  # sqpmethod dual tolerance; over the Scenario II loop the first command stays within
     # 1e-4 m/s^2 and 5e-5 rad of a tol_du = 1e-5 solve, with 2.5 instead of 3-4 Gauss-Newton iterations
-    accept_pr: float = 1e-3  # an SQP iterate that hit max_iter is accepted below this infeasibility
-    qp_inf: float = 1e4  # hpipm turns infinite bounds into boxes of this size (docs/design.md)
+    accept_pr: float = bounded(1e-3, gt=0.0)  # an SQP iterate that hit max_iter is accepted below this infeasibility
+    qp_inf: float = bounded(1e4, gt=0.0)  # hpipm turns infinite bounds into boxes of this size (docs/design.md)
     qp_mode: Literal["speed_abs", "speed", "balance", "robust"] = "robust"  # hpipm mode
-    qp_iter_max: int = 50
-    qp_tol: float | None = 1e-5  # hpipm res_g/b/d/m_max (None: the mode's tighter defaults): inexact QPs in the SQP;
+    qp_iter_max: int = bounded(50, min=1)
+    qp_tol: float | None = bounded(1e-5, gt=0.0)  # hpipm res_g/b/d/m_max (None: the mode's tighter defaults): inexact QPs in the SQP;
     # over Scenario II the command moved < 4e-4 rad, the solve got ~10 % faster (11 -> 9 IPM iterations)
-    qp_warm_start: int = 0  # hpipm warm_start: 0 cold, 1 primal guess, 2 primal-dual
+    qp_warm_start: int = bounded(0, min=0, max=2)  # hpipm warm_start: 0 cold, 1 primal guess, 2 primal-dual
     # The real-time iteration's single step is the full QP step, as in RTI schemes (the caller replays
     # its inputs and checks the plan, so no merit function is needed). With sqpmethod's line search
     # the Armijo test on its L1 merit often failed for the steps from the shifted guess (their
@@ -55,9 +56,9 @@ class SolverOptions:
     rti_line_search: bool = False
     # SQP iterations of a fallback level's solve (automation, safe stop; MPCC's chain): a short
     # solve that fails hands over to the next level within the cycle's budget instead of spending it
-    fallback_max_iter: int = 4
-    ipopt_tol: float = 1e-4
-    ipopt_max_iter: int = 100
+    fallback_max_iter: int = bounded(4, min=1)
+    ipopt_tol: float = bounded(1e-4, gt=0.0)
+    ipopt_max_iter: int = bounded(100, min=1)
     codegen: bool = True  # generated C, compiled once and cached on disk
     cache_dir: str | None = None  # default $HMPC_CACHE_DIR or ~/.cache/hmpc
     compile_flags: tuple[str, ...] = ("-O1",)

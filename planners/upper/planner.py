@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.geometry import RoadGeometry, wrap_angle
-from planners.types import PathStatus, PlanningInput, ReferencePath, RoadView, VehicleParams, ego_curvature
+from planners.types import PathStatus, PlanningInput, ReferencePath, RoadView, VehicleParams, bounded, ego_curvature
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
@@ -37,29 +37,32 @@ class UpperConfig:
     behind the ego, then pieces growing geometrically from ``fit_first_piece``.
     """
 
-    q_min: int = 6  # Q in {6..10}, Remark 3.2
-    q_max: int = 10
-    q_speed_step: float = 3.0  # [m/s] per extra row (our rule; the paper gives none)
-    horizon: float = 5.0  # lower level's horizon, Sec. 4.1.1 [s]; a PlannerConfig sets it from lower.horizon
-    min_length: float = 30.0  # shortest lattice [m]
-    length_margin: float = 5.0  # [m]
-    ds_min: float = 5.0  # bounds on Delta s_c [m]
-    ds_max: float = 15.0
-    w: int = 10  # evaluation points per spiral, Sec. 3.1.2 (paper: "constant positive integer")
-    alpha: tuple[float, float, float, float, float] = (12.0, 5.0, 0.5, 0.4, 0.4)  # Table 2
-    r_dynamic: float = math.sqrt(6.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
-    speed_gain: float = 6.0  # v0 + 6 of Sec. 3.1.4 [m/s]
-    stop_distance: float = math.inf  # a stop_station closer than this is a stop (paper: any)
-    alpha_route: float = 5.0  # beyond eq. (6): cost per lane between the path's last row and the route's lane
-    stop_decel: float = 1.5  # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
-    fit_pieces: int = 24  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
-    fit_order: int = 3  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
-    fit_first_piece: float = 2.5  # [m] first piece after the ego; later ones grow geometrically
-    fit_per_piece: int = 8  # least-squares samples per piece
-    back_length: float = 5.0  # straight run behind the ego [m]
-    end_margin: float = 10.0  # beyond v_max * horizon [m]
-    b_min: float = 0.05  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
-    nodes_per_spiral: int = 0  # nodes per chosen spiral for the fit; 0: reuse the w points
+    q_min: int = bounded(6, min=1)  # Q in {6..10}, Remark 3.2
+    q_max: int = bounded(10, min=1)
+    q_speed_step: float = bounded(3.0, gt=0.0)  # [m/s] per extra row (our rule; the paper gives none)
+    # lower level's horizon, Sec. 4.1.1 [s]; a PlannerConfig sets it from lower.horizon
+    horizon: float = bounded(5.0, gt=0.0)
+    min_length: float = bounded(30.0, gt=0.0)  # shortest lattice [m]
+    length_margin: float = bounded(5.0, min=0.0)  # [m]
+    ds_min: float = bounded(5.0, gt=0.0)  # bounds on Delta s_c [m]
+    ds_max: float = bounded(15.0, gt=0.0)
+    w: int = bounded(10, min=2)  # evaluation points per spiral, Sec. 3.1.2 (paper: "constant positive integer")
+    alpha: tuple[float, float, float, float, float] = bounded((12.0, 5.0, 0.5, 0.4, 0.4), min=0.0)  # Table 2
+    r_dynamic: float = bounded(math.sqrt(6.0), gt=0.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
+    speed_gain: float = bounded(6.0, min=0.0)  # v0 + 6 of Sec. 3.1.4 [m/s]
+    stop_distance: float = bounded(math.inf, min=0.0)  # a stop_station closer than this is a stop (paper: any)
+    # beyond eq. (6): cost per lane between the path's last row and the route's lane
+    alpha_route: float = bounded(5.0, min=0.0)
+    # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
+    stop_decel: float = bounded(1.5, gt=0.0)
+    fit_pieces: int = bounded(24, min=1)  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
+    fit_order: int = bounded(3, min=1)  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
+    fit_first_piece: float = bounded(2.5, min=0.0)  # [m] first piece after the ego; later ones grow geometrically
+    fit_per_piece: int = bounded(8, min=2)  # least-squares samples per piece
+    back_length: float = bounded(5.0, min=0.0)  # straight run behind the ego [m]
+    end_margin: float = bounded(10.0, min=0.0)  # beyond v_max * horizon [m]
+    b_min: float = bounded(0.05, gt=0.0)  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
+    nodes_per_spiral: int = bounded(0, min=0)  # nodes per chosen spiral for the fit; 0: reuse the w points
     spiral: SpiralOptions = field(default_factory=SpiralOptions)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 

@@ -19,6 +19,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from planners.types import bounded
+
 
 class SpiralStatus(IntEnum):
     """Outcome of one spiral problem (Sec. 3.1.1 lists the first three failures)."""
@@ -41,17 +43,17 @@ class SpiralOptions:
     is Apollo's method alone, with the miss check against an accurate integration afterwards.
     """
 
-    max_iter: int = 20
-    tol_pos: float = 1e-4  # [m]
-    tol_heading: float = 1e-6  # [rad]
-    miss_pos: float = 5e-3  # endpoint miss threshold against an accurate integration [m]
-    miss_heading: float = 1e-3  # [rad]
-    singular_det: float = 1e-10  # |det J| below this (scaled, see solve_spirals) is singular
-    circle_turn: float = 2.0 * np.pi  # turn from the start heading that counts as a circle [rad]
-    refine: int = 1  # 0: Apollo's Simpson-only Newton; 1: then polish on an accurate residual
-    switch_pos: float = 1e-2  # Simpson residual at which phase 2 starts [m]
-    switch_heading: float = 1e-3  # [rad]
-    accept_pos: float = 1e-2  # phase 2: a residual below this is finished by one last step [m]
+    max_iter: int = bounded(20, min=1)
+    tol_pos: float = bounded(1e-4, gt=0.0)  # [m]
+    tol_heading: float = bounded(1e-6, gt=0.0)  # [rad]
+    miss_pos: float = bounded(5e-3, gt=0.0)  # endpoint miss threshold against an accurate integration [m]
+    miss_heading: float = bounded(1e-3, gt=0.0)  # [rad]
+    singular_det: float = bounded(1e-10, gt=0.0)  # |det J| below this (scaled, see solve_spirals) is singular
+    circle_turn: float = bounded(2.0 * np.pi, gt=0.0)  # turn from the start heading that counts as a circle [rad]
+    refine: int = bounded(1, min=0, max=1)  # 0: Apollo's Simpson-only Newton; 1: then polish on an accurate residual
+    switch_pos: float = bounded(1e-2, gt=0.0)  # Simpson residual at which phase 2 starts [m]
+    switch_heading: float = bounded(1e-3, gt=0.0)  # [rad]
+    accept_pos: float = bounded(1e-2, gt=0.0)  # phase 2: a residual below this is finished by one last step [m]
 
     def __post_init__(self) -> None:
         for name in ("max_iter", "tol_pos", "tol_heading", "miss_pos", "miss_heading",
