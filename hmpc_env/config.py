@@ -357,6 +357,8 @@ def _own_check(err: dict, model, prefix: tuple, source: str, labels: dict | None
     if err["type"] not in RANGE_ERRORS or not all(isinstance(p, str) for p in keys):
         return None
     cls = _CLASS_OF.get(_model_at(model, keys[:-1]))
+    if cls in SHORTCUTS and keys[-1] not in {f.name for f in dataclasses.fields(cls)}:
+        cls = SHORTCUTS[cls][1]  # planner.beta41: MPCCWeights checks it, named as the shortcut
     if cls is None or keys[-1] not in {f.name for f in dataclasses.fields(cls)}:
         return None
     try:

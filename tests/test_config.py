@@ -146,7 +146,7 @@ def test_list_keys_shows_types_defaults_ranges_and_planner_keys(capsys):
     ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
     ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708"),
     ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
-    ("planner.beta41=-1", r"key 'planner\.beta41' = -1 is below its minimum 0"),
+    ("planner.beta41=-1", r"--set planner\.beta41=-1: planner\.beta41 must be a finite number >= 0"),
     # a key whose class checks it too keeps that check's reason
     ("planner.lower.slack_l1=10", r"planner\.lower\.slack_l1 must be >= 100 \(a small L1 penalty buys constraint"),
     ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be in \(0, 1\]"),
