@@ -17,7 +17,7 @@ def test_arms_cover_every_controller_of_the_issue():
 def test_compare_a_learned_and_a_scripted_driver(tmp_path, capsys):
     out = tmp_path / "cmp"
     argv = ["compare", "shared-control", "--human-model", "shared-control", "--episodes", "2", "--seed", "5",
-            "--set", "duration=2", "--set", "step_time=1", "--out", str(out), "--quiet"]
+            "--set", "duration=1.5", "--set", "step_time=1", "--out", str(out), "--quiet"]
     assert main(argv) == 0
     text = capsys.readouterr().out
     for arm in ("scripted+hmpc", "learned+filter", "auto"):

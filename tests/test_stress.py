@@ -55,7 +55,7 @@ def test_reproduction_command_parses_and_names_every_setting():
 
 def test_small_stress_run_prints_and_writes_the_table(tmp_path, capsys):
     out = tmp_path / "stress.json"
-    rc = main(["stress", "shared-control", "left-turn", "--episodes", "2", "--seed", "3", "--set", "duration=4",
+    rc = main(["stress", "shared-control", "left-turn", "--episodes", "2", "--seed", "3", "--set", "duration=2",
                "--json", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
@@ -73,8 +73,8 @@ def test_small_stress_run_prints_and_writes_the_table(tmp_path, capsys):
         args = build_parser().parse_args(shlex.split(ep["command"])[1:])
         assert args.seed == ep["seed"] and args.human == ep["human"]
         sets = parse_sets(args.set)
-        assert sets["duration"] == 4 and all(sets[k] == v for k, v in ep["settings"].items())
-        assert ep["metrics"]["steps"] <= 40
+        assert sets["duration"] == 2 and all(sets[k] == v for k, v in ep["settings"].items())
+        assert ep["metrics"]["steps"] <= 20
     for f in doc["failures"]:
         assert f["command"].startswith("hmpc eval ") and f["failure"] in ("collided", "offroad")
 

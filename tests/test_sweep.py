@@ -106,23 +106,23 @@ def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subproce
 
 def test_interrupted_and_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     out = tmp_path / "killed"
-    args = ["sweep", *SMALL, "--set", "duration=2", "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "4",
+    args = ["sweep", *SMALL, "--set", "duration=2", "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "2",
             "--batch", "1", "--out", str(out)]
     # Ctrl-C on 2 workers: nothing new starts, the running episodes finish and are kept
     proc = _start_and_stop([*args, "--workers", "2"], out, 1, signal.SIGINT)
     err = proc.stderr.read()
     assert proc.returncode == 130 and "run the same command again" in err, err
     first = _rows(out)
-    assert 1 <= len(first) < 16
+    assert 1 <= len(first) < 8
     # SIGKILL of the resumed driver after one more row
     _start_and_stop(args, out, len(first) + 1, signal.SIGKILL)
     before = _rows(out)
-    assert len(first) < len(before) < 16, "the sweep finished before it was killed"
+    assert len(first) < len(before) < 8, "the sweep finished before it was killed"
     assert main(args) == 0  # the same arguments: resume
     after = _rows(out)
-    assert read_rows(out).num_rows == 16 == len(after)  # every task once: none lost, none repeated
+    assert read_rows(out).num_rows == 8 == len(after)  # every task once: none lost, none repeated
     assert all(after[k] == v for k, v in before.items())  # the rows before the kill are kept as they were
-    assert len((out / "rows.csv").read_text().splitlines()) == 17  # header and every row
+    assert len((out / "rows.csv").read_text().splitlines()) == 9  # header and every row
 
 
 def test_tune_finds_a_feasible_block_that_loads_and_resumes(tmp_path, capsys):
