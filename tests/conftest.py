@@ -1,15 +1,25 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the order of the tests under pytest-xdist."""
 from __future__ import annotations
+
+import os
 
 import pytest
 
 from planners.lower.mpcc import MPCC, MPCCConfig
 
 
-@pytest.fixture(scope="module")
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``-n``), the tests marked ``slow`` go first, so that the workers do not
+    end on one long test while the others wait (the longest first balances best); within each
+    part the order is as written. A single process keeps the written order."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
+@pytest.fixture(scope="session")
 def mpcc() -> MPCC:
-    """One MPCC per test module, solvers prepared, with no wall-clock budget: these tests check
-    what each level solves, not the machine's load."""
+    """One MPCC per test process, solvers prepared, with no wall-clock budget: these tests check
+    what each level solves, not the machine's load. Tests take it through ``planner`` (reset)."""
     m = MPCC(MPCCConfig(budget_ms=1000.0))
     m.prepare()
     return m

@@ -87,3 +87,16 @@ def test_hmpc_list_keys(capsys):
     out = capsys.readouterr().out
     assert "step_angle_deg" in out and "36" in out and "driver steps to" in out
     assert "planner.lower.boundary_margin" in out and "adapter.yield_margin" in out and "reward.collision" in out
+
+
+def test_the_tests_plan_with_the_iteration_budget():
+    """tests/conftest.py's autouse fixture, in every process that runs tests (a single one or each
+    pytest-xdist worker): an env's planner runs with the deterministic iteration budget."""
+    env = gym.make("HMPCSharedControl-v0")
+    assert policy_for(env).planner.config.lower.budget == "iterations"
+
+
+@pytest.mark.wall_budget
+def test_a_wall_budget_test_keeps_the_scenarios_budget():
+    env = gym.make("HMPCSharedControl-v0")
+    assert policy_for(env).planner.config.lower.budget == "wall"

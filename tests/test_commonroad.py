@@ -117,6 +117,7 @@ def test_a_file_without_a_planning_problem_is_reported_not_counted(shared_scenar
     assert load(shared_scenario("DEU_TestIntersectionInteract-3_1_T-1.xml")).unusable == "the start is on no lanelet"
 
 
+@pytest.mark.slow
 def test_hmpc_commonroad_writes_a_solution_the_checker_accepts(shared_scenario, tmp_path, capsys):
     from commonroad.common.solution import CommonRoadSolutionReader
     from commonroad_dc.feasibility.solution_checker import valid_solution

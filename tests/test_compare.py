@@ -2,6 +2,8 @@
 on the sweep engine (issue 12 item 5)."""
 from __future__ import annotations
 
+import pytest
+
 from hmpc_env.cli import main
 from hmpc_env.compare import arms
 from hmpc_env.sweep.store import read_rows
@@ -14,6 +16,7 @@ def test_arms_cover_every_controller_of_the_issue():
     assert {a.controller for a in arms("lane-keep", "m.zip", None)} == {"human", "hmpc", "blend", "filter", "auto"}
 
 
+@pytest.mark.slow
 def test_compare_a_learned_and_a_scripted_driver(tmp_path, capsys):
     out = tmp_path / "cmp"
     argv = ["compare", "shared-control", "--human-model", "shared-control", "--episodes", "2", "--seed", "5",

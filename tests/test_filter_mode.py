@@ -13,6 +13,9 @@ from planners.lower.solvers import SolverOptions
 from planners.types import HumanInput, PlanLevel
 from planners.warmup import straight_input
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("filter_mode")
+
 
 @pytest.fixture(scope="module")
 def planners():

@@ -17,6 +17,9 @@ from hmpc_env.envs.spaces import to_normalized, to_physical
 from hmpc_env.humans.likeness import Imperfections
 from planners.types import VehicleParams
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("rl")
+
 
 def _episode_return(env_id: str, config: dict, policy, seed: int = 0) -> tuple[float, dict]:
     env = gym.make(env_id, config=config)
@@ -138,6 +141,7 @@ def trained(tmp_path_factory):
     return {"path": out, "model": model, "learned": learned, "random": random}
 
 
+@pytest.mark.slow
 def test_short_training_beats_a_random_policy(trained):
     assert trained["learned"] > trained["random"] + 20, trained
     side = json.loads(trained["path"].with_suffix(".json").read_text())
@@ -147,6 +151,7 @@ def test_short_training_beats_a_random_policy(trained):
     assert list((trained["path"].parent / "sc-checkpoints").glob("sc_*_steps.zip"))
 
 
+@pytest.mark.slow
 def test_save_load_round_trip_drives_as_trained(trained):
     from hmpc_env.humans import make_human
     from hmpc_env.humans.learned import load_model
@@ -173,6 +178,7 @@ def test_save_load_round_trip_drives_as_trained(trained):
     assert np.allclose(env.unwrapped.human_proposal(), first)  # deterministic by default
 
 
+@pytest.mark.slow
 def test_learned_human_errors_name_the_file(trained, tmp_path):
     with pytest.raises(ConfigError, match="no such model file"):
         gym.make("HMPCSharedControl-v0", config={"human": f"model:{tmp_path / 'none.zip'}"})
@@ -199,6 +205,7 @@ def test_learned_human_errors_name_the_file(trained, tmp_path):
         gym.make("HMPCSharedControl-v0", config={"human": f"model:{copy}"}).reset(seed=0)
 
 
+@pytest.mark.slow
 def test_learned_human_in_eval_and_stress(trained, capsys, tmp_path):
     from hmpc_env.cli import main
 

@@ -6,6 +6,9 @@ from hmpc_env.road import builders
 from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
 from planners.geometry import body_corners
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("road")
+
 
 @pytest.fixture(scope="module")
 def roads():

@@ -54,6 +54,7 @@ def test_bad_specs_are_clear_errors_naming_the_spec(tmp_path, capsys, args, word
     assert not (tmp_path / "s" / "rows").exists()  # nothing ran
 
 
+@pytest.mark.slow
 def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     """The deterministic budget: every row but its timings is the same on any backend and worker
     count; a worker retunes its planner between points instead of building another."""
@@ -104,6 +105,7 @@ def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subproce
     return proc
 
 
+@pytest.mark.slow
 def test_interrupted_and_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     out = tmp_path / "killed"
     args = ["sweep", *SMALL, "--set", "duration=2", "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "2",

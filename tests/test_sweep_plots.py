@@ -16,6 +16,9 @@ from hmpc_env.cli import main
 from hmpc_env.config import ConfigError
 from hmpc_env.sweep.plots import pareto_front, plot_sweep, read_sweep
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("sweep_plots")
+
 SEEDS = 2
 
 

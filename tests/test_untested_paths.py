@@ -21,6 +21,9 @@ from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, PathSta
 from planners.warmup import straight_input
 from tests.mpcc_checks import body_corners, violations
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("untested_paths")
+
 
 def _counting_upper(monkeypatch, fail_at=()):
     """Count the upper level's calls; raise on the calls numbered in ``fail_at`` (0-based)."""

@@ -7,6 +7,9 @@ carla = pytest.importorskip("carla")
 from hmpc_env.road.opendrive import load_xodr
 from hmpc_env.road.opendrive.carla_oracle import compare_with_carla, driving_successor_pairs
 
+# its module-scoped fixture is built once: under xdist every test of the module runs in one worker
+pytestmark = pytest.mark.xdist_group("carla_oracle")
+
 MAPS = sample_maps()
 
 
