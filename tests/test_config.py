@@ -64,6 +64,16 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("ego_speed=99", r"key 'ego_speed' = 99 is above its maximum 16\.67"),
     ("human=nobody", r"--set human=nobody: key 'human' = 'nobody' is not a driver"),
     ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human', 'blend' or 'filter'"),
+    # ranges of the planner's, adapter's and vehicle's keys (planners.types.bounded)
+    ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
+    ("planner.upper.alpha_route=-1", r"key 'planner\.upper\.alpha_route' = -1 is below its minimum 0$"),
+    ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
+    ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708"),
+    ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
+    ("planner.beta41=-1", r"--set planner\.beta41=-1: planner\.beta41 must be a finite number >= 0"),
+    # a key whose class checks it too keeps that check's reason
+    ("planner.lower.slack_l1=10", r"planner\.lower\.slack_l1 must be >= 100 \(a small L1 penalty buys constraint"),
+    ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be in \(0, 1\]"),
 ])
 def test_set_errors_name_the_item_and_the_key(item, message):
     with pytest.raises(ConfigError, match=message):
@@ -138,22 +148,6 @@ def test_list_keys_shows_types_defaults_ranges_and_planner_keys(capsys):
     line = next(x for x in out.splitlines() if x.startswith("oncoming_speed "))
     assert "[0, 16.67]" in line and "oncoming vehicle" in line
     assert "adapter.yield_margin" in out and "reward.offroad" in out
-
-
-@pytest.mark.parametrize("item, message", [
-    ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
-    ("planner.upper.alpha_route=-1", r"key 'planner\.upper\.alpha_route' = -1 is below its minimum 0$"),
-    ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
-    ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708"),
-    ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
-    ("planner.beta41=-1", r"--set planner\.beta41=-1: planner\.beta41 must be a finite number >= 0"),
-    # a key whose class checks it too keeps that check's reason
-    ("planner.lower.slack_l1=10", r"planner\.lower\.slack_l1 must be >= 100 \(a small L1 penalty buys constraint"),
-    ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be in \(0, 1\]"),
-])
-def test_out_of_range_values_are_rejected_naming_the_key(item, message):
-    with pytest.raises(ConfigError, match=message):
-        _set("left-turn", item)
 
 
 NUMBER = re.compile(r"(int|float|list\[(\d+ x )?(int|float)\])( \| null)?")
