@@ -137,6 +137,7 @@ def test_hud_screenshot_shows_the_intervention_bar_grow():
     assert bar(last) > 5 * bar(first) + 300
 
 
+@pytest.mark.slow
 def test_play_records_and_replay_draws_a_video(tmp_path, capsys):
     path, video = tmp_path / "drive.npz", tmp_path / "replay.gif"
     assert main(["play", "shared-control", "--controller", "human", "--max-steps", "15", "--fast",

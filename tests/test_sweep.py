@@ -127,6 +127,7 @@ def test_interrupted_and_killed_sweep_resumes_without_losing_or_repeating_a_row(
     assert len((out / "rows.csv").read_text().splitlines()) == 9  # header and every row
 
 
+@pytest.mark.slow
 def test_tune_finds_a_feasible_block_that_loads_and_resumes(tmp_path, capsys):
     out = tmp_path / "tune"
     args = ["tune", *SMALL, "--range", "planner.beta41=0.1:10:log", "--range", "planner.beta5=0.05:1",
