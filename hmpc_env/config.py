@@ -354,7 +354,9 @@ def _own_check(err: dict, model, prefix: tuple, source: str, labels: dict | None
     (``__post_init__``), which says why (a safety key's guard), when that check rejects the
     value too; else None."""
     keys = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-    if err["type"] not in RANGE_ERRORS or not all(isinstance(p, str) for p in keys):
+    value = err["input"]
+    if (err["type"] not in RANGE_ERRORS or not all(isinstance(p, str) for p in keys)
+            or not isinstance(value, (int, float))):  # a string "1e6" is checked in its number's form only
         return None
     cls = _CLASS_OF.get(_model_at(model, keys[:-1]))
     if cls in SHORTCUTS and keys[-1] not in {f.name for f in dataclasses.fields(cls)}:
@@ -362,7 +364,7 @@ def _own_check(err: dict, model, prefix: tuple, source: str, labels: dict | None
     if cls is None or keys[-1] not in {f.name for f in dataclasses.fields(cls)}:
         return None
     try:
-        dataclasses.replace(cls(), **{keys[-1]: err["input"]})
+        dataclasses.replace(cls(), **{keys[-1]: value})
     except (ValueError, TypeError, ArithmeticError) as own:
         path = prefix + keys[:-1]
         msg = _post_init_message(own, cls, path)
