@@ -166,6 +166,7 @@ def test_bad_recordings_and_a_missing_gamepad_are_clear_errors(tmp_path, capsys)
     assert "no gamepad" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # trains a network
 def test_behaviour_cloning_reproduces_the_recorded_human(tmp_path):
     from stable_baselines3 import PPO
 

@@ -6,11 +6,11 @@ import pytest
 from xodr_fuzz import base_maps, cases, real_maps, run_case
 from xodr_samples import maps_dir
 
-CASES = 500
+CASES = 100  # per seed: 500 in a full run (five seeds), seed 0's 100 in the fast loop (-m "not slow")
 LIMIT_S = 1.0
 
 
-@pytest.mark.parametrize("seed", [0])
+@pytest.mark.parametrize("seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4))])
 def test_mutated_maps_give_a_network_or_a_located_opendrive_error(seed):
     maps = base_maps() | real_maps(maps_dir(), max_bytes=15_000)
     counts, failures = Counter(), []
