@@ -33,7 +33,7 @@ def _write_rows(folder, rows: list[dict]) -> None:
 def sweep_dir(tmp_path_factory):
     folder = tmp_path_factory.mktemp("sweep") / "sweep"
     assert main(["sweep", "shared-control", "--grid", "planner.beta41=0.5,4", "--grid", "planner.beta5=0.1,1",
-                 "--episodes", str(SEEDS), "--set", "duration=1.5", "--set", "step_time=0.3", "--out", str(folder)]) == 0
+                 "--episodes", str(SEEDS), "--set", "duration=1", "--set", "step_time=0.3", "--out", str(folder)]) == 0
     table = pyarrow.dataset.dataset(folder / "rows", format="parquet").to_table()
     row = table.slice(0, 1).to_pylist()[0]
     metrics = [f.name for f in table.schema if pa.types.is_floating(f.type) or pa.types.is_boolean(f.type)]
