@@ -98,5 +98,6 @@ def test_the_tests_plan_with_the_iteration_budget():
 
 @pytest.mark.wall_budget
 def test_a_wall_budget_test_keeps_the_scenarios_budget():
-    env = gym.make("HMPCSharedControl-v0")
-    assert policy_for(env).planner.config.lower.budget == "wall"
+    from hmpc_env import policy
+
+    assert policy.planner_config_for(gym.make("HMPCSharedControl-v0")).lower.budget == "wall"
