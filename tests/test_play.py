@@ -137,6 +137,7 @@ def test_hud_screenshot_shows_the_intervention_bar_grow():
     assert bar(last) > 5 * bar(first) + 300
 
 
+@pytest.mark.slow
 def test_play_records_and_replay_draws_a_video(tmp_path, capsys):
     path, video = tmp_path / "drive.npz", tmp_path / "replay.gif"
     assert main(["play", "shared-control", "--controller", "human", "--max-steps", "15", "--fast",
@@ -165,6 +166,7 @@ def test_bad_recordings_and_a_missing_gamepad_are_clear_errors(tmp_path, capsys)
     assert "no gamepad" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # trains a network
 def test_behaviour_cloning_reproduces_the_recorded_human(tmp_path):
     from stable_baselines3 import PPO
 
