@@ -59,28 +59,31 @@ def draw_settings(scenario: str, fields: dict, rng: np.random.Generator, human: 
         _, lo, hi = fields[key]
         return min(max(value, lo if lo is not None else value), hi if hi is not None else value)
 
+    def pick(key, value):  # rounded for the command line, then clipped: a rounded 16.67 is 16.7, above its max
+        return clip(key, round(value, 1))
+
     drawn = str(rng.choice(HUMAN_KINDS, p=HUMAN_WEIGHTS))
     human = human or drawn
     limit = fields.get("speed_limit", fields.get("default_speed_limit", (None,)))[0]
     top = float(limit) if limit else 1.2 * float(fields["ego_speed"][0])
-    out: dict = {"ego_speed": round(clip("ego_speed", float(rng.uniform(0.3, 1.0)) * top), 1),
+    out: dict = {"ego_speed": pick("ego_speed", float(rng.uniform(0.3, 1.0)) * top),
                  "traffic": int(rng.integers(0, MAX_TRAFFIC + 1))}
     if "oncoming_speed" in fields:  # left turn: how fast, and how far from the junction at reset
-        out["oncoming_speed"] = round(clip("oncoming_speed", float(rng.uniform(0.0, 9.0))), 1)
+        out["oncoming_speed"] = pick("oncoming_speed", float(rng.uniform(0.0, 9.0)))
     if "oncoming_gap" in fields:
-        out["oncoming_gap"] = round(clip("oncoming_gap", float(rng.uniform(5.0, 30.0))), 1)
+        out["oncoming_gap"] = pick("oncoming_gap", float(rng.uniform(5.0, 30.0)))
     if human == "step-steer":
         duration = float(fields["duration"][0])
         if "step_time" in fields:
-            out["step_time"] = round(clip("step_time", float(rng.uniform(1.0, max(duration - 4.0, 1.5)))), 1)
+            out["step_time"] = pick("step_time", float(rng.uniform(1.0, max(duration - 4.0, 1.5))))
         if "step_angle_deg" in fields:
             angle = float(rng.uniform(10.0, 36.0)) * float(rng.choice([-1.0, 1.0]))
-            out["step_angle_deg"] = round(clip("step_angle_deg", angle), 1)
+            out["step_angle_deg"] = pick("step_angle_deg", angle)
     if "obstacle_s" in fields:  # stationary cars: the first 30-70 m ahead, the next 30-80 m further
         start = float(fields.get("ego_start", (0.0,))[0])
         first = start + float(rng.uniform(30.0, 70.0))
         second = first + float(rng.uniform(30.0, 80.0))
-        out["obstacle_s"] = [round(clip("obstacle_s", first), 1), round(clip("obstacle_s", second), 1)]
+        out["obstacle_s"] = [pick("obstacle_s", first), pick("obstacle_s", second)]
         if "obstacle_lanes" in fields:
             out["obstacle_lanes"] = [int(v) for v in rng.integers(0, 2, size=2)]
     return human, out
@@ -177,12 +180,15 @@ def run_job(job: dict) -> dict:
     """One stress episode: configure the (reused) env with the drawn settings and run it."""
     from hmpc_env.runner import run_episode
 
-    env, controller, file_config = _env_and_controller(job["scenario"], job["controller"], job["fixed"])
-    base = env.unwrapped
-    base.scenario = file_config  # the drawn keys apply on the file's values, not the last episode's
-    base.configure({**job["overrides"], "human": job["human"]})
-    ep = run_episode(env, controller, job["seed"])
     out = {k: job[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
+    try:
+        env, controller, file_config = _env_and_controller(job["scenario"], job["controller"], job["fixed"])
+        base = env.unwrapped
+        base.scenario = file_config  # the drawn keys apply on the file's values, not the last episode's
+        base.configure({**job["overrides"], "human": job["human"]})
+        ep = run_episode(env, controller, job["seed"])
+    except Exception as exc:  # noqa: BLE001 - one episode's error is its row's, not the end of the run
+        return {**out, "metrics": None, "cycle_ms": [], "error": f"{type(exc).__name__}: {exc}"}
     out["metrics"] = ep.metrics
     out["cycle_ms"] = [float(s["cycle_ms"]) for s in ep.steps if "cycle_ms" in s]
     if ep.metrics["collided"]:
@@ -250,7 +256,11 @@ def table_rows(results: list[dict], total: bool = True) -> list[dict]:
     if total and len(groups) > 1:
         groups[("all", "all")] = list(results)
     rows = []
-    for (scenario, human), rs in groups.items():
+    for (scenario, human), every in groups.items():
+        rs = [r for r in every if r.get("metrics") is not None]
+        if not rs:
+            rows.append({"scenario": scenario, "human": human, "episodes": 0, "errors": len(every), "levels": {}})
+            continue
         ms = [r["metrics"] for r in rs]
         counts: dict = defaultdict(int)
         for m in ms:
@@ -260,7 +270,7 @@ def table_rows(results: list[dict], total: bool = True) -> list[dict]:
         fallbacks = sum(m.get("fallbacks", 0) for m in ms)
         cycles = np.array([c for r in rs for c in r["cycle_ms"]], dtype=float)
         rows.append({
-            "scenario": scenario, "human": human, "episodes": len(rs),
+            "scenario": scenario, "human": human, "episodes": len(rs), "errors": len(every) - len(rs),
             "collisions": sum(bool(m["collided"]) for m in ms),
             "unavoidable": sum(bool(r.get("collision", {}).get("unavoidable")) for r in rs),
             "offroad": sum(bool(m["offroad"]) for m in ms),
@@ -283,6 +293,10 @@ def failures(results: list[dict]) -> list[dict]:
     out = []
     for r in results:
         m = r["metrics"]
+        if m is None:  # the episode raised: its error, and the command that reproduces it
+            out.append({"scenario": r["scenario"], "human": r["human"], "seed": r["seed"], "failure": "error",
+                        "unavoidable": False, "collision": None, "error": r["error"], "command": r["command"]})
+            continue
         if not (m["collided"] or m["offroad"]):
             continue
         what = "collided" if m["collided"] else "offroad"
@@ -303,17 +317,19 @@ def failure_line(f: dict) -> str:
                     f"({col['ego_lateral_m']:+.2f} m); other at x={col['other_x_m']:+.1f} m y={col['other_y_m']:+.1f} m, "
                     f"{col['other_speed_mps']:.1f} m/s")
         head += f" ({tag})"
+    elif f["failure"] == "error":
+        head += f" ({f['error']})"
     else:
         head += f" (margin {f['min_boundary_margin_m']:.2f} m)"
     return f"{head}\n    {f['command']}"
 
 
 LEVEL_COLUMNS = tuple(f"level_{name}" for name in ("shared", "auto", "safe_stop", "shifted", "brake", "human"))
-STRESS_KEYS = ("scenario", "human", "episodes", "collisions", "unavoidable", "offroad", "arrival_rate",
+STRESS_KEYS = ("scenario", "human", "episodes", "errors", "collisions", "unavoidable", "offroad", "arrival_rate",
                *LEVEL_COLUMNS, "fallback_share", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
                "obstacle_brakes", "max_lat_acc_obstacle_brake_mps2",
                "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max")
-STRESS_SHORT = {"episodes": "eps", "collisions": "coll", "unavoidable": "unavoid", "arrival_rate": "arrive",
+STRESS_SHORT = {"episodes": "eps", "errors": "err", "collisions": "coll", "unavoidable": "unavoid", "arrival_rate": "arrive",
                 "fallback_share": "fb_share", "max_lat_acc_solved_mps2": "lat_solved",
                 "max_lat_acc_fallback_mps2": "lat_fb", "obstacle_brakes": "ob_brk",
                 "max_lat_acc_obstacle_brake_mps2": "lat_ob", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",

@@ -2,11 +2,23 @@
 import json
 import shlex
 
+import numpy as np
 import pytest
 
 from hmpc_env.cli import build_parser, main, parse_sets
 from hmpc_env.config import ConfigError
-from hmpc_env.stress import HUMAN_KINDS, draw_settings, episode_rng, make_jobs, reproduce_command, scenario_fields
+from hmpc_env.stress import (
+    HUMAN_KINDS,
+    draw_settings,
+    episode_rng,
+    failures,
+    make_jobs,
+    reproduce_command,
+    run_job,
+    scenario_fields,
+    table_rows,
+)
+from scenarios import scenario_names
 
 ROW_KEYS = {"scenario", "human", "episodes", "collisions", "unavoidable", "offroad", "arrival_rate", "levels",
             "fallbacks", "fallback_share", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2", "cycle_ms_p50",
@@ -40,6 +52,40 @@ def test_drawn_settings_stay_inside_every_scenarios_key_ranges():
             human, settings = draw_settings(scenario, fields, episode_rng(0, scenario, k))
             env = _make_env(scenario, {**settings, "human": human}, render=False)  # raises on a bad value
             assert env.unwrapped.scenario.human == human
+    # the extreme draws of every range, against the config layer's bounds (no env): a drawn 16.67
+    # m/s rounded to 16.7, above ego_speed's maximum, once ended a 98-episode stress run
+    from hmpc_env.config import load_scenario
+
+    class Extreme:  # a Generator that always draws the top (or the bottom) of each range
+        def __init__(self, top):
+            self.top = top
+
+        def uniform(self, lo, hi):
+            return hi if self.top else lo
+
+        def integers(self, lo, hi, size=None):
+            v = hi - 1 if self.top else lo
+            return np.full(size, v) if size else v
+
+        def choice(self, options, p=None):
+            return options[-1 if self.top else 0]
+
+    for scenario in scenario_names():
+        fields = scenario_fields(scenario)
+        for top in (True, False):
+            for human in HUMAN_KINDS:
+                _, settings = draw_settings(scenario, fields, Extreme(top), human)
+                load_scenario(scenario, overrides=settings)
+
+
+def test_an_episode_that_raises_is_a_row_not_the_end_of_the_run():
+    job = make_jobs(["shared-control"], 1, 0, "hmpc", {"duration": 1})[0]
+    job["overrides"] = {**job["overrides"], "ego_speed": "fast"}  # fails in the worker's configure
+    out = run_job(job)
+    assert out["metrics"] is None and "ego_speed" in out["error"]
+    rows, fails = table_rows([out]), failures([out])
+    assert rows[0]["errors"] == 1 and rows[0]["episodes"] == 0
+    assert fails[0]["failure"] == "error" and fails[0]["command"].startswith("hmpc eval shared-control")
 
 
 def test_reproduction_command_parses_and_names_every_setting():
@@ -60,7 +106,7 @@ def test_small_stress_run_prints_and_writes_the_table(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     head = text.splitlines()[0].split()
-    assert head[:7] == ["scenario", "human", "eps", "coll", "unavoid", "offroad", "arrive"]
+    assert head[:8] == ["scenario", "human", "eps", "err", "coll", "unavoid", "offroad", "arrive"]
     assert {"fb_share", "lat_solved", "lat_fb", "ms_p50", "ms_p99", "ms_max"} <= set(head)
     doc = json.loads(out.read_text())  # strict JSON: NaN would not parse with the default hook either way
     assert doc["seed"] == 3 and doc["scenarios"] == ["shared-control", "left-turn"]
