@@ -77,6 +77,8 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     assert labels == {(0, "planner.beta41=0.2 planner.beta6=4"), (1, "planner.beta41=5 planner.beta6=4")}
     by_point = {row["point"]: row["intervention_steer_mean_deg"] for row in one.values() if row["seed"] == 5}
     assert len({round(v, 6) for v in by_point.values()}) > 1  # the weights matter
+    for out in outs.values():  # the worker's CPU time is recorded beside the wall time, on every backend
+        assert all(0.0 < r["cpu_s"] <= 2 * r["elapsed_s"] for r in read_rows(out).to_pylist())
     spec = read_spec(outs["one"])
     assert spec["swept"] == ["planner.beta41", "planner.beta6"] and spec["grid"]["planner.beta41"] == [0.2, 5]
     assert ds.dataset(outs["one"] / "rows", format="parquet").to_table().num_rows == 4  # the plots' reader
@@ -85,6 +87,21 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     # a different sweep in the same folder is refused
     assert main(["sweep", *SMALL, "--grid", "planner.beta41=1", "--out", str(outs["one"])]) == 2
     assert "holds a different sweep" in capsys.readouterr().err
+
+
+def test_ray_actors_run_at_the_drivers_priority_not_rays_worker_niceness():
+    """Ray starts workers at niceness +15: on a shared machine an episode in an actor then waits
+    for a core a pool worker gets. The actors keep the raylet's niceness (a local Ray's: ours)."""
+    pytest.importorskip("ray")
+    from hmpc_env.sweep.backends import RayBackend
+
+    backend = RayBackend(workers=1)
+    try:
+        actor = backend.actors[0]
+        nice = backend.ray.get(actor.__ray_call__.remote(lambda self: os.nice(0)))
+    finally:
+        backend.close()
+    assert nice == os.nice(0)
 
 
 def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subprocess.Popen:

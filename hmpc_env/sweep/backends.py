@@ -11,6 +11,10 @@ row as it finishes (any order); ``backend.close()`` stops the workers.
   cluster (``address``: ``auto`` or ``ray://host:10001``) or a local Ray started here. The compiled
   solvers are cached on disk per node (``HMPC_CACHE_DIR``), so each node builds them once: the
   first actor on a node builds, the others wait on the build's file lock and load it.
+  The actors run at their raylet's priority, as pool workers run at the driver's: Ray starts its
+  worker processes at niceness +15 by default (``RAY_worker_niceness``), below every other job on
+  the node, so that on a shared machine an episode in an actor waited for a core that a pool
+  worker got (see :data:`ACTOR_ENV`).
 """
 from __future__ import annotations
 
@@ -86,6 +90,12 @@ def _result(fut) -> dict:
                           "run the same command again to resume") from None
 
 
+# Set in each actor's runtime env (merged with the job's, e.g. ``ray job submit --working-dir``): Ray's
+# core worker calls nice(RAY_worker_niceness) at start-up, default 15; 0 keeps the raylet's niceness
+# (a local Ray's raylet has the driver's: ``nice hmpc sweep --backend ray`` still lowers the sweep).
+ACTOR_ENV = {"RAY_worker_niceness": "0"}
+
+
 class _Worker:
     """A Ray actor: one process that keeps its envs and planners across tasks."""
 
@@ -113,7 +123,7 @@ class RayBackend:
             else:  # a local Ray with one CPU per worker; its processes inherit this one's environment
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         self._running: dict = {}
-        actor: Any = ray.remote(num_cpus=1)(_Worker)
+        actor: Any = ray.remote(num_cpus=1, runtime_env={"env_vars": ACTOR_ENV})(_Worker)
         self.actors: list[Any] = [actor.remote() for _ in range(workers)]
 
     def run(self, tasks: list[dict]) -> Iterator[dict]:

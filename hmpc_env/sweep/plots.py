@@ -41,7 +41,7 @@ MAX_LEVELS = 10  # a swept key with more distinct values (a random search) is bi
 BINS = 6
 # columns of a row that are bookkeeping, not metrics
 META = ("task_id", "point", "point_label", "scenario", "human", "controller", "seed", "version", "error",
-        "elapsed_s", "config")
+        "elapsed_s", "cpu_s", "config")
 
 
 @dataclass

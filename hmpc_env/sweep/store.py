@@ -60,7 +60,7 @@ def _metric_types() -> dict[str, str]:
 
 ID_TYPES = {"task_id": "string", "point": "int64", "point_label": "string", "scenario": "string", "human": "string",
             "controller": "string", "seed": "int64", "version": "string", "error": "string", "elapsed_s": "float64",
-            "config": "string"}
+            "cpu_s": "float64", "config": "string"}
 
 
 def schema_for(swept: dict[str, str]):

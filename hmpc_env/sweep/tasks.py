@@ -11,7 +11,7 @@ import time
 
 from hmpc_env.sweep.spec import Point, column_values, swept_types, task_overrides
 
-TIMING_COLUMNS = ("elapsed_s", "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max", "cycle_upper_ms_p50",
+TIMING_COLUMNS = ("elapsed_s", "cpu_s", "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max", "cycle_upper_ms_p50",
                   "cycle_upper_ms_p99", "cycle_upper_ms_max", "cycle_lower_ms_p50", "cycle_lower_ms_p99",
                   "cycle_lower_ms_max")  # the columns that depend on the machine's load
 
@@ -91,7 +91,7 @@ def run_task(task: dict) -> dict:
     from hmpc_env.provenance import package_version, provenance
     from hmpc_env.runner import run_episode
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = {k: task[k] for k in ("task_id", "point", "point_label", "scenario", "controller", "seed")}
     row.update(human=task["human"], version=package_version(), error=None, **task["values"])
     try:
@@ -103,4 +103,7 @@ def run_task(task: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - a failed episode is a row, not the end of the sweep
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["elapsed_s"] = time.perf_counter() - t0
+    # the worker process's CPU time (all its threads: a Ray worker's own included); elapsed_s minus
+    # this is time spent waiting for a core, which on a shared machine depends on the other jobs
+    row["cpu_s"] = time.process_time() - c0
     return row
