@@ -26,8 +26,10 @@ def horner(coeffs: Sequence[Any], u: Any) -> Any:
 
 
 def piece_index(breaks: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """The piece holding each s (end pieces extended beyond the path)."""
-    return np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, len(breaks) - 2)
+    """The piece holding each s (end pieces extended beyond the path); with ``times`` as ``breaks``,
+    the interval of each time. It runs several times per control cycle: np.clip costs 11-15 us on
+    these small arrays (numpy 2.4), minimum / maximum 4 us."""
+    return np.minimum(np.maximum(np.searchsorted(breaks, s, side="right") - 1, 0), len(breaks) - 2)
 
 
 def evaluate(breaks: np.ndarray, coeffs: np.ndarray, s: ArrayLike, derivative: bool = False) -> np.ndarray:

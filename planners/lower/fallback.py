@@ -17,6 +17,7 @@ from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.lower.problem import reference_point
 from planners.lower.solvers import BufferedFunction
 from planners.lower.terms import boundary_terms, circle_layout, collision_terms, contouring, corner_terms, path_rows
+from planners.poly import piece_index
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -37,7 +38,7 @@ def shift_trajectory(
     zs[:, 0], zs[:, 1] = c * dx + s * dy, -s * dx + c * dy
     zs[:, 3] -= o[3]
     zs[:, 5] -= o[5]
-    idx = np.clip(np.searchsorted(times, t[:-1], side="right") - 1, 0, len(u) - 1)
+    idx = piece_index(times, t[:-1])  # u has one row per interval of times
     return zs, u[idx].copy()
 
 

@@ -34,6 +34,7 @@ from planners.lower.problem import (
     windows_cover,
 )
 from planners.lower.solvers import NLPSolver, SolveResult, SolverOptions
+from planners.poly import piece_index
 from planners.types import EgoState, Horizon, HumanInput, ObstacleTrack, Plan, PlanLevel, ReferencePath, VehicleParams
 
 
@@ -340,7 +341,7 @@ class MPCC:
             z, u[:, :2] = self._replay(z0, u[:, :2])  # no dynamics gaps
             if warm.shape != shape or warm.lam_x is None or warm.lam_g is None:  # another obstacle bucket, or a fallback plan: primal only
                 return z, u, None, None
-            idx = np.clip(np.searchsorted(times, times[:-1] + dt, side="right") - 1, 0, m - 1)
+            idx = piece_index(times, times[:-1] + dt)
             per = NX + NU
             lx = warm.lam_x[: m * per].reshape(m, per)[idx].ravel()
             lam_x = np.concatenate([lx, warm.lam_x[m * per :]])

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.poly import piece_index
 from planners.types import ReferencePath
 
 
@@ -51,7 +52,7 @@ def spline_fit(s: np.ndarray, rows: np.ndarray, breaks: np.ndarray, order: int) 
     Solved as one equality-constrained least-squares (KKT) system for all rows at once.
     """
     P, n = len(breaks) - 1, order + 1
-    p = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, P - 1)
+    p = piece_index(breaks, s)
     u = s - breaks[p]
     A = np.zeros((len(s), P * n))
     for j in range(n):

@@ -36,6 +36,7 @@ from planners.lower.terms import (
     path_rows,
     window_rows,
 )
+from planners.poly import piece_index
 from planners.types import ObstacleTrack, ReferencePath, VehicleParams
 
 NU = 3  # [delta_dot, v_dot, sigma]: one slack per stage for (14) and (16)
@@ -232,7 +233,7 @@ def select_windows(path: ReferencePath, s_nodes: np.ndarray, window: int, order:
     c[:, :, : coeffs.shape[2]] = coeffs
     W = window
     s = np.asarray(s_nodes, dtype=float)
-    p = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, P - 1)
+    p = piece_index(breaks, s)
     if W > 2:  # the guess in a middle piece: the body's corners reach L_v / 2 both ways
         p = np.maximum(p - (W - 1) // 2, 0)
     elif W > 1:  # keep the guess away from the window's lower end
