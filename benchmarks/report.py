@@ -56,8 +56,9 @@ BENCHMARKS = (
     Benchmark("commonroad", "hmpc beside CommonRoad's reactive planner on the CommonRoad scenarios of "
               "$HMPC_COMMONROAD_DIR", json_flag="--out", output="{name}", needs_env="HMPC_COMMONROAD_DIR",
               in_quick=False),
-    Benchmark("sweep_throughput", "sweep episodes per minute on 1 and 2 workers and on Ray (the sweep engine's script)",
-              quick=("--episodes", "1", "--no-ray", "--set", "duration=3")),
+    Benchmark("sweep_throughput", "sweep episodes per minute on 1 and 2 workers and on Ray, and Ray's overhead "
+              "per episode against the pool's in alternating rounds (the sweep engine's script)",
+              quick=("--episodes", "1", "--rounds", "1", "--no-ray", "--set", "duration=3")),
 )
 
 
