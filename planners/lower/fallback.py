@@ -26,6 +26,7 @@ from planners.lower.terms import (
     path_rows,
     window_rows,
 )
+from planners.poly import piece_index
 from planners.types import ReferencePath, VehicleParams
 
 
@@ -46,7 +47,7 @@ def shift_trajectory(
     zs[:, 0], zs[:, 1] = c * dx + s * dy, -s * dx + c * dy
     zs[:, 3] -= o[3]
     zs[:, 5] -= o[5]
-    idx = np.clip(np.searchsorted(times, t[:-1], side="right") - 1, 0, len(u) - 1)
+    idx = piece_index(times, t[:-1])  # u has one row per interval of times
     return zs, u[idx].copy()
 
 
