@@ -54,6 +54,10 @@ class AdapterConfig:
     yield_margin: float = bounded(1.5, min=0.0)  # safety margin in time between the ego's crossing and another vehicle's [s]
     yield_accel: float = bounded(1.0, gt=0.0)  # the ego's comfortable acceleration in its clearing time [m/s^2]
     yield_decel: float = bounded(2.0, gt=0.0)  # ... and its braking towards a slower part (a turn) in it [m/s^2]
+    # a moving vehicle below its target speed is taken to speed up at least this much when its arrival at
+    # the conflict is judged (a queue moving off arrives sooner than its creeping speed says) [m/s^2]
+    other_accel: float = bounded(1.0, min=0.0, max=5.0)
+    other_accel_within: float = bounded(10.0, min=0.0)  # ... when its front is this close to the conflict [m]
     stopped_speed: float = bounded(0.1, gt=0.0)  # a vehicle slower than this is stopped: it blocks only when in the conflict [m/s]
     exit_space: float = bounded(2.0, min=0.0)  # beyond the ego's length after the area that must be free of slow vehicles [m]
     exit_slow_speed: float = bounded(1.0, min=0.0)  # slower than this a vehicle there blocks the exit [m/s]

@@ -353,11 +353,19 @@ class JunctionRule:
 
     def _occupancy(self, vehicle, area: _Area, horizon: float) -> list[_Blocker]:
         """When ``vehicle`` is in the conflict with the area, on each way it may drive (its route
-        where it decides, every successor where not): (t_in, t_out) of its body at constant speed."""
+        where it decides, every successor where not): (t_in, t_out) of its body at constant speed,
+        or accelerating as it does now up to its target speed (:func:`_time_to`)."""
         net: LaneNetwork = self.env.road.network
         index = vehicle.lane_index
         lon, _ = net.lane(index).local_coordinates(vehicle.position)
         speed = max(float(getattr(vehicle, "speed", 0.0)), 0.0)
+        # a moving vehicle below its target speed (a queue moving off) may arrive sooner than at its
+        # present speed: it is taken to speed up at its present acceleration, at least other_accel,
+        # up to its target speed (a creeping car 7 m off the conflict moved off at 1.4 m/s^2 just
+        # after the ego had committed on its 0.47 m/s)
+        accel = max(float((getattr(vehicle, "action", None) or {}).get("acceleration", 0.0)), self.config.other_accel)
+        top = max(float(getattr(vehicle, "target_speed", speed) or speed), speed)
+        cfg_restart = self.config.other_accel_within
         reach = max(speed * horizon, 0.0) + 2.0 * vehicle.LENGTH + 30.0
         half = 0.5 * vehicle.LENGTH
         out = []
@@ -372,7 +380,8 @@ class JunctionRule:
                         if speed < self.config.stopped_speed:
                             t_in, t_out = (0.0, np.inf) if d_in <= 0.0 else (np.inf, np.inf)
                         else:
-                            t_in, t_out = max(d_in, 0.0) / speed, d_out / speed
+                            a = accel if d_in <= cfg_restart else 0.0  # near the conflict a creeping car may move off
+                            t_in, t_out = _time_to(max(d_in, 0.0), speed, a, top), _time_to(d_out, speed, a, top)
                         out.append(_Blocker(ident=id(vehicle), t_in=t_in, t_out=t_out, ego_from=e_a, ego_to=e_b))
                         break
                 dist += net.lane(lane_index).length
@@ -442,3 +451,14 @@ class JunctionRule:
                 return span.index, span.s_from + max(distance, 0.0)
             distance -= length
         return spans[-1].index, spans[-1].s_to
+
+
+def _time_to(d: float, v: float, a: float, top: float) -> float:
+    """Time to travel d from speed v > 0 at acceleration a >= 0 until the speed top, then at top."""
+    if a <= 0.0 or top <= v:
+        return d / v
+    t1 = (top - v) / a
+    d1 = v * t1 + 0.5 * a * t1 * t1
+    if d <= d1:
+        return float((-v + np.sqrt(v * v + 2.0 * a * d)) / a)
+    return t1 + (d - d1) / top

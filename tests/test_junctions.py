@@ -275,3 +275,25 @@ def test_closed_loop_human_brakes_in_the_middle_of_the_turn():
 def test_closed_loop_grid_with_traffic():
     ep, inside, speeds = _closed_loop("grid", 3300, "aggressive")
     _assert_crossed(ep, inside, speeds)
+
+
+def test_time_to_a_conflict_for_a_vehicle_speeding_up():
+    from hmpc_env.junction import _time_to
+
+    assert _time_to(10.0, 2.0, 0.0, 12.0) == pytest.approx(5.0)  # constant speed
+    assert _time_to(6.0, 0.5, 1.0, 12.0) == pytest.approx(-0.5 + np.sqrt(0.25 + 12.0))  # v t + t^2 / 2 = 6
+    t1, d1 = 2.0, 0.5 * 2.0 + 0.5 * 4.0  # from 0.5 to 2.5 m/s at 1 m/s^2, then at 2.5
+    assert _time_to(d1 + 5.0, 0.5, 1.0, 2.5) == pytest.approx(t1 + 2.0)
+
+
+@pytest.mark.slow
+def test_closed_loop_a_creeping_queue_that_moves_off():
+    """The queue behind a 1.3 m/s car stops before the junction; the ego, at rest at its line, must
+    not take the creeping car 7 m off the conflict (0.47 m/s) for a gap: it moved off at 1.4 m/s^2
+    just after the ego committed, and the ego stopped in the turn at the road's edge."""
+    ep, inside, speeds = _closed_loop("left-turn", 79007, "lane-keep", ego_speed=5.1, traffic=2, oncoming_speed=1.3,
+                                      oncoming_gap=7.8, planner={"lower": {"budget": "iterations"}})
+    assert not ep.metrics["collided"] and not ep.metrics["offroad"], ep.metrics
+    assert ep.metrics["min_boundary_margin_m"] > 0.5 and ep.metrics["fallbacks"] <= 3, ep.metrics
+    if inside.any():
+        assert speeds[inside].min() >= 0.1, f"at rest in the connector: {speeds[inside].min():.2f} m/s"
