@@ -6,10 +6,10 @@ Nothing here knows about highway-env or gymnasium.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import Enum
 from math import pi, radians
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -26,6 +26,24 @@ def bounded(default: T, *, min: float | None = None, max: float | None = None,
     stays the check for values built in code."""
     meta = {k: v for k, v in (("min", min), ("max", max), ("gt", gt), ("lt", lt)) if v is not None}
     return field(default=default, metadata=meta)
+
+
+def check_bounds(obj: Any) -> None:
+    """The ranges of :func:`bounded` for a dataclass built in code: ValueError naming the first
+    field (``Class.name``) that is not a number inside its range (None where the default is None;
+    a tuple entry by entry). A class's own checks with a reason run before it."""
+    for f in fields(obj):
+        meta, value = f.metadata, getattr(obj, f.name)
+        if not meta or (value is None and f.default is None):
+            continue
+        for v in (value if isinstance(value, tuple) else (value,)):
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+            ok = ok and ("min" not in meta or v >= meta["min"]) and ("max" not in meta or v <= meta["max"])
+            ok = ok and ("gt" not in meta or v > meta["gt"]) and ("lt" not in meta or v < meta["lt"])
+            if not ok:
+                rng = ", ".join(f"{'>=' if k == 'min' else '<=' if k == 'max' else '>' if k == 'gt' else '<'} {b}"
+                                for k, b in meta.items())
+                raise ValueError(f"{type(obj).__name__}.{f.name} must be a number {rng}, got {value!r}")
 
 
 @dataclass(frozen=True)

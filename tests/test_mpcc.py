@@ -253,6 +253,11 @@ def test_bad_config_names_the_field() -> None:
         MPCCWeights(beta41=-1.0)
     with pytest.raises(ValueError, match="decay_index"):
         MPCCConfig(decay_index="hours")
+    # a range declared with bounded() holds for a config built in code too (planners.types.check_bounds)
+    with pytest.raises(ValueError, match=r"MPCCConfig\.recovery_budget_factor must be a number >= 1"):
+        MPCCConfig(recovery_budget_factor=0.5)
+    with pytest.raises(ValueError, match=r"MPCCConfig\.budget_ms"):
+        MPCCConfig(budget_ms="fast")
     from planners.lower.solvers import SolverOptions
 
     with pytest.raises(ValueError, match="backend"):

@@ -45,6 +45,7 @@ from planners.types import (
     ReferencePath,
     VehicleParams,
     bounded,
+    check_bounds,
 )
 
 
@@ -151,8 +152,6 @@ class MPCCConfig:
                 raise ValueError(f"MPCCConfig.{name} must be None or > 0, got {v!r}")
         if not self.horizon.dts or min(self.horizon.dts) <= 0:
             raise ValueError(f"MPCCConfig.horizon.dts must be positive, got {self.horizon.dts!r}")
-        if not self.abs_smoothing > 0:
-            raise ValueError(f"MPCCConfig.abs_smoothing must be > 0, got {self.abs_smoothing!r}")
         # safety keys: values that would remove a constraint are rejected, naming the key
         if not isinstance(self.boundary_margin, (int, float)) or not 0.0 <= self.boundary_margin < 1.0:
             raise ValueError(f"MPCCConfig.boundary_margin must be in [0, 1) m (a negative margin lets the body "
@@ -169,10 +168,7 @@ class MPCCConfig:
             raise ValueError(f"MPCCConfig.n_obstacles must be >= 1 (0 ignores every other vehicle), got {self.n_obstacles!r}")
         if self.n_circles < 2:
             raise ValueError(f"MPCCConfig.n_circles must be >= 2 (one circle does not cover the body), got {self.n_circles!r}")
-        if not isinstance(self.budget_ms, (int, float)) or not 2.0 <= self.budget_ms <= 1000.0:
-            raise ValueError(f"MPCCConfig.budget_ms must be in [2, 1000] ms, got {self.budget_ms!r}")
-        if not isinstance(self.recovery_budget_factor, (int, float)) or not 1.0 <= self.recovery_budget_factor <= 5.0:
-            raise ValueError(f"MPCCConfig.recovery_budget_factor must be in [1, 5], got {self.recovery_budget_factor!r}")
+        check_bounds(self)  # every other range, as bounded() declares it (budget_ms, recovery_budget_factor, ...)
         stop_time = self.vehicle.speed_max / self.brake_decel
         if sum(self.horizon.dts) < stop_time:
             raise ValueError(f"MPCCConfig.horizon.dts must span at least a stop from full speed at brake_decel "
