@@ -15,6 +15,7 @@ import numpy as np
 from hmpc_env.frames import map_to_ego, sim_to_map
 from hmpc_env.junction import JunctionRule, JunctionState
 from hmpc_env.road.network import LaneNetwork, LaneSpan
+from hmpc_env.vehicles import recorded_accel
 from planners.types import (
     EgoState,
     Horizon,
@@ -275,7 +276,7 @@ class PlannerAdapter:
         spans = net.chain_ahead(index, lon, speed * times[-1] + 1.0, route)
         offsets = np.concatenate(([0.0], np.cumsum([sp.s_to - sp.s_from for sp in spans])))
         dist = speed * times
-        accel = float((getattr(vehicle, "action", None) or {}).get("acceleration", 0.0))
+        accel = recorded_accel(vehicle)
         if self.config.predict_braking and accel < 0.0:  # constant deceleration, at rest after v / |a|
             t = np.minimum(times, speed / -accel)
             dist = speed * t + 0.5 * accel * t**2

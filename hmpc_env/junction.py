@@ -17,6 +17,7 @@ import numpy as np
 
 from hmpc_env.frames import map_to_ego
 from hmpc_env.road.network import LaneNetwork, LaneSpan
+from hmpc_env.vehicles import recorded_accel
 from planners.types import Conflict, Horizon, ObstacleTrack, VehicleParams
 
 
@@ -363,9 +364,9 @@ class JunctionRule:
         # present speed: it is taken to speed up at its present acceleration, at least other_accel,
         # up to its target speed (a creeping car 7 m off the conflict moved off at 1.4 m/s^2 just
         # after the ego had committed on its 0.47 m/s)
-        accel = max(float((getattr(vehicle, "action", None) or {}).get("acceleration", 0.0)), self.config.other_accel)
+        accel = max(recorded_accel(vehicle), self.config.other_accel)
         top = max(float(getattr(vehicle, "target_speed", speed) or speed), speed)
-        cfg_restart = self.config.other_accel_within
+        near = self.config.other_accel_within
         reach = max(speed * horizon, 0.0) + 2.0 * vehicle.LENGTH + 30.0
         half = 0.5 * vehicle.LENGTH
         out = []
@@ -380,7 +381,7 @@ class JunctionRule:
                         if speed < self.config.stopped_speed:
                             t_in, t_out = (0.0, np.inf) if d_in <= 0.0 else (np.inf, np.inf)
                         else:
-                            a = accel if d_in <= cfg_restart else 0.0  # near the conflict a creeping car may move off
+                            a = accel if d_in <= near else 0.0  # near the conflict a creeping car may move off
                             t_in, t_out = _time_to(max(d_in, 0.0), speed, a, top), _time_to(d_out, speed, a, top)
                         out.append(_Blocker(ident=id(vehicle), t_in=t_in, t_out=t_out, ego_from=e_a, ego_to=e_b))
                         break

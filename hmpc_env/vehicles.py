@@ -19,6 +19,12 @@ from planners.lower.model import rk4_step, yaw_rate
 from planners.types import VehicleParams
 
 
+def recorded_accel(vehicle) -> float:
+    """The acceleration a highway-env vehicle applied in its last step (``vehicle.action``; 0 for
+    one that records none): the adapter's braking prediction and the junction rule's moving-off."""
+    return float((getattr(vehicle, "action", None) or {}).get("acceleration", 0.0))
+
+
 class QuickCollisionCheck:
     """highway-env's pairwise collision check with its bounding-circle pre-test in pure Python
     (numpy's norm for two numbers was most of the cost of every pair, every step)."""
