@@ -245,15 +245,15 @@ def _max(values) -> float:
     return float(max(vals)) if vals else float("nan")
 
 
-def table_rows(results: list[dict], total: bool = True) -> list[dict]:
-    """One row per scenario and human kind (in the order first met), then (``total``) one row
-    "all" over every episode: the stress run's overall fallback share and cycle times."""
+def table_rows(results: list[dict]) -> list[dict]:
+    """One row per scenario and human kind (in the order first met), then, when there are
+    several, one row "all" over every episode: the run's overall fallback share and cycle times."""
     from planners.types import PlanLevel
 
     groups: dict = defaultdict(list)
     for r in results:
         groups[(r["scenario"], r["human"])].append(r)
-    if total and len(groups) > 1:
+    if len(groups) > 1:
         groups[("all", "all")] = list(results)
     rows = []
     for (scenario, human), every in groups.items():
