@@ -66,7 +66,7 @@ class PlannerController:
         extra = {"cycle_ms": res.timings.total_ms, "cycle_upper_ms": res.timings.upper_ms,
                  "cycle_lower_ms": res.timings.lower_ms, "plan_level": res.status,
                  "plan_fallback": res.fallback,
-                 "plan_obstacle_brake": res.plan is not None and res.plan.obstacle_brake}
+                 "plan_obstacle_brake": res.obstacle_brake}
         if res.plan is not None:
             extra.update({"plan_slack": res.plan.max_slack, "plan_iterations": res.plan.iterations,
                           "solver_status": res.plan.solver_status})

@@ -45,7 +45,7 @@ class SharedControl(gym.Wrapper):
         res = self.policy.last
         applied = info["applied_action"]
         info = dict(info, human_input=human, plan_level=res.status, plan_fallback=res.fallback,
-                    plan_obstacle_brake=res.plan is not None and res.plan.obstacle_brake, cycle_ms=res.timings.total_ms,
+                    plan_obstacle_brake=res.obstacle_brake, cycle_ms=res.timings.total_ms,
                     # the intervention is against the agent driving as the human, not the scripted one
                     intervention_accel=float(applied[0] - human[0]), intervention_steer=float(applied[1] - human[1]))
         return obs, reward, terminated, truncated, info

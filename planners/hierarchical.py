@@ -90,6 +90,11 @@ class CycleResult:
     fallback: bool = False  # not served by the mode's first level (shared in hmpc, auto in auto / blend)
     upper_error: str | None = None  # what the upper level raised, when the last path was reused instead
 
+    @property
+    def obstacle_brake(self) -> bool:
+        """Served by a braking plan that left the comfortable one for an obstacle or the edge."""
+        return self.plan is not None and self.plan.obstacle_brake
+
 
 def move_path(path: ReferencePath, dx: float, dy: float, dphi: float) -> ReferencePath:
     """Express a reference path in a frame whose origin is (dx, dy) and heading dphi in the
