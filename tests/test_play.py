@@ -186,3 +186,17 @@ def test_behaviour_cloning_reproduces_the_recorded_human(tmp_path):
     fitted = np.mean(((predicted - act) / scale) ** 2)
     zero = np.mean((act / scale) ** 2)
     assert fitted < 0.25 * zero, (fitted, zero)
+
+
+def test_hud_text_survives_pygame_quit():
+    """The HUD's fonts are made once per process; a drive that ends with pygame.quit() (a closed
+    window, another test) left them invalid and the next frame raised 'Invalid font'."""
+    import pygame
+
+    from hmpc_env.play.hud import _fonts
+
+    small, _ = _fonts()
+    small.render("before quit", True, (255, 255, 255))
+    pygame.quit()
+    surface = small.render("after quit", True, (255, 255, 255))
+    assert surface.get_width() > 10

@@ -65,20 +65,30 @@ class _Font:
     """pygame's default font with its rendered strings cached (labels repeat every frame)."""
 
     def __init__(self, size: int):
+        self.size = size
+        self._open()
+
+    def _open(self) -> None:
         import pygame
 
         if not pygame.font.get_init():
             pygame.font.init()
-        self.font = pygame.font.Font(None, size)
-        self.size = size
+        self.font = pygame.font.Font(None, self.size)
 
     def render(self, text: str, antialias: bool, colour):
+        import pygame
+
         key = (self.size, text, colour)
         out = _TEXT.get(key)
         if out is None:
             if len(_TEXT) > 2000:
                 _TEXT.clear()
-            out = _TEXT[key] = self.font.render(text, antialias, colour)
+            try:
+                out = self.font.render(text, antialias, colour)
+            except pygame.error:  # pygame.quit() since the font was made (a window closed, another drive)
+                self._open()
+                out = self.font.render(text, antialias, colour)
+            _TEXT[key] = out
         return out
 
 
