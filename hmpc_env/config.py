@@ -58,8 +58,8 @@ def section(cls, doc: str):
 class RewardConfig:
     """The env's reward per step (the README's formula, ``HMPCEnv._rewards``): progress along the
     route up to the distance at the speed limit, minus speeding, comfort (longitudinal jerk,
-    lateral acceleration) and lane-keeping terms, minus collision / off-road penalties, plus an
-    arrival bonus."""
+    lateral acceleration), lane-keeping and time-to-collision terms, minus collision / off-road
+    penalties, plus an arrival bonus."""
 
     progress: float = option(1.0, "weight of min(route progress, distance at the speed limit) per step over the "
                              "distance at the speed limit (about 1 per step at or above the limit)", min=0.0, max=1e3)
@@ -68,6 +68,9 @@ class RewardConfig:
     lat_acc: float = option(0.05, "penalty per step on (lateral acceleration / 2 m/s^2)^2", min=0.0, max=1e3)
     lane: float = option(0.02, "penalty per step on (offset from the lane centre / half the lane width)^2",
                          min=0.0, max=1e3)
+    ttc: float = option(1.0, "penalty per step on max(1 - time to collision / ttc_horizon, 0)^2 (bodies as discs, "
+                        "velocities held; info['ttc_s'])", min=0.0, max=1e3)
+    ttc_horizon: float = option(3.0, "a time to collision below this is penalised [s]", min=0.1, max=20.0)
     collision: float = option(50.0, "penalty on a collision", min=0.0, max=1e6)
     offroad: float = option(50.0, "penalty on leaving the driving area", min=0.0, max=1e6)
     arrival: float = option(10.0, "bonus on arriving at the route's end", min=0.0, max=1e6)

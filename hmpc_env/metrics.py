@@ -53,6 +53,29 @@ def clearance(ego, others, radius: float = 40.0) -> float:
     return best
 
 
+def time_to_collision(ego, others, radius: float = 40.0) -> float:
+    """Time until the ego and another vehicle within ``radius`` first touch if both keep their
+    velocities [s]: each body as a disc of the area-equivalent radius sqrt(L W) / 2 (a 4.7 x 1.8 m
+    car: 1.45 m, so cars in adjacent lanes are not on a collision course); 0 when the discs
+    already overlap, inf when no disc is on a collision course. The surrogate safety measure of
+    the reward's ``ttc`` term."""
+    near = [v for v in others if v is not ego and float(np.hypot(*(v.position - ego.position))) <= radius]
+    if not near:
+        return float("inf")
+    p = np.array([v.position for v in near], dtype=float) - ego.position
+    w = np.array([getattr(v, "velocity", np.zeros(2)) for v in near], dtype=float) - ego.velocity
+    r = 0.5 * (np.sqrt(ego.LENGTH * ego.WIDTH) + np.sqrt([v.LENGTH * v.WIDTH for v in near]))
+    # first root of |p + w t| = r: |w|^2 t^2 + 2 (p.w) t + |p|^2 - r^2 = 0
+    a, b, c = (w * w).sum(1), (p * w).sum(1), (p * p).sum(1) - r * r
+    if np.any(c <= 0.0):
+        return 0.0
+    disc = b * b - a * c
+    hit = (disc >= 0.0) & (b < 0.0) & (a > 1e-12)
+    if not np.any(hit):
+        return float("inf")
+    return float(np.min((-b[hit] - np.sqrt(disc[hit])) / a[hit]))
+
+
 def summarize(steps: list[dict], dt: float) -> dict:
     """Episode metrics from the per-step ``info`` dicts of an env (and a policy's, when merged)."""
     if not steps:

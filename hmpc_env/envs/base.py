@@ -41,7 +41,7 @@ from hmpc_env.envs.spaces import (
     to_normalized,
 )
 from hmpc_env.humans import make_human
-from hmpc_env.metrics import clearance
+from hmpc_env.metrics import clearance, time_to_collision
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.road.route import RouteTracker
 from hmpc_env.vehicles import ConstantSpeedVehicle, EgoVehicle, TrafficVehicle
@@ -229,6 +229,7 @@ class HMPCEnv(AbstractEnv):
             "boundary_margin_m": margin,
             "clearance_m": clearance(ego, self.road.vehicles + self.road.objects)
             if self.scenario.measure_clearance else float("nan"),
+            "ttc_s": time_to_collision(ego, self.road.vehicles + self.road.objects),
             "speed_mps": float(ego.speed),
             "lat_acc_mps2": float(ego.speed * ego.yaw_rate),  # |v * yaw rate| of (17e)
             "jerk_mps3": (accel - self._prev_accel) * self.scenario.policy_frequency,
@@ -257,13 +258,14 @@ class HMPCEnv(AbstractEnv):
                 "jerk": (m.get("jerk_mps3", 0.0) / JERK_SCALE) ** 2,
                 "lat_acc": (m.get("lat_acc_mps2", 0.0) / LAT_ACC_SCALE) ** 2,
                 "lane": min(m.get("lane_offset", 0.0) ** 2, 4.0),
+                "ttc": max(1.0 - m.get("ttc_s", np.inf) / self.scenario.reward.ttc_horizon, 0.0) ** 2,
                 "collision": float(m.get("collided", False)), "offroad": float(m.get("offroad", False)),
                 "arrival": float(m.get("arrived", False))}
 
     def _reward(self, action) -> float:
         r, w = self._rewards(action), self.scenario.reward
         return float(w.progress * r["progress"] - w.speeding * r["speeding"] - w.jerk * r["jerk"]
-                     - w.lat_acc * r["lat_acc"] - w.lane * r["lane"] - w.collision * r["collision"]
+                     - w.lat_acc * r["lat_acc"] - w.lane * r["lane"] - w.ttc * r["ttc"] - w.collision * r["collision"]
                      - w.offroad * r["offroad"] + w.arrival * r["arrival"])
 
     def human_proposal(self) -> np.ndarray:
