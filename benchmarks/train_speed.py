@@ -1,7 +1,8 @@
 """Env steps per second of PPO training (``hmpc train-human``'s setup) without and with the planner.
 
 Times ``model.learn`` (rollouts and updates, after the workers started) on K SubprocVecEnv
-workers. Run: ``python benchmarks/train_speed.py [--scenario overtake] [--envs 2]
+workers (``training_vec_envs``, as ``hmpc train-human`` builds them). Run:
+``python benchmarks/train_speed.py [--scenario overtake] [--envs 8]
 [--steps 8192] [--planner-steps 2048] [--json PATH]``.
 """
 from __future__ import annotations
@@ -15,15 +16,14 @@ from pathlib import Path
 def steps_per_second(scenario: str, under: str, envs: int, steps: int) -> float:
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from hmpc_env.rl.envs import training_overrides
-    from hmpc_env.rl.train import HYPER, env_factory
+    from hmpc_env.rl.train import HYPER, env_factory, training_vec_envs
 
     torch.set_num_threads(1)
-    vec = make_vec_env(env_factory(scenario, training_overrides({}), under), n_envs=envs, seed=0,
-                       vec_env_cls=SubprocVecEnv if envs > 1 else DummyVecEnv)
+    vec, eval_env = training_vec_envs(env_factory(scenario, training_overrides({}), under), envs, 0, True,
+                                      HYPER["ppo"]["gamma"])
+    eval_env.close()
     try:
         hyper = {**HYPER["ppo"], "n_steps": max(steps // (2 * envs), 64)}
         model = PPO("MlpPolicy", vec, seed=0, device="cpu", **hyper)
@@ -38,7 +38,7 @@ def steps_per_second(scenario: str, under: str, envs: int, steps: int) -> float:
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="overtake")
-    ap.add_argument("--envs", type=int, default=2)
+    ap.add_argument("--envs", type=int, default=8)
     ap.add_argument("--steps", type=int, default=8192)
     ap.add_argument("--planner-steps", type=int, default=2048)
     ap.add_argument("--json", default="out/train_speed.json")

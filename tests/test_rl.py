@@ -81,11 +81,44 @@ def test_reward_ranks_calm_driving_above_crashing_and_leaving_the_road():
     assert info["collided"] and crashed < waited - 50
 
 
+def test_time_to_collision_of_discs_at_held_velocities():
+    from types import SimpleNamespace as Car
+
+    from hmpc_env.metrics import time_to_collision
+
+    def car(x, y, vx, vy=0.0):
+        return Car(position=np.array([x, y]), velocity=np.array([vx, vy]), LENGTH=4.7, WIDTH=1.8)
+
+    ego = car(0.0, 0.0, 5.0)
+    r = np.sqrt(4.7 * 1.8)  # two discs of radius sqrt(L W) / 2
+    assert np.isclose(time_to_collision(ego, [car(20.0, 0.0, -5.0)]), (20.0 - r) / 10.0)  # head on
+    assert time_to_collision(ego, [car(20.0, 3.75, -5.0)]) == np.inf  # the next lane passes
+    assert time_to_collision(ego, [car(-20.0, 0.0, 4.0)]) == np.inf  # a slower car behind falls back
+    assert time_to_collision(ego, [car(2.0, 0.5, 5.0)]) == 0.0  # already touching
+    assert np.isclose(time_to_collision(ego, [car(30.0, 0.0, 0.0), car(12.0, 0.0, 1.0), ego]), (12.0 - r) / 4.0)
+    assert time_to_collision(ego, []) == np.inf
+
+
+def test_reward_penalises_a_collision_course_before_the_collision():
+    env = gym.make("HMPCOvertake-v0", config={"obstacle_jitter": 0.0})
+    _, info = env.reset(seed=0)
+    terms = []
+    while True:  # straight at the stationary car in the ego's lane
+        _, _, term, trunc, info = env.step(np.array([0.0, 0.0]))
+        terms.append((info["ttc_s"], info["rewards"]["ttc"]))
+        if term or trunc:
+            break
+    assert info["collided"]
+    ttc, pen = np.array(terms).T
+    assert pen[0] == 0.0 and np.all(np.diff(pen[ttc < 3.0]) > 0) and pen[-2] > 0.5  # grows as it closes
+    assert np.all(pen[ttc >= 3.0] == 0.0)
+
+
 def test_reward_weights_are_keys():
     _, info = _episode_return("HMPCSharedControl-v0", {"human": "step-steer", "reward": {"offroad": 0.0}},
                               lambda i, n: i["human_action"])
     assert info["offroad"] and set(info["rewards"]) >= {"progress", "speeding", "jerk", "lat_acc", "lane",
-                                                         "collision", "offroad", "arrival"}
+                                                         "ttc", "collision", "offroad", "arrival"}
     with pytest.raises(ConfigError, match="reward.jerk"):
         gym.make("HMPCSharedControl-v0", config={"reward": {"jerk": -1}})
 
@@ -149,6 +182,9 @@ def test_short_training_beats_a_random_policy(trained):
     assert side["env"]["action"] == "normalized" and side["env"]["human_likeness"]["delay_steps"] == 1
     assert (trained["path"].parent / "sc-eval" / "evaluations.npz").exists()
     assert list((trained["path"].parent / "sc-checkpoints").glob("sc_*_steps.zip"))
+    # --keep best: OUT is the best evaluation's policy, the last one is beside it
+    best = trained["path"].parent / "sc-best" / "best_model.zip"
+    assert trained["path"].read_bytes() == best.read_bytes() and (trained["path"].parent / "sc-last.zip").exists()
 
 
 @pytest.mark.slow
@@ -236,6 +272,26 @@ def test_same_seed_same_model(tmp_path):
         assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
 
 
+def test_pretraining_imitates_the_automation_then_trains(tmp_path):
+    """--pretrain auto: the planner drives demonstrations, the policy's mean is fitted to them."""
+    from hmpc_env.rl.imitation import demonstrations
+    from hmpc_env.rl.train import train
+
+    sets = {"duration": 2.0}
+    obs, act, stats = demonstrations("overtake", {**sets, "action": "normalized", "observation": "preview",
+                                                  "normalize_observation": True, "human": "idle"}, 1, 0, progress=False)
+    assert obs.shape == (20, 46) and act.shape == (20, 2) and stats == {"episodes": 1, "arrived": 0, "pairs": 20}
+    assert np.all(np.abs(act) <= 1.0) and act[:, 0].max() > 0.1  # normalized; the planner speeds up to 8 m/s
+    train("overtake", "ppo", 256, out=tmp_path / "p.zip", seed=4, eval_freq=10_000, overrides=sets,
+                  progress=False, hyper={"n_steps": 128, "batch_size": 64, "n_epochs": 1}, pretrain="auto", demos=1,
+                  pretrain_epochs=300)
+    side = json.loads((tmp_path / "p.json").read_text())
+    assert side["pretrained"]["by"] == "auto" and side["pretrained"]["pairs"] == 20
+    assert side["pretrained"]["loss"] < 0.01  # the fit imitates: mean squared error over each axis' range
+    with pytest.raises(ConfigError, match="--pretrain"):
+        train("overtake", "sac", 256, out=tmp_path / "q.zip", overrides=sets, progress=False, pretrain="auto")
+
+
 def test_train_human_cli_errors():
     from hmpc_env.cli import main
 
@@ -280,6 +336,15 @@ def test_hmpc_policy_predict_honours_the_sb3_contract():
         warnings.simplefilter("ignore", UserWarning)  # "not wrapped with a Monitor"
         mean, std = evaluate_policy(policy, vec, n_eval_episodes=1)
     assert np.isfinite(mean) and mean > 0
+
+
+def test_the_shipped_left_turn_surrogate_waits_for_the_gap_and_arrives():
+    """model:left-turn alone, on seeds its training never saw: it brakes for the oncoming car,
+    then turns and arrives (a seed where it creeps or crashes fails this)."""
+    for seed in (900, 901):
+        total, info = _episode_return("HMPCLeftTurn-v0", {"human": "model:left-turn"},
+                                      lambda i, n: i["human_action"], seed=seed)
+        assert info["arrived"] and not (info["collided"] or info["offroad"]) and total > 80, (seed, total, info)
 
 
 def test_the_shipped_surrogate_keeps_its_lane():

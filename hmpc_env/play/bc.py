@@ -17,6 +17,7 @@ import numpy as np
 
 from hmpc_env.errors import ConfigError
 from hmpc_env.play.recording import Recording, env_of, load
+from hmpc_env.rl.imitation import fit_policy
 
 SIDECAR_FORMAT = "hmpc-human/1"  # the learned humans' sidecar (hmpc_env.humans.learned)
 
@@ -36,7 +37,6 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
            batch_size: int = 256, seed: int = 0, command: str = "", env=None) -> Path:
     """Fit a policy to the recordings' human commands; returns the saved model's path (``.zip``).
     ``env``: the recorded env, if at hand (else it is made from the first recording's config)."""
-    import torch
     from stable_baselines3 import PPO
 
     from hmpc_env.provenance import package_version as version
@@ -59,26 +59,7 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
     if obs.shape[1:] != env.observation_space.shape:
         raise ConfigError(f"recorded observations have shape {obs.shape[1:]}, the env's {env.observation_space.shape}")
     model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
-    policy = model.policy
-    policy.set_training_mode(True)
-    optimiser = torch.optim.Adam(policy.parameters(), lr=lr)
-    x, y = torch.as_tensor(obs), torch.as_tensor(act)
-    scale = torch.as_tensor(high - low)  # both axes count alike: errors over their range
-    gen = torch.Generator().manual_seed(seed)
-    loss = torch.tensor(float("nan"))
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # small batches: on a loaded 2-core machine 2 threads ran 17x slower
-    try:
-        for _ in range(epochs):
-            for idx in torch.randperm(len(x), generator=gen).split(batch_size):
-                mean = policy.get_distribution(x[idx]).mode()  # the deterministic action
-                loss = (((mean - y[idx]) / scale) ** 2).mean()
-                optimiser.zero_grad()
-                loss.backward()
-                optimiser.step()
-    finally:
-        torch.set_num_threads(threads)
-    policy.set_training_mode(False)
+    loss = fit_policy(model.policy, obs, act, high - low, epochs, lr=lr, batch_size=batch_size, seed=seed)
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
@@ -90,8 +71,8 @@ def fit_bc(recordings: list[str | Path | Recording], out_path: str | Path, epoch
                        "normalize_observation": bool(config.get("normalize_observation", False)),
                        "observed_vehicles": config["observed_vehicles"], "policy_frequency": config["policy_frequency"]},
                "under": "none" if controller == "human" else controller, "hmpc_version": version(), "command": command,
-               "trained_by": "behaviour cloning (hmpc_env.play.bc)", "recordings": len(recs), "pairs": len(x),
-               "epochs": epochs, "loss": float(loss.detach())}
+               "trained_by": "behaviour cloning (hmpc_env.play.bc)", "recordings": len(recs), "pairs": len(obs),
+               "epochs": epochs, "loss": loss}
     saved.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
     if own:
         env.close()

@@ -4,30 +4,39 @@ The policy's action is the human's command (:mod:`hmpc_env.rl.envs`); ``--under 
 it while the planner shares control. K envs run in SubprocVecEnv workers (DummyVecEnv for
 K = 1), SB3's progress bar shows, EvalCallback evaluates every ``--eval-freq`` steps on envs
 seeded apart from the training ones and CheckpointCallback saves beside ``--out``. The model is
-saved with ``model.save(--out)`` plus its sidecar (:mod:`hmpc_env.humans.learned`), so that
-``human: model:OUT`` drives with it; so are the checkpoints and the best evaluated model
-(``OUT-best/best_model.zip``). With one env the same ``--seed`` gives the same model.
+saved with its sidecar (:mod:`hmpc_env.humans.learned`), so that ``human: model:OUT`` drives
+with it: by default OUT is the best evaluated policy (``--keep best``; the last one is
+``OUT-last.zip``); so are the checkpoints and ``OUT-best/best_model.zip``. PPO trains on
+returns normalised by ``VecNormalize`` (observations are the env's own, already normalised).
+The same ``--seed`` and ``--envs`` give the same model.
 """
 from __future__ import annotations
 
 import functools
 import shlex
+import shutil
 import sys
 import warnings
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from hmpc_env.errors import ConfigError
 from hmpc_env.scenario_args import positive_int
 
-# hyperparameters per algorithm: PPO with short rollouts per env (episodes are 100-500 steps)
+# hyperparameters per algorithm. PPO: long credit assignment (gamma 0.995, GAE 0.98: a left turn
+# waits 5-10 s for its gap) and 10 epochs over rollouts of 1024 steps per env; measured on
+# left-turn, the 0.99 / 0.95 / 5-epoch setting crept or crashed after 300k steps (README, "Surrogates")
 HYPER: dict[str, dict] = {
-    "ppo": {"n_steps": 512, "batch_size": 128, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
+    "ppo": {"n_steps": 1024, "batch_size": 256, "n_epochs": 10, "gamma": 0.995, "gae_lambda": 0.98,
             "learning_rate": 3e-4, "ent_coef": 0.0, "clip_range": 0.2,
             # exploration std 0.37 of the normalized range: std 1 steers off a lane within a second
             "policy_kwargs": {"log_std_init": -1.0}},
     "sac": {"learning_starts": 1000, "buffer_size": 200_000, "batch_size": 256, "gamma": 0.99,
             "train_freq": 1, "gradient_steps": 1},
 }
+PRETRAIN = ("none", "auto")  # --pretrain: the policy RL starts from
 EVAL_SEED_OFFSET = 10_000  # evaluation envs draw seeds apart from the training envs'
 
 
@@ -37,16 +46,36 @@ def env_factory(scenario: str, overrides: dict, under: str):
     return functools.partial(make_training_env, scenario, overrides, under)
 
 
+def training_vec_envs(factory, envs: int, seed: int, normalize_reward: bool, gamma: float):
+    """The training VecEnv (K SubprocVecEnv workers, DummyVecEnv for K = 1) and the evaluation
+    one (one env, seeds apart); with ``normalize_reward`` the training returns are scaled by
+    SB3's ``VecNormalize`` (observations stay the env's own, already normalised)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    vec = make_vec_env(factory, n_envs=envs, seed=seed, vec_env_cls=SubprocVecEnv if envs > 1 else DummyVecEnv)
+    eval_env = make_vec_env(factory, n_envs=1, seed=seed + EVAL_SEED_OFFSET)
+    if normalize_reward:
+        vec = VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=gamma)
+        eval_env = VecNormalize(eval_env, training=False, norm_obs=False, norm_reward=False)
+    return vec, eval_env
+
+
 def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str = "none", envs: int = 1,
           out: str | Path = "human.zip", seed: int = 0, tensorboard: str | None = None, eval_freq: int = 10_000,
           eval_episodes: int = 5, overrides: dict | None = None, labels: dict | None = None, progress: bool = True,
-          checkpoint_freq: int | None = None, hyper: dict | None = None, command: str = ""):
-    """Train, save ``out`` (+ sidecar) and return the model. ``overrides`` are scenario keys on top
-    of :data:`hmpc_env.rl.envs.TRAINING_DEFAULTS`; errors in them name ``labels``' items."""
+          checkpoint_freq: int | None = None, hyper: dict | None = None, command: str = "",
+          normalize_reward: bool | None = None, keep: str = "best", pretrain: str = "none", demos: int = 16,
+          pretrain_epochs: int = 100):
+    """Train, save ``out`` (+ sidecar) and return the saved model. ``overrides`` are scenario keys
+    on top of :data:`hmpc_env.rl.envs.TRAINING_DEFAULTS`; errors in them name ``labels``' items.
+    ``keep="best"``: ``out`` is the policy of the best evaluation (PPO's last policy is often not
+    its best), the last one is ``OUT-last.zip``; ``"last"``: ``out`` is the last policy.
+    ``normalize_reward`` (default: for PPO) trains on returns scaled by SB3's ``VecNormalize``.
+    ``pretrain="auto"``: before RL, the policy imitates ``demos`` drives of the planner in auto
+    mode (:mod:`hmpc_env.rl.imitation`) for ``pretrain_epochs`` passes."""
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from hmpc_env.config import load_scenario
     from hmpc_env.humans.learned import algorithms, write_sidecar
@@ -57,6 +86,12 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         raise ConfigError(f"--algo {algo}: known: {', '.join(algos)}")
     if under not in UNDER:
         raise ConfigError(f"--under {under}: known: {', '.join(UNDER)}")
+    if keep not in ("best", "last"):
+        raise ConfigError(f"--keep {keep}: known: best, last")
+    if pretrain not in PRETRAIN:
+        raise ConfigError(f"--pretrain {pretrain}: known: {', '.join(PRETRAIN)}")
+    if pretrain != "none" and algo != "ppo":
+        raise ConfigError(f"--pretrain {pretrain} starts a PPO policy; got --algo {algo}")
     values = training_overrides(overrides)
     config = load_scenario(scenario, overrides=values, labels=labels, source="--set")  # bad keys fail here
     out = Path(out)
@@ -64,16 +99,18 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         out = out.with_name(out.name + ".zip")
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # the envs get the cores; a small MLP gains nothing from threads
-    factory = env_factory(scenario, values, under)
-    vec_cls = SubprocVecEnv if envs > 1 else DummyVecEnv
-    vec = make_vec_env(factory, n_envs=envs, seed=seed, vec_env_cls=vec_cls)
-    eval_env = make_vec_env(factory, n_envs=1, seed=seed + EVAL_SEED_OFFSET)
+    params = {**HYPER[algo], **(hyper or {})}
+    vec, eval_env = training_vec_envs(env_factory(scenario, values, under), envs, seed,
+                                      normalize_reward if normalize_reward is not None else algo == "ppo",
+                                      params["gamma"])
     try:
         model = algos[algo]("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
-                            **{**HYPER[algo], **(hyper or {})})
+                            **params)
+        # the sidecar's record of the imitation the policy started from (None: from scratch)
+        pretrained = _pretrain(model, scenario, values, demos, seed, pretrain_epochs, progress) if pretrain != "none" else None
         stem = out.with_suffix("")
         sidecar = functools.partial(write_sidecar, algo=algo, scenario_config=config, scenario=scenario, under=under,
-                                    command=command, timesteps=timesteps, seed=seed, envs=envs)
+                                    command=command, timesteps=timesteps, seed=seed, envs=envs, pretrained=pretrained)
 
         class Checkpoints(CheckpointCallback):
             """SB3's checkpoints, each with its sidecar: any of them drives as ``model:PATH``."""
@@ -88,8 +125,9 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         best = Path(str(stem) + "-best")
         best.mkdir(parents=True, exist_ok=True)
         sidecar(best / "best_model.zip")  # before EvalCallback writes the zip: a run stopped early keeps both
-        callbacks = [EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1),
-                                  log_path=str(stem) + "-eval", best_model_save_path=str(best), verbose=0),
+        evaluator = EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1),
+                                 log_path=str(stem) + "-eval", best_model_save_path=str(best), verbose=0)
+        callbacks = [evaluator,
                      Checkpoints(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
                                  save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
         with warnings.catch_warnings():  # a DummyVecEnv evaluates beside SubprocVecEnv workers, on purpose
@@ -99,9 +137,26 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     finally:
         vec.close()
         eval_env.close()
-    model.save(out)
+    if keep == "best" and evaluator.best_mean_reward > -np.inf:  # an evaluation ran and wrote its best
+        last = Path(str(stem) + "-last.zip")
+        model.save(last)
+        sidecar(last)
+        shutil.copyfile(best / "best_model.zip", out)
+        model = algos[algo].load(out, device="cpu")
+    else:
+        model.save(out)
     sidecar(out)
     return model
+
+
+def _pretrain(model, scenario: str, values: dict, demos: int, seed: int, epochs: int, progress: bool) -> dict[str, Any]:
+    """The policy imitates the automation (:mod:`hmpc_env.rl.imitation`); returns the sidecar's record."""
+    from hmpc_env.rl.imitation import demonstrations, fit_policy
+
+    obs, act, stats = demonstrations(scenario, values, demos, seed, progress=progress)
+    space = model.action_space
+    loss = fit_policy(model.policy, obs, act, space.high - space.low, epochs, seed=seed)
+    return {"by": "auto", **stats, "epochs": epochs, "loss": loss}
 
 
 def cmd_train_human(args) -> int:
@@ -116,7 +171,8 @@ def cmd_train_human(args) -> int:
     command = shlex.join(["hmpc", "train-human", *sys.argv[2:]]) if sys.argv[1:2] == ["train-human"] else ""
     train(scenario, algo=args.algo, timesteps=args.timesteps, under=args.under, envs=args.envs, out=args.out,
           seed=args.seed, tensorboard=args.tensorboard, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-          overrides=overrides, labels=labels, progress=not args.no_progress, command=command)
+          overrides=overrides, labels=labels, progress=not args.no_progress, command=command, keep=args.keep,
+          pretrain=args.pretrain, demos=args.demos)
     out = Path(args.out)
     out = out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
     print(f"wrote {out} and {out.with_suffix('.json')}; drive with it: hmpc eval {args.scenario} "
@@ -149,7 +205,15 @@ def register(sub) -> None:
     p.add_argument("--timesteps", type=positive_int, default=100_000)
     p.add_argument("--under", default="none", choices=("none", "hmpc", "blend"),
                    help="train while the planner shares control in this mode (the reward is on what the car did)")
-    p.add_argument("--envs", type=positive_int, default=1, help="parallel envs (SubprocVecEnv above 1)")
+    p.add_argument("--envs", type=positive_int, default=8,
+                   help="parallel envs (SubprocVecEnv above 1; 8 keeps 2 cores busy, README \"Training speed\")")
+    p.add_argument("--pretrain", default="none", choices=PRETRAIN,
+                   help="auto: before RL the policy imitates drives of the planner in auto mode, applied "
+                        "through the same human-likeness (README \"Surrogates\")")
+    p.add_argument("--demos", type=positive_int, default=16, help="with --pretrain auto: demonstration episodes")
+    p.add_argument("--keep", default="best", choices=("best", "last"),
+                   help="save as --out the policy of the best evaluation (the last one goes to OUT-last.zip) "
+                        "or the last policy")
     p.add_argument("--out", required=True, help="the model zip to write (and its .json sidecar)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard logs here")
