@@ -16,7 +16,7 @@ human-likeness (:class:`hmpc_env.humans.likeness.Imperfections`) and maps its ac
 physical units. Without a sidecar the algorithm is found by trying PPO then SAC, and the env's
 own keys stand in for the training ones. ``model:PATH`` acts deterministically (the policy's
 mean); ``model:PATH?sample`` samples its actions (torch's generator seeded per episode). A bare name
-that is no file, ``model:shared-control``, is a surrogate shipped in ``hmpc_env/humans/models/``.
+that is no file, ``model:left-turn`` or ``model:shared-control``, is a surrogate shipped in ``hmpc_env/humans/models/``.
 """
 from __future__ import annotations
 
