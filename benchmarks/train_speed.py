@@ -1,7 +1,7 @@
 """Env steps per second of PPO training (``hmpc train-human``'s setup) without and with the planner.
 
 Times ``model.learn`` (rollouts and updates, after the workers started) on K SubprocVecEnv
-workers (``training_vec_envs``, as ``hmpc train-human`` builds them). Run:
+workers (``training_vec_env``, as ``hmpc train-human`` builds them). Run:
 ``python benchmarks/train_speed.py [--scenario overtake] [--envs 8]
 [--steps 8192] [--planner-steps 2048] [--json PATH]``.
 """
@@ -18,12 +18,10 @@ def steps_per_second(scenario: str, under: str, envs: int, steps: int) -> float:
     from stable_baselines3 import PPO
 
     from hmpc_env.rl.envs import training_overrides
-    from hmpc_env.rl.train import HYPER, env_factory, training_vec_envs
+    from hmpc_env.rl.train import HYPER, env_factory, training_vec_env
 
     torch.set_num_threads(1)
-    vec, eval_env = training_vec_envs(env_factory(scenario, training_overrides({}), under), envs, 0, True,
-                                      HYPER["ppo"]["gamma"])
-    eval_env.close()
+    vec = training_vec_env(env_factory(scenario, training_overrides({}), under), envs, 0, True, HYPER["ppo"]["gamma"])
     try:
         hyper = {**HYPER["ppo"], "n_steps": max(steps // (2 * envs), 64)}
         model = PPO("MlpPolicy", vec, seed=0, device="cpu", **hyper)

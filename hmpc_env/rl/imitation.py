@@ -7,10 +7,9 @@ settles behind the first parked car (README, "Surrogates"). Here the planner in 
 commands are the labels, and they reach the car with the learner's action noise, so the
 recorded states include the recoveries from it (noise injection, as in DART). Not with its
 reaction delay: the planner assumes its command acts at once, and delayed by one step it
-braked to a stop behind the first parked car in 2 of 3 overtake seeds; PPO then trains with the
-delay and lapses. The policy's
-mean action is regressed onto the labels (:func:`fit_policy`, also behaviour cloning's fit of
-recorded drives); PPO then trains from there on the env's own reward.
+braked to a stop behind the first parked car in 2 of 3 overtake seeds. The policy's mean action
+is regressed onto the labels (:func:`fit_policy`, also behaviour cloning's fit of recorded
+drives); PPO then trains from there on the env's own reward, with the delay and the lapses.
 """
 from __future__ import annotations
 

@@ -37,6 +37,7 @@ HYPER: dict[str, dict] = {
             "train_freq": 1, "gradient_steps": 1},
 }
 PRETRAIN = ("none", "auto")  # --pretrain: the policy RL starts from
+KEEP = ("best", "last")  # --keep: which policy is saved as --out
 EVAL_SEED_OFFSET = 10_000  # evaluation envs draw seeds apart from the training envs'
 
 
@@ -46,19 +47,15 @@ def env_factory(scenario: str, overrides: dict, under: str):
     return functools.partial(make_training_env, scenario, overrides, under)
 
 
-def training_vec_envs(factory, envs: int, seed: int, normalize_reward: bool, gamma: float):
-    """The training VecEnv (K SubprocVecEnv workers, DummyVecEnv for K = 1) and the evaluation
-    one (one env, seeds apart); with ``normalize_reward`` the training returns are scaled by
-    SB3's ``VecNormalize`` (observations stay the env's own, already normalised)."""
+def training_vec_env(factory, envs: int, seed: int, normalize_reward: bool, gamma: float):
+    """The training VecEnv: K SubprocVecEnv workers (DummyVecEnv for K = 1); with
+    ``normalize_reward`` its returns are scaled by SB3's ``VecNormalize`` (observations stay the
+    env's own, already normalised)."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     vec = make_vec_env(factory, n_envs=envs, seed=seed, vec_env_cls=SubprocVecEnv if envs > 1 else DummyVecEnv)
-    eval_env = make_vec_env(factory, n_envs=1, seed=seed + EVAL_SEED_OFFSET)
-    if normalize_reward:
-        vec = VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=gamma)
-        eval_env = VecNormalize(eval_env, training=False, norm_obs=False, norm_reward=False)
-    return vec, eval_env
+    return VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=gamma) if normalize_reward else vec
 
 
 def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str = "none", envs: int = 1,
@@ -76,6 +73,8 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     mode (:mod:`hmpc_env.rl.imitation`) for ``pretrain_epochs`` passes."""
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from hmpc_env.config import load_scenario
     from hmpc_env.humans.learned import algorithms, write_sidecar
@@ -86,8 +85,8 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         raise ConfigError(f"--algo {algo}: known: {', '.join(algos)}")
     if under not in UNDER:
         raise ConfigError(f"--under {under}: known: {', '.join(UNDER)}")
-    if keep not in ("best", "last"):
-        raise ConfigError(f"--keep {keep}: known: best, last")
+    if keep not in KEEP:
+        raise ConfigError(f"--keep {keep}: known: {', '.join(KEEP)}")
     if pretrain not in PRETRAIN:
         raise ConfigError(f"--pretrain {pretrain}: known: {', '.join(PRETRAIN)}")
     if pretrain != "none" and algo != "ppo":
@@ -100,9 +99,12 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # the envs get the cores; a small MLP gains nothing from threads
     params = {**HYPER[algo], **(hyper or {})}
-    vec, eval_env = training_vec_envs(env_factory(scenario, values, under), envs, seed,
-                                      normalize_reward if normalize_reward is not None else algo == "ppo",
-                                      params["gamma"])
+    factory = env_factory(scenario, values, under)
+    vec = training_vec_env(factory, envs, seed, normalize_reward if normalize_reward is not None else algo == "ppo",
+                           params["gamma"])
+    eval_env = make_vec_env(factory, n_envs=1, seed=seed + EVAL_SEED_OFFSET)
+    if isinstance(vec, VecNormalize):  # EvalCallback syncs the statistics of a wrapper alike
+        eval_env = VecNormalize(eval_env, training=False, norm_obs=False, norm_reward=False)
     try:
         model = algos[algo]("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                             **params)
@@ -208,10 +210,10 @@ def register(sub) -> None:
     p.add_argument("--envs", type=positive_int, default=8,
                    help="parallel envs (SubprocVecEnv above 1; 8 keeps 2 cores busy, README \"Training speed\")")
     p.add_argument("--pretrain", default="none", choices=PRETRAIN,
-                   help="auto: before RL the policy imitates drives of the planner in auto mode, applied "
-                        "through the same human-likeness (README \"Surrogates\")")
+                   help="auto: before RL the policy imitates drives of the planner in auto mode, its commands "
+                        "applied with the learner's action noise (README \"Surrogates\")")
     p.add_argument("--demos", type=positive_int, default=16, help="with --pretrain auto: demonstration episodes")
-    p.add_argument("--keep", default="best", choices=("best", "last"),
+    p.add_argument("--keep", default="best", choices=KEEP,
                    help="save as --out the policy of the best evaluation (the last one goes to OUT-last.zip) "
                         "or the last policy")
     p.add_argument("--out", required=True, help="the model zip to write (and its .json sidecar)")
