@@ -17,7 +17,17 @@ from planners.lower.envelope import Limits
 from planners.lower.fallback import braking_plan
 from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
 from planners.lower.solvers import SolverOptions
-from planners.types import CycleTimings, PathStatus, Plan, PlanLevel, PlanningInput, ReferencePath, RoadView, bounded
+from planners.types import (
+    CycleTimings,
+    PathStatus,
+    Plan,
+    PlanLevel,
+    PlanningInput,
+    ReferencePath,
+    RoadView,
+    bounded,
+    check_bounds,
+)
 from planners.upper.planner import UpperConfig, plan_reference
 
 Mode = Literal["hmpc", "auto", "human", "blend", "filter"]
@@ -55,14 +65,9 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
-        if not isinstance(self.filter_decay, (int, float)) or not 0.0 <= self.filter_decay <= 10.0:
-            raise ValueError(f"PlannerConfig.filter_decay must be in [0, 10], got {self.filter_decay!r}")
-        if not 0.0 <= self.blend_lambda <= 1.0:
-            raise ValueError(f"PlannerConfig.blend_lambda must be in [0, 1], got {self.blend_lambda!r}")
-        if not isinstance(self.replan_period, int) or self.replan_period < 1:
+        check_bounds(self)  # the ranges bounded() declares (blend_lambda, filter_decay, budget_ms, ...)
+        if not isinstance(self.replan_period, int):
             raise ValueError(f"PlannerConfig.replan_period must be an integer >= 1, got {self.replan_period!r}")
-        if self.command_dt is not None and not (0.0 < self.command_dt <= 1.0):
-            raise ValueError(f"PlannerConfig.command_dt must be in (0, 1] s, got {self.command_dt!r}")
         if self.upper.vehicle != self.lower.vehicle:
             raise ValueError("PlannerConfig: upper.vehicle and lower.vehicle must be the same vehicle, got "
                              f"{self.upper.vehicle!r} and {self.lower.vehicle!r}")
@@ -73,8 +78,6 @@ class PlannerConfig:
                              f"({horizon:.2f} s); set lower.horizon.dts instead")
         if self.upper.horizon != horizon:
             object.__setattr__(self, "upper", dataclasses.replace(self.upper, horizon=horizon))
-        if not isinstance(self.budget_ms, (int, float)) or not 5.0 <= self.budget_ms <= 1000.0:
-            raise ValueError(f"PlannerConfig.budget_ms must be in [5, 1000] ms, got {self.budget_ms!r}")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from enum import Enum
-from math import pi, radians
+from math import inf, pi, radians
 from typing import Any, TypeVar
 
 import numpy as np
@@ -21,9 +21,9 @@ T = TypeVar("T")
 def bounded(default: T, *, min: float | None = None, max: float | None = None,
             gt: float | None = None, lt: float | None = None) -> T:
     """A config field's default with its valid range (min / max inclusive, gt / lt exclusive;
-    for a tuple, of each entry): the config layer (hmpc_env.config) shows it in `hmpc list --keys`
-    and rejects values outside it where they come in, naming the key. The class's ``__post_init__``
-    stays the check for values built in code."""
+    for a tuple, of each entry; ``lt=inf`` for a finite number): the config layer (hmpc_env.config)
+    shows it in `hmpc list --keys` and rejects values outside it where they come in, naming the key.
+    The class's ``__post_init__`` stays the check for values built in code (:func:`check_bounds`)."""
     meta = {k: v for k, v in (("min", min), ("max", max), ("gt", gt), ("lt", lt)) if v is not None}
     return field(default=default, metadata=meta)
 
@@ -31,13 +31,14 @@ def bounded(default: T, *, min: float | None = None, max: float | None = None,
 def check_bounds(obj: Any) -> None:
     """The ranges of :func:`bounded` for a dataclass built in code: ValueError naming the first
     field (``Class.name``) that is not a number inside its range (None where the default is None;
-    a tuple entry by entry). A class's own checks with a reason run before it."""
+    a tuple entry by entry; numpy scalars count as numbers). A class's own checks with a reason
+    run before it."""
     for f in fields(obj):
         meta, value = f.metadata, getattr(obj, f.name)
         if not meta or (value is None and f.default is None):
             continue
         for v in (value if isinstance(value, tuple) else (value,)):
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and v == v
             ok = ok and ("min" not in meta or v >= meta["min"]) and ("max" not in meta or v <= meta["max"])
             ok = ok and ("gt" not in meta or v > meta["gt"]) and ("lt" not in meta or v < meta["lt"])
             if not ok:
@@ -50,27 +51,23 @@ def check_bounds(obj: Any) -> None:
 class VehicleParams:
     """Ego geometry and bounds, Sec. 4.1.3 (defaults are the paper's values)."""
 
-    l_f: float = bounded(1.5, gt=0.0)  # front axle to centroid [m]
-    l_r: float = bounded(1.4, gt=0.0)  # rear axle to centroid [m]
-    length: float = bounded(4.7, gt=0.0)  # L_v [m]
-    width: float = bounded(1.8, gt=0.0)  # W_v [m]
+    l_f: float = bounded(1.5, gt=0.0, lt=inf)  # front axle to centroid [m]
+    l_r: float = bounded(1.4, gt=0.0, lt=inf)  # rear axle to centroid [m]
+    length: float = bounded(4.7, gt=0.0, lt=inf)  # L_v [m]
+    width: float = bounded(1.8, gt=0.0, lt=inf)  # W_v [m]
     steer_max: float = bounded(radians(36.0), gt=0.0, lt=pi / 2)  # |delta| bound, (4c) [rad]
-    steer_rate_max: float = bounded(radians(10.0), gt=0.0)  # |delta_dot| bound, (4b) [rad/s]
+    steer_rate_max: float = bounded(radians(10.0), gt=0.0, lt=inf)  # |delta_dot| bound, (4b) [rad/s]
     accel_min: float = bounded(-7.0, min=-20.0, lt=0.0)  # (4b) [m/s^2]
-    accel_max: float = bounded(3.0, gt=0.0)  # (4b) [m/s^2]
-    speed_max: float = bounded(16.67, gt=0.0)  # (4c) [m/s]
-    lat_max: float = bounded(0.6, gt=0.0)  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
-    xy_max: float = bounded(150.0, gt=0.0)  # workspace bound on |x|, |y|, (4c) [m]
+    accel_max: float = bounded(3.0, gt=0.0, lt=inf)  # (4b) [m/s^2]
+    speed_max: float = bounded(16.67, gt=0.0, lt=inf)  # (4c) [m/s]
+    lat_max: float = bounded(0.6, gt=0.0, lt=inf)  # g_max of the rollover bound |v * yaw_rate|, (4d)/(17e)
+    xy_max: float = bounded(150.0, gt=0.0, lt=inf)  # workspace bound on |x|, |y|, (4c) [m]
 
     def __post_init__(self) -> None:
-        for name in ("l_f", "l_r", "length", "width", "steer_max", "steer_rate_max", "accel_max", "speed_max",
-                     "lat_max", "xy_max"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not v > 0 or v != v or v == float("inf"):
-                raise ValueError(f"VehicleParams.{name} must be a finite number > 0, got {v!r}")
         if not isinstance(self.accel_min, (int, float)) or not -20.0 <= self.accel_min < 0:
             raise ValueError(f"VehicleParams.accel_min must be in [-20, 0) m/s^2 (the ego must be able to brake), "
                              f"got {self.accel_min!r}")
+        check_bounds(self)  # every other range, as bounded() declares it
         if self.l_f + self.l_r > self.length:
             raise ValueError(f"VehicleParams: the wheelbase l_f + l_r ({self.l_f + self.l_r} m) exceeds the length "
                              f"({self.length} m)")

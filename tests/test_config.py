@@ -66,14 +66,16 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human', 'blend' or 'filter'"),
     # ranges of the planner's, adapter's and vehicle's keys (planners.types.bounded)
     ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
-    ("planner.upper.alpha_route=-1", r"key 'planner\.upper\.alpha_route' = -1 is below its minimum 0$"),
+    ("planner.upper.alpha_route=-1", r"planner\.upper\.alpha_route must be a number >= 0(\.0)?, got -1$"),
     ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
-    ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708"),
+    ("planner.lower.vehicle.steer_max=2", r"planner\.lower\.vehicle\.steer_max must be a number > 0(\.0)?, < 1\.5707"),
+    ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be a number <= 1"),
+    ("planner.lower.vehicle.speed_max=.inf", r"planner\.lower\.vehicle\.speed_max must be a number > 0(\.0)?, < inf"),
     ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
     ("planner.beta41=-1", r"--set planner\.beta41=-1: planner\.beta41 must be a finite number >= 0"),
     # a key whose class checks it too keeps that check's reason
     ("planner.lower.slack_l1=10", r"planner\.lower\.slack_l1 must be >= 100 \(a small L1 penalty buys constraint"),
-    ("planner.lower.envelope.lat_fraction=1.5", r"planner\.lower\.envelope\.lat_fraction must be in \(0, 1\]"),
+    ("planner.lower.envelope.relax_decel=8", r"planner\.lower\.envelope\.relax_decel must be <= 7 m/s\^2 \(the ego's braking"),
 ])
 def test_set_errors_name_the_item_and_the_key(item, message):
     with pytest.raises(ConfigError, match=message):

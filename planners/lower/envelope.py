@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.types import Conflict, ReferencePath, VehicleParams, bounded
+from planners.types import Conflict, ReferencePath, VehicleParams, bounded, check_bounds
 
 
 @dataclass(frozen=True)
@@ -32,34 +32,24 @@ class EnvelopeConfig:
     """How the bounds are built; every field documented with what it extends."""
 
     enabled: bool = True  # speed envelope on v (extends (17c) with (17e) ahead)
-    decel: float = bounded(2.0, gt=0.0)  # comfortable deceleration towards a slower part of the envelope [m/s^2]
+    decel: float = bounded(2.0, gt=0.0, lt=np.inf)  # comfortable deceleration towards a slower part of the envelope [m/s^2]
     lat_fraction: float = bounded(1.0, gt=0.0, max=1.0)  # share of lat_max of (17e) the envelope plans with
-    v_floor: float = bounded(1.0, min=0.0)  # the envelope never goes below this (a kink in a path must not stop the car) [m/s]
+    v_floor: float = bounded(1.0, min=0.0, lt=np.inf)  # the envelope never goes below this (a kink in a path must not stop the car) [m/s]
     relax_decel: float = bounded(6.0, gt=0.0, max=7.0)  # bounds the ego cannot meet from z_0 move back to braking at this rate [m/s^2]
-    lookahead_margin: float = bounded(2.0, min=0.0)  # the envelope at node k is its minimum over [s_k, s_k + margin] [m]
-    ds: float = bounded(0.5, gt=0.0)  # grid of the backward pass [m]
+    lookahead_margin: float = bounded(2.0, min=0.0, lt=np.inf)  # the envelope at node k is its minimum over [s_k, s_k + margin] [m]
+    ds: float = bounded(0.5, gt=0.0, lt=np.inf)  # grid of the backward pass [m]
     # kappa is the heading change over this window: the exact curvature on a sustained turn, a
     # lane change's S (which the MPCC flattens within its lane) counts far less than its peak [m]
-    curvature_window: float = bounded(25.0, gt=0.0)
-    road_window: float = bounded(8.0, gt=0.0)  # the same over the road's heading (Limits.road_heading) [m]
-    clear_speed: float = bounded(1.5, gt=0.0)  # a committed ego keeps at least this speed in the conflict area [m/s]
-    clear_accel: float = bounded(1.0, gt=0.0)  # ... reached at this acceleration [m/s^2]
-    tol: float = bounded(0.3, gt=0.0)  # a solution above the envelope at its own s by more than this is solved again [m/s]
+    curvature_window: float = bounded(25.0, gt=0.0, lt=np.inf)
+    road_window: float = bounded(8.0, gt=0.0, lt=np.inf)  # the same over the road's heading (Limits.road_heading) [m]
+    clear_speed: float = bounded(1.5, gt=0.0, lt=np.inf)  # a committed ego keeps at least this speed in the conflict area [m/s]
+    clear_accel: float = bounded(1.0, gt=0.0, lt=np.inf)  # ... reached at this acceleration [m/s^2]
+    tol: float = bounded(0.3, gt=0.0, lt=np.inf)  # a solution above the envelope at its own s by more than this is solved again [m/s]
 
     def __post_init__(self) -> None:
-        for name in ("decel", "lat_fraction", "relax_decel", "ds", "clear_speed", "clear_accel", "tol", "curvature_window",
-                 "road_window"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
-                raise ValueError(f"EnvelopeConfig.{name} must be a finite number > 0, got {v!r}")
-        if not 0 < self.lat_fraction <= 1:
-            raise ValueError(f"EnvelopeConfig.lat_fraction must be in (0, 1], got {self.lat_fraction!r}")
-        if self.relax_decel > 7.0:
+        if isinstance(self.relax_decel, (int, float)) and self.relax_decel > 7.0:
             raise ValueError(f"EnvelopeConfig.relax_decel must be <= 7 m/s^2 (the ego's braking), got {self.relax_decel!r}")
-        for name in ("v_floor", "lookahead_margin"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"EnvelopeConfig.{name} must be a finite number >= 0, got {v!r}")
+        check_bounds(self)  # every other range, as bounded() declares it
 
 
 @dataclass(frozen=True)

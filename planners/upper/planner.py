@@ -13,7 +13,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.geometry import RoadGeometry, wrap_angle
-from planners.types import PathStatus, PlanningInput, ReferencePath, RoadView, VehicleParams, bounded, ego_curvature
+from planners.types import (
+    PathStatus,
+    PlanningInput,
+    ReferencePath,
+    RoadView,
+    VehicleParams,
+    bounded,
+    check_bounds,
+    ego_curvature,
+)
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
@@ -39,16 +48,16 @@ class UpperConfig:
 
     q_min: int = bounded(6, min=1)  # Q in {6..10}, Remark 3.2
     q_max: int = bounded(10, min=1)
-    q_speed_step: float = bounded(3.0, gt=0.0)  # [m/s] per extra row (our rule; the paper gives none)
+    q_speed_step: float = bounded(3.0, gt=0.0, lt=math.inf)  # [m/s] per extra row (our rule; the paper gives none)
     # lower level's horizon, Sec. 4.1.1 [s]; a PlannerConfig sets it from lower.horizon
-    horizon: float = bounded(5.0, gt=0.0)
-    min_length: float = bounded(30.0, gt=0.0)  # shortest lattice [m]
+    horizon: float = bounded(5.0, gt=0.0, lt=math.inf)
+    min_length: float = bounded(30.0, gt=0.0, lt=math.inf)  # shortest lattice [m]
     length_margin: float = bounded(5.0, min=0.0)  # [m]
-    ds_min: float = bounded(5.0, gt=0.0)  # bounds on Delta s_c [m]
-    ds_max: float = bounded(15.0, gt=0.0)
+    ds_min: float = bounded(5.0, gt=0.0, lt=math.inf)  # bounds on Delta s_c [m]
+    ds_max: float = bounded(15.0, gt=0.0, lt=math.inf)
     w: int = bounded(10, min=2)  # evaluation points per spiral, Sec. 3.1.2 (paper: "constant positive integer")
     alpha: tuple[float, float, float, float, float] = bounded((12.0, 5.0, 0.5, 0.4, 0.4), min=0.0)  # Table 2
-    r_dynamic: float = bounded(math.sqrt(6.0), gt=0.0)  # radius of J_dynamic, Sec. 3.1.2 [m]
+    r_dynamic: float = bounded(math.sqrt(6.0), gt=0.0, lt=math.inf)  # radius of J_dynamic, Sec. 3.1.2 [m]
     speed_gain: float = bounded(6.0, min=0.0)  # v0 + 6 of Sec. 3.1.4 [m/s]
     stop_distance: float = bounded(math.inf, min=0.0)  # a stop_station closer than this is a stop (paper: any)
     # beyond eq. (6): cost per lane between the path's last row and the route's lane
@@ -61,40 +70,27 @@ class UpperConfig:
     fit_per_piece: int = bounded(8, min=2)  # least-squares samples per piece
     back_length: float = bounded(5.0, min=0.0)  # straight run behind the ego [m]
     end_margin: float = bounded(10.0, min=0.0)  # beyond v_max * horizon [m]
-    b_min: float = bounded(0.05, gt=0.0)  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
+    b_min: float = bounded(0.05, gt=0.0, lt=math.inf)  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
     nodes_per_spiral: int = bounded(0, min=0)  # nodes per chosen spiral for the fit; 0: reuse the w points
     spiral: SpiralOptions = field(default_factory=SpiralOptions)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
 
     def __post_init__(self) -> None:
-        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_per_piece"):
+        check_bounds(self)  # the ranges bounded() declares; below, what a range cannot say
+        for name in ("q_min", "q_max", "w", "fit_pieces", "fit_order", "fit_per_piece", "nodes_per_spiral"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"UpperConfig.{name} must be a positive integer, got {v!r}")
+            if not isinstance(v, (int, np.integer)):
+                raise ValueError(f"UpperConfig.{name} must be an integer, got {v!r}")
         if self.q_min > self.q_max:
             raise ValueError(f"UpperConfig.q_min ({self.q_min}) must be <= q_max ({self.q_max})")
-        for name in ("q_speed_step", "horizon", "ds_min", "ds_max", "r_dynamic", "min_length", "b_min"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
-                raise ValueError(f"UpperConfig.{name} must be a positive finite number, got {v!r}")
-        if not (isinstance(self.stop_decel, (int, float)) and self.stop_decel > 0):
-            raise ValueError(f"UpperConfig.stop_decel must be > 0 (inf: v_ref = 0 at any stop), got {self.stop_decel!r}")
         if self.ds_min > self.ds_max:
             raise ValueError(f"UpperConfig.ds_min ({self.ds_min}) must be <= ds_max ({self.ds_max})")
-        for name in ("length_margin", "speed_gain", "back_length", "end_margin", "stop_distance"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v >= 0):
-                raise ValueError(f"UpperConfig.{name} must be >= 0, got {v!r}")
-        if len(self.alpha) != 5 or any(not (a >= 0) for a in self.alpha):
-            raise ValueError(f"UpperConfig.alpha must be five non-negative weights, got {self.alpha!r}")
-        if self.w < 2:
-            raise ValueError(f"UpperConfig.w must be >= 2, got {self.w}")
-        if self.fit_per_piece * self.fit_pieces < 2 * (self.fit_pieces + self.fit_order) or self.fit_per_piece < 2:
+        if len(self.alpha) != 5:
+            raise ValueError(f"UpperConfig.alpha must be five weights, got {self.alpha!r}")
+        if self.fit_per_piece * self.fit_pieces < 2 * (self.fit_pieces + self.fit_order):
             raise ValueError(f"UpperConfig.fit_per_piece: {self.fit_per_piece} samples per piece are "
                              f"too few for {self.fit_pieces} pieces of order {self.fit_order}")
-        if not (isinstance(self.fit_first_piece, (int, float)) and self.fit_first_piece >= 0):
-            raise ValueError(f"UpperConfig.fit_first_piece must be >= 0, got {self.fit_first_piece!r}")
-        if self.nodes_per_spiral != 0 and not (isinstance(self.nodes_per_spiral, int) and self.nodes_per_spiral >= 3):
+        if self.nodes_per_spiral in (1, 2):
             raise ValueError(f"UpperConfig.nodes_per_spiral must be 0 or >= 3, got {self.nodes_per_spiral!r}")
         if self.nodes_per_spiral == 0 and self.w < 6:
             raise ValueError(f"UpperConfig.w must be >= 6 to reuse its points for the path "

@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from planners.types import bounded
+from planners.types import bounded, check_bounds
 
 
 class SpiralStatus(IntEnum):
@@ -56,10 +56,7 @@ class SpiralOptions:
     accept_pos: float = bounded(1e-2, gt=0.0)  # phase 2: a residual below this is finished by one last step [m]
 
     def __post_init__(self) -> None:
-        for name in ("max_iter", "tol_pos", "tol_heading", "miss_pos", "miss_heading",
-                     "singular_det", "circle_turn", "switch_pos", "switch_heading", "accept_pos"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SpiralOptions.{name} must be > 0, got {getattr(self, name)!r}")
+        check_bounds(self)  # the ranges bounded() declares; refine must also be a whole number
         if self.refine not in (0, 1):
             raise ValueError(f"SpiralOptions.refine must be 0 or 1, got {self.refine!r}")
 
