@@ -53,13 +53,16 @@ def clearance(ego, others, radius: float = 40.0) -> float:
     return best
 
 
-def time_to_collision(ego, others, radius: float = 40.0) -> float:
-    """Time until the ego and another vehicle within ``radius`` first touch if both keep their
+TTC_RADIUS = 40.0  # [m] time_to_collision looks at the vehicles this close to the ego
+
+
+def time_to_collision(ego, near) -> float:
+    """Time until the ego and one of the vehicles ``near`` it first touch if both keep their
     velocities [s]: each body as a disc of the area-equivalent radius sqrt(L W) / 2 (a 4.7 x 1.8 m
     car: 1.45 m, so cars in adjacent lanes are not on a collision course); 0 when the discs
     already overlap, inf when no disc is on a collision course. The surrogate safety measure of
-    the reward's ``ttc`` term."""
-    near = [v for v in others if v is not ego and float(np.hypot(*(v.position - ego.position))) <= radius]
+    the reward's ``ttc`` term. ``near``: the other vehicles to check, not the ego (the env passes
+    its ``nearby_vehicles(TTC_RADIUS)``, the one filter of the vehicles around the ego)."""
     if not near:
         return float("inf")
     p = np.array([v.position for v in near], dtype=float) - ego.position

@@ -95,8 +95,21 @@ def test_time_to_collision_of_discs_at_held_velocities():
     assert time_to_collision(ego, [car(20.0, 3.75, -5.0)]) == np.inf  # the next lane passes
     assert time_to_collision(ego, [car(-20.0, 0.0, 4.0)]) == np.inf  # a slower car behind falls back
     assert time_to_collision(ego, [car(2.0, 0.5, 5.0)]) == 0.0  # already touching
-    assert np.isclose(time_to_collision(ego, [car(30.0, 0.0, 0.0), car(12.0, 0.0, 1.0), ego]), (12.0 - r) / 4.0)
+    assert np.isclose(time_to_collision(ego, [car(30.0, 0.0, 0.0), car(12.0, 0.0, 1.0)]), (12.0 - r) / 4.0)
     assert time_to_collision(ego, []) == np.inf
+
+
+def test_ttc_looks_at_the_envs_nearby_vehicles():
+    from hmpc_env.metrics import TTC_RADIUS, time_to_collision
+
+    env = gym.make("HMPCOvertake-v0", config={"obstacle_jitter": 0.0})
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0.0, 0.0]))
+    base = env.unwrapped
+    ego, near = base.vehicle, base.nearby_vehicles(TTC_RADIUS)
+    assert near and ego not in near  # the stationary car ahead; never the ego (a disc overlapping itself)
+    assert all(np.hypot(*(v.position - ego.position)) <= TTC_RADIUS for v in near)
+    assert info["ttc_s"] == time_to_collision(ego, near) < np.inf
 
 
 def test_reward_penalises_a_collision_course_before_the_collision():

@@ -41,7 +41,7 @@ from hmpc_env.envs.spaces import (
     to_normalized,
 )
 from hmpc_env.humans import make_human
-from hmpc_env.metrics import clearance, time_to_collision
+from hmpc_env.metrics import TTC_RADIUS, clearance, time_to_collision
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.road.route import RouteTracker
 from hmpc_env.vehicles import ConstantSpeedVehicle, EgoVehicle, TrafficVehicle
@@ -229,7 +229,7 @@ class HMPCEnv(AbstractEnv):
             "boundary_margin_m": margin,
             "clearance_m": clearance(ego, self.road.vehicles + self.road.objects)
             if self.scenario.measure_clearance else float("nan"),
-            "ttc_s": time_to_collision(ego, self.road.vehicles + self.road.objects),
+            "ttc_s": time_to_collision(ego, self.nearby_vehicles(TTC_RADIUS)),
             "speed_mps": float(ego.speed),
             "lat_acc_mps2": float(ego.speed * ego.yaw_rate),  # |v * yaw rate| of (17e)
             "jerk_mps3": (accel - self._prev_accel) * self.scenario.policy_frequency,
