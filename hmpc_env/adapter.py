@@ -7,11 +7,11 @@ within range gets a constant-velocity, lane-following prediction over the horizo
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
-from typing import Literal
+from dataclasses import replace
 
 import numpy as np
 
+from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.frames import map_to_ego, sim_to_map
 from hmpc_env.junction import JunctionRule, JunctionState
 from hmpc_env.road.network import LaneNetwork, LaneSpan
@@ -24,65 +24,9 @@ from planners.types import (
     ObstacleTrack,
     PlanningInput,
     RoadView,
-    bounded,
 )
 
 TIGHT_CURVATURE = 1.0 / 15.0  # [1/m]
-
-
-@dataclass(frozen=True)
-class AdapterConfig:
-    lookahead: float = bounded(110.0, min=0.0)  # road ahead of the ego in the view [m]; covers 5 s at 16.67 m/s + lattice
-    behind: float = bounded(10.0, min=0.0)  # road behind the ego in the view [m]
-    spacing: float = bounded(1.0, gt=0.0)  # sample spacing of the lane views [m]
-    perception: float = bounded(100.0, min=0.0)  # other vehicles farther than this are not passed on [m]
-    max_obstacles: int = bounded(6, min=0)  # nearest first (or by relevance, see selection)
-    # which vehicles within perception are passed: "nearest" now, or "relevance": by how near each
-    # one's prediction comes to the ego's nominal path (its speed along the route lane) at the
-    # same time, min_k d_k + relevance_time_weight * t_k, so that a car that will cross the ego's
-    # way soon counts before a nearer one that drives away (dense recorded traffic)
-    selection: Literal["nearest", "relevance"] = "nearest"
-    relevance_time_weight: float = bounded(2.0, min=0.0)  # [m/s]: one second later counts as this much farther
-    follow_gap: float = bounded(2.0, min=0.0)  # a vehicle behind the ego in its lane is predicted to stop this far behind it [m]
-    # a braking vehicle is predicted to keep its deceleration until it stops (never to reverse), not
-    # its present speed: a car slowing in a queue ahead was predicted to drive on at 1.3 m/s while it
-    # stopped, and the ego's accepted plans braked too late; accelerating vehicles keep their speed
-    predict_braking: bool = True
-    # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
-    # area (its connector), see hmpc_env.junction.JunctionRule._decide; while the ego yields it sees a stop
-    # line, a stationary virtual obstacle, stop_line_gap before the area
-    yield_at_junctions: bool = True
-    yield_margin: float = bounded(1.5, min=0.0)  # safety margin in time between the ego's crossing and another vehicle's [s]
-    yield_accel: float = bounded(1.0, gt=0.0)  # the ego's comfortable acceleration in its clearing time [m/s^2]
-    yield_decel: float = bounded(2.0, gt=0.0)  # ... and its braking towards a slower part (a turn) in it [m/s^2]
-    # a moving vehicle below its target speed is taken to speed up at least this much when its arrival at
-    # the conflict is judged (a queue moving off arrives sooner than its creeping speed says) [m/s^2]
-    other_accel: float = bounded(1.0, min=0.0, max=5.0)
-    other_accel_within: float = bounded(10.0, min=0.0)  # ... when its front is this close to the conflict [m]
-    stopped_speed: float = bounded(0.1, gt=0.0)  # a vehicle slower than this is stopped: it blocks only when in the conflict [m/s]
-    exit_space: float = bounded(2.0, min=0.0)  # beyond the ego's length after the area that must be free of slow vehicles [m]
-    exit_slow_speed: float = bounded(1.0, min=0.0)  # slower than this a vehicle there blocks the exit [m/s]
-    stop_line_gap: float = bounded(1.0, min=0.0)  # the stop line's distance before the junction entry [m]
-    # the decision point: the ego commits (or yields) once it could no longer stop before the
-    # line at commit_decel, with commit_time of travel and commit_buffer to spare; commit_decel
-    # is the lower level's comfortable deceleration (EnvelopeConfig.decel), so the ego commits
-    # before a not-committed area's stop starts to brake it
-    commit_decel: float = bounded(2.0, gt=0.0)  # [m/s^2]
-    commit_time: float = bounded(0.5, min=0.0)  # [s]
-    commit_buffer: float = bounded(3.0, min=0.0)  # [m] (the lower level stops a little short of a stop station)
-    # the dangerous case (the gap not acceptable, the line out of reach at commit_decel)
-    hard_decel: float = bounded(7.0, gt=0.0)  # braking a hard stop may use (the ego's bound, Sec. 4.1.3) [m/s^2]
-    hard_buffer: float = bounded(0.5, min=0.0)  # a hard stop inside the area keeps the front this far from a blocking path [m]
-    dangerous_margin: float = bounded(0.5, min=0.0)  # going must clear each blocking vehicle by this much time [s]
-
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("float", float) and not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-                raise ValueError(f"AdapterConfig.{f.name} must be a finite number >= 0, got {v!r}")
-        for name in ("yield_accel", "yield_decel", "commit_decel", "hard_decel", "stopped_speed"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"AdapterConfig.{name} must be > 0, got {getattr(self, name)!r}")
 
 
 def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):

@@ -1,10 +1,10 @@
 """One config layer: scenario, planner, adapter and reward keys, validated where they come in.
 
 Every key is defined once, as a field of a frozen stdlib dataclass with its default and its
-meaning: the scenario's keys here and in :mod:`hmpc_env.envs.scenarios` (``option(...)``
+meaning: the scenario's keys here and in :mod:`hmpc_env.envs.configs` (``option(...)``
 carries the meaning, range and choices), the planner's in ``planners`` (their comments carry
 the meaning, ``typing.Literal`` the choices, ``planners.types.bounded`` a range; their
-``__post_init__`` checks stay the enforcement for values built in code), :class:`hmpc_env.adapter.AdapterConfig`
+``__post_init__`` checks stay the enforcement for values built in code), :class:`hmpc_env.adapter_config.AdapterConfig`
 and :class:`RewardConfig`. :func:`model_for` derives a pydantic model from each dataclass
 (``extra="forbid"``, numbers coerced, so YAML 1.1's string ``1e6`` is a float); its JSON
 schema drives ``hmpc list --keys`` and the README's key table.
@@ -34,7 +34,7 @@ import yaml
 from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, ValidationError, create_model
 from pydantic_core import PydanticCustomError
 
-from hmpc_env.adapter import AdapterConfig
+from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
@@ -143,7 +143,7 @@ class ScenarioConfig:
                                                   "lapses of a learned driver (hmpc_env.humans.likeness)")
     planner: PlannerConfig = section(PlannerConfig, "the planner (planners.hierarchical.PlannerConfig)")
     adapter: AdapterConfig = section(AdapterConfig, "what the planner sees of the env, the junction rule "
-                                     "(hmpc_env.adapter.AdapterConfig)")
+                                     "(hmpc_env.adapter_config.AdapterConfig)")
     reward: RewardConfig = section(RewardConfig, "the env's reward terms")
     controls: ControlsConfig = section(ControlsConfig, "keyboard and gamepad input of `hmpc play` (hmpc_env.play.controls)")
 
@@ -476,7 +476,7 @@ def read_yaml(path: str | Path) -> dict:
 
 def scenario_class(data: dict, path) -> type:
     """The config class of the env a scenario file names in its ``env`` key."""
-    from hmpc_env.envs import ENVS, env_class
+    from hmpc_env.envs import ENVS, config_class
 
     env = data.get("env")
     if not env:
@@ -485,7 +485,7 @@ def scenario_class(data: dict, path) -> type:
         close = difflib.get_close_matches(str(env), ENVS, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else f"; known: {', '.join(ENVS)}"
         raise ConfigError(f"{path}: key 'env' = {env!r} is not a registered env{hint}")
-    return env_class(env).Config
+    return config_class(env)
 
 
 def load_scenario(name: str, cls=None, overrides: dict | None = None, labels: dict | None = None,

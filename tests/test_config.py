@@ -55,7 +55,7 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
                                          r"must be in \[0, 1\)")),
     ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) is the lower level's horizon"),
     ("planner.lower.vehicle.accel_min=1", r"planner\.lower\.vehicle\.accel_min must be in \[-20, 0\)"),
-    ("adapter.yield_margin=-2", r"--set adapter\.yield_margin=-2: adapter\.yield_margin must be a finite number"),
+    ("adapter.yield_margin=-2", r"--set adapter\.yield_margin=-2: adapter\.yield_margin must be a number >= 0"),
     ("adapter.yield_margn=2", r"unknown key 'yield_margn' in adapter; did you mean 'yield_margin'"),
     ("reward.collision=lots", r"key 'reward\.collision' must be a valid number"),
     ("traffic=true", r"key 'traffic' must be a number, not true/false"),
@@ -65,7 +65,7 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("human=nobody", r"--set human=nobody: key 'human' = 'nobody' is not a driver"),
     ("planner.mode=telepathy", r"key 'planner\.mode' must be 'hmpc', 'auto', 'human', 'blend' or 'filter'"),
     # ranges of the planner's, adapter's and vehicle's keys (planners.types.bounded)
-    ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
+    ("adapter.spacing=0", r"--set adapter\.spacing=0: adapter\.spacing must be a number > 0\.0, got 0$"),
     ("planner.upper.alpha_route=-1", r"planner\.upper\.alpha_route must be a number >= 0(\.0)?, got -1$"),
     ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
     ("planner.lower.vehicle.steer_max=2", r"planner\.lower\.vehicle\.steer_max must be a number > 0(\.0)?, < 1\.5707"),
