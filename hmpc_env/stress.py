@@ -36,10 +36,10 @@ LANE_TOLERANCE_M = 0.2  # "in its lane": the body within the lane plus this on e
 def scenario_fields(scenario: str) -> dict:
     """The scenario's keys: name -> (value in its file, min, max)."""
     from hmpc_env.config import load_scenario, read_yaml
-    from hmpc_env.envs import env_class
+    from hmpc_env.envs import config_class
     from scenarios import scenario_path
 
-    cls = env_class(read_yaml(scenario_path(scenario)).get("env", "")).Config
+    cls = config_class(read_yaml(scenario_path(scenario)).get("env", ""))
     config = load_scenario(scenario, cls)
     return {f.name: (getattr(config, f.name), f.metadata.get("min"), f.metadata.get("max"))
             for f in dataclasses.fields(cls)}

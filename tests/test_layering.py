@@ -135,3 +135,21 @@ def test_the_guard_sees_imports_in_functions_and_relative_ones(tmp_path):
     assert "gymnasium" not in names
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_each_env_id_has_its_env_s_config_class_and_reading_a_scenario_imports_no_simulator() -> None:
+    """hmpc eval starts its solver builds after reading the scenario and before importing
+    highway-env (hmpc_env.policy.start_solver_builds): reading must not import the simulator."""
+    import subprocess
+    import sys
+
+    from hmpc_env.envs import CONFIGS, ENVS, config_class, env_class
+
+    assert set(CONFIGS) == set(ENVS)
+    for env_id in ENVS:
+        assert env_class(env_id).Config is config_class(env_id), env_id
+    code = ("import sys; from hmpc_env.config import load_scenario\n"
+            "for name in ('left-turn', 'overtake', 'map-left-turn'): load_scenario(name, overrides={})\n"
+            "print(sorted(m for m in ('highway_env', 'matplotlib', 'pygame', 'pandas') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

@@ -9,32 +9,18 @@ position, time, velocity, orientation; a time-only goal means: still driving saf
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 
-from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.config import ConfigError
 from hmpc_env.envs.base import HMPCEnv
+from hmpc_env.envs.configs import CommonRoadConfig
 from hmpc_env.frames import map_to_sim
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.vehicles import EgoVehicle
-from planners.types import VEHICLE_PRESETS, VehicleParams, vehicle_preset
+from planners.types import VehicleParams, vehicle_preset
 
 PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
-
-
-@dataclass(frozen=True)
-class CommonRoadConfig(ScenarioConfig):
-    scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive; '' = the synthetic sample shipped "
-                                "with hmpc (hmpc_env/commonroad/sample.py)")
-    planning_problem: int = option(0, "id of the planning problem to drive (0: the file's first)", min=0)
-    vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
-                          choices=tuple(VEHICLE_PRESETS))
-    speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
-                                "times the start speed and 1.1 times the goal's least speed where those are above it",
-                                min=0.0, max=50.0)
-    default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
-                                        min=0.0, max=50.0)
 
 
 class CommonRoadEnv(HMPCEnv):

@@ -2,18 +2,16 @@
 route, given as turns at the next junctions or as a goal road, among IDM traffic."""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.config import ConfigError
 from hmpc_env.envs.base import HMPCEnv
+from hmpc_env.envs.configs import MapConfig
 from hmpc_env.frames import map_to_sim
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.road.opendrive import OpenDriveError, load_xodr
-from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
-from hmpc_env.road.opendrive.routing import TURNS
 from hmpc_env.road.opendrive.samples import find_map, map_folders
 
 
@@ -26,29 +24,6 @@ def resolve_map(name: str) -> Path:
         raise ConfigError(f"key 'map' = {name!r}: no such file (looked in the working directory and "
                           f"{', '.join(map(str, map_folders()))})")
     return path
-
-
-@dataclass(frozen=True)
-class MapConfig(ScenarioConfig):
-    map: str = option("multi_intersections.xodr", "OpenDRIVE map: a path, or a file name in $HMPC_MAPS_DIR or "
-                      "among the maps shipped with hmpc")
-    start_road: str = option("196", "road id of the ego's start")
-    start_lane: int = option(-1, "lane id of the ego's start (OpenDRIVE's signed id)", min=-50, max=50)
-    start_s: float = option(60.0, "reference-line s of the ego's start [m]", min=0.0, max=1e6)
-    turns: list = option(["left"], "turns at the next junctions in order (left / straight / right); empty: "
-                         "drive to goal_road")
-    goal_road: str = option("", "road to reach when no turns are given ('' = the start road)")
-    goal_lane: int = option(0, "lane id to reach on goal_road (0 = any lane)", min=-50, max=50)
-    lane_change_rule: str = option("attribute", "what grants a lane change: the marks' laneChange attribute "
-                                   "else their type, the type alone, or the standard's default",
-                                   choices=LANE_CHANGE_RULES)
-    default_speed_limit: float = option(13.89, "speed limit of lanes whose map gives none [m/s]", min=1.0, max=40.0)
-
-    def __post_init__(self):
-        super().__post_init__()
-        bad = [t for t in self.turns if t not in TURNS]
-        if bad:
-            raise ConfigError(f"key 'turns' must list turns among {list(TURNS)}, got {bad}")
 
 
 class MapEnv(HMPCEnv):

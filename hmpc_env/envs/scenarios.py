@@ -5,12 +5,11 @@ randomised quantity stays in a range where the scenario keeps its meaning.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.config import ConfigError
 from hmpc_env.envs.base import HMPCEnv
+from hmpc_env.envs.configs import GridConfig, LeftTurnConfig, MultiLaneConfig, OvertakeConfig, SharedControlConfig
 from hmpc_env.road import builders
 from hmpc_env.vehicles import ConstantSpeedVehicle
 
@@ -20,24 +19,6 @@ def _jitter(rng: np.random.Generator, config, amount: float) -> float:
 
 
 # ---- Scenario I: overtaking and lane changing (Sec. 4.2, Fig. 9) ---------------------
-@dataclass(frozen=True)
-class OvertakeConfig(ScenarioConfig):
-    lane_width: float = option(3.75, "lane width [m]", min=2.5, max=6.0)
-    speed_limit: float = option(12.0, "speed limit of the road [m/s]", min=1.0, max=16.67)
-    sharp_radius: float = option(25.0, "radius of the sharp turn [m]", min=8.0, max=500.0)
-    ego_start: float = option(10.0, "ego start along the road [m]", min=0.0, max=100.0)
-    ego_lane: int = option(1, "ego start lane (0 = left, 1 = right)", choices=(0, 1))
-    obstacle_s: tuple[float, ...] = option([45.0, 100.0], "stationary vehicles' positions along the road [m]", min=0.0, max=400.0)
-    obstacle_lanes: tuple[int, ...] = option([1, 0], "their lanes (0 = left, 1 = right)", choices=(0, 1))
-    obstacle_jitter: float = option(5.0, "per-seed shift of each stationary vehicle, +/- [m]", min=0.0, max=20.0)
-
-    def __post_init__(self):
-        super().__post_init__()
-        if len(self.obstacle_s) != len(self.obstacle_lanes):
-            raise ConfigError(f"keys 'obstacle_s' ({len(self.obstacle_s)} entries) and 'obstacle_lanes' "
-                              f"({len(self.obstacle_lanes)}) need the same length")
-
-
 class OvertakeEnv(HMPCEnv):
     """Scenario I: a crooked two-lane road (3.75 m lanes, lane change allowed, 12 m/s limit,
     one sharp turn) with a stationary vehicle in each lane ahead; the ego starts at 6 m/s.
@@ -73,17 +54,6 @@ class OvertakeEnv(HMPCEnv):
 
 
 # ---- Scenario II: left turn with an oncoming vehicle (Sec. 4.3, Fig. 10) -------------
-@dataclass(frozen=True)
-class LeftTurnConfig(ScenarioConfig):
-    oncoming_speed: float = option(3.0, "constant speed of the oncoming vehicle [m/s]", min=0.0, max=16.67)
-    oncoming_gap: float = option(13.0, "oncoming vehicle's distance before the junction at reset [m]", min=0.0, max=55.0)
-    ego_gap: float = option(25.0, "ego's distance before the junction at reset [m]", min=0.0, max=55.0)
-    turn: str = option("left", "the ego's way through the junction", choices=("left", "straight", "right"))
-    lane_width: float = option(5.0, "lane width [m]", min=2.5, max=8.0)
-    speed_limit: float = option(12.0, "speed limit of both roads [m/s]", min=1.0, max=16.67)
-    gap_jitter: float = option(3.0, "per-seed shift of the oncoming vehicle's start, +/- [m]", min=0.0, max=10.0)
-
-
 class LeftTurnEnv(HMPCEnv):
     """Scenario II: two straight roads cross, one 5 m lane per direction, no lane change, 12 m/s;
     the ego (5 m/s) turns left while an oncoming vehicle goes straight at a constant 3 m/s.
@@ -115,15 +85,6 @@ class LeftTurnEnv(HMPCEnv):
 
 
 # ---- Scenario III: shared control, a dangerous steering step (Sec. 4.4, Fig. 11) -----
-@dataclass(frozen=True)
-class SharedControlConfig(ScenarioConfig):
-    step_time: float = option(9.0, "time of the driver's steering step [s]", min=0.0, max=3600.0)
-    step_angle_deg: float = option(36.0, "steering angle the driver steps to [deg], positive left", min=-36.0, max=36.0)
-    lane_width: float = option(5.0, "lane width [m]", min=2.5, max=8.0)
-    speed_limit: float = option(6.0, "speed limit [m/s]", min=1.0, max=16.67)
-    road_length: float = option(200.0, "length of the straight lane [m]", min=20.0, max=5000.0)
-
-
 class SharedControlEnv(HMPCEnv):
     """Scenario III: a straight 5 m lane, 6 m/s limit; the ego drives along the centre at
     constant speed with zero input until the driver steps the steering angle from 0 to 36 deg
@@ -149,14 +110,6 @@ class SharedControlEnv(HMPCEnv):
 
 
 # ---- multi-lane roads and multi-intersections (the paper's title scenarios) ----------
-@dataclass(frozen=True)
-class MultiLaneConfig(ScenarioConfig):
-    lanes: int = option(3, "number of lanes", min=2, max=5)
-    lane_width: float = option(3.5, "lane width [m]", min=2.5, max=6.0)
-    speed_limit: float = option(15.0, "speed limit [m/s]", min=1.0, max=16.67)
-    ego_lane: int = option(1, "ego start lane (0 = leftmost)", min=0, max=4)
-
-
 class MultiLaneEnv(HMPCEnv):
     """A curved three-lane road with IDM traffic. Randomised per seed: traffic positions and
     speeds (50-80 % of the limit)."""
@@ -178,14 +131,6 @@ class MultiLaneEnv(HMPCEnv):
         self._make_ego(("start", "end", lane), 5.0, c.ego_speed)
         self._spawn_traffic(c.traffic, [("start", "end", i) for i in range(c.lanes)], rng, min_gap=15.0)
         return built.routes["main"]
-
-
-@dataclass(frozen=True)
-class GridConfig(ScenarioConfig):
-    route: str = option("east_then_left", "route through the two junctions",
-                        choices=("east_then_left", "straight_through"))
-    lane_width: float = option(4.0, "lane width [m]", min=2.5, max=8.0)
-    speed_limit: float = option(12.0, "speed limit [m/s]", min=1.0, max=16.67)
 
 
 class GridEnv(HMPCEnv):

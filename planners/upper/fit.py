@@ -19,7 +19,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from planners.poly import symbolic as poly_symbolic
 
@@ -54,6 +53,8 @@ def fit_breaks(s0: float, s1: float, pieces: int, first_piece: float) -> np.ndar
 
 @lru_cache(maxsize=32)
 def _operator(breaks: tuple[float, ...], order: int, per_piece: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from scipy.interpolate import BSpline  # here: scipy.interpolate takes 0.3 s to import, once per shape
+
     b = np.asarray(breaks)
     pieces = len(b) - 1
     if pieces < 1 or order < 1:

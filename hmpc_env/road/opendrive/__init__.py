@@ -25,11 +25,29 @@ to 100 km, |lane id| up to 100, widths up to 100 m, curvature up to 10 1/m, ...)
 sampling is capped (``network.MAX_LANE_POINTS``), so a broken or hostile file gives an
 :class:`OpenDriveError` naming the file and the element (road, lane, geometry index, line) instead
 of a hang, a huge allocation or another exception type (``tests/opendrive/test_fuzz.py``).
-"""
-from hmpc_env.road.opendrive.errors import OpenDriveError
-from hmpc_env.road.opendrive.links import JunctionLane, LaneRef, classify_turn
-from hmpc_env.road.opendrive.map import OpenDriveMap, load_xodr
-from hmpc_env.road.opendrive.routing import Route, RouteStep
 
-__all__ = ["JunctionLane", "LaneRef", "OpenDriveError", "OpenDriveMap", "Route", "RouteStep", "classify_turn",
-           "load_xodr"]
+The names below load on first use (PEP 562): importing one submodule (``errors``, ``lanes``)
+does not import the rest, nor highway-env.
+"""
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hmpc_env.road.opendrive.errors import OpenDriveError
+    from hmpc_env.road.opendrive.links import JunctionLane, LaneRef, classify_turn
+    from hmpc_env.road.opendrive.map import OpenDriveMap, load_xodr
+    from hmpc_env.road.opendrive.routing import Route, RouteStep
+
+_WHERE = {
+    "OpenDriveError": "errors", "JunctionLane": "links", "LaneRef": "links", "classify_turn": "links",
+    "OpenDriveMap": "map", "load_xodr": "map", "Route": "routing", "RouteStep": "routing",
+}
+__all__ = ["JunctionLane", "LaneRef", "OpenDriveError", "OpenDriveMap", "Route", "RouteStep", "classify_turn", "load_xodr"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(import_module(f"{__name__}.{_WHERE[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,26 +1,7 @@
-"""The one error the OpenDRIVE reader raises for bad input."""
+"""The one error the OpenDRIVE reader raises for bad input (defined in :mod:`hmpc_env.errors`,
+so that the CLI catches it without importing the reader)."""
 from __future__ import annotations
 
+from hmpc_env.errors import OpenDriveError
 
-class OpenDriveError(ValueError):
-    """A .xodr file the reader cannot use; the message names where the problem is.
-
-    The location parts that are known are kept as attributes (``file``, ``element``, ``road``,
-    ``lane``, ``line``) and written before the problem: ``town.xodr:812: <width> road 5 lane -1:
-    width is negative (-0.4 m at s=3.0)``.
-    """
-
-    def __init__(self, problem: str, *, file: str | None = None, element: str | None = None,
-                 road: str | None = None, lane: int | None = None, line: int | None = None):
-        self.problem, self.file, self.element = problem, file, element
-        self.road, self.lane, self.line = road, lane, line
-        where = ":".join(str(p) for p in (file, line) if p is not None)
-        parts = [where] if where else []
-        if element:
-            parts.append(f"<{element}>")
-        if road is not None:
-            parts.append(f"road {road}")
-        if lane is not None:
-            parts.append(f"lane {lane}")
-        prefix = " ".join(parts)
-        super().__init__(f"{prefix}: {problem}" if prefix else problem)
+__all__ = ["OpenDriveError"]

@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+TURNS = ("left", "straight", "right")
+
 if TYPE_CHECKING:
     from hmpc_env.road.opendrive.map import OpenDriveMap
     from hmpc_env.road.opendrive.parser import Road

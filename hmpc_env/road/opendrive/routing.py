@@ -16,12 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hmpc_env.road.lanes import DRIVABLE
-from hmpc_env.road.opendrive.links import LaneRef
+from hmpc_env.road.opendrive.links import TURNS, LaneRef
 
 if TYPE_CHECKING:
     from hmpc_env.road.opendrive.map import OpenDriveMap
 
-TURNS = ("left", "straight", "right")
 
 
 @dataclass(frozen=True)

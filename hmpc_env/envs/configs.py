@@ -1,0 +1,104 @@
+"""Every scenario's config class: the keys a scenario file, ``config={...}`` and ``--set`` may
+give on top of :class:`hmpc_env.config.ScenarioConfig`'s (``option(...)`` gives each its help,
+range and choices). Apart from the envs, so that reading and checking a scenario imports no
+simulator (``hmpc eval`` starts its solver builds first, :func:`hmpc_env.policy.start_solver_builds`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
+from hmpc_env.road.opendrive.links import TURNS
+from planners.types import VEHICLE_PRESETS
+
+
+@dataclass(frozen=True)
+class OvertakeConfig(ScenarioConfig):
+    lane_width: float = option(3.75, "lane width [m]", min=2.5, max=6.0)
+    speed_limit: float = option(12.0, "speed limit of the road [m/s]", min=1.0, max=16.67)
+    sharp_radius: float = option(25.0, "radius of the sharp turn [m]", min=8.0, max=500.0)
+    ego_start: float = option(10.0, "ego start along the road [m]", min=0.0, max=100.0)
+    ego_lane: int = option(1, "ego start lane (0 = left, 1 = right)", choices=(0, 1))
+    obstacle_s: tuple[float, ...] = option([45.0, 100.0], "stationary vehicles' positions along the road [m]", min=0.0, max=400.0)
+    obstacle_lanes: tuple[int, ...] = option([1, 0], "their lanes (0 = left, 1 = right)", choices=(0, 1))
+    obstacle_jitter: float = option(5.0, "per-seed shift of each stationary vehicle, +/- [m]", min=0.0, max=20.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if len(self.obstacle_s) != len(self.obstacle_lanes):
+            raise ConfigError(f"keys 'obstacle_s' ({len(self.obstacle_s)} entries) and 'obstacle_lanes' "
+                              f"({len(self.obstacle_lanes)}) need the same length")
+
+
+@dataclass(frozen=True)
+class LeftTurnConfig(ScenarioConfig):
+    oncoming_speed: float = option(3.0, "constant speed of the oncoming vehicle [m/s]", min=0.0, max=16.67)
+    oncoming_gap: float = option(13.0, "oncoming vehicle's distance before the junction at reset [m]", min=0.0, max=55.0)
+    ego_gap: float = option(25.0, "ego's distance before the junction at reset [m]", min=0.0, max=55.0)
+    turn: str = option("left", "the ego's way through the junction", choices=("left", "straight", "right"))
+    lane_width: float = option(5.0, "lane width [m]", min=2.5, max=8.0)
+    speed_limit: float = option(12.0, "speed limit of both roads [m/s]", min=1.0, max=16.67)
+    gap_jitter: float = option(3.0, "per-seed shift of the oncoming vehicle's start, +/- [m]", min=0.0, max=10.0)
+
+
+@dataclass(frozen=True)
+class SharedControlConfig(ScenarioConfig):
+    step_time: float = option(9.0, "time of the driver's steering step [s]", min=0.0, max=3600.0)
+    step_angle_deg: float = option(36.0, "steering angle the driver steps to [deg], positive left", min=-36.0, max=36.0)
+    lane_width: float = option(5.0, "lane width [m]", min=2.5, max=8.0)
+    speed_limit: float = option(6.0, "speed limit [m/s]", min=1.0, max=16.67)
+    road_length: float = option(200.0, "length of the straight lane [m]", min=20.0, max=5000.0)
+
+
+@dataclass(frozen=True)
+class MultiLaneConfig(ScenarioConfig):
+    lanes: int = option(3, "number of lanes", min=2, max=5)
+    lane_width: float = option(3.5, "lane width [m]", min=2.5, max=6.0)
+    speed_limit: float = option(15.0, "speed limit [m/s]", min=1.0, max=16.67)
+    ego_lane: int = option(1, "ego start lane (0 = leftmost)", min=0, max=4)
+
+
+@dataclass(frozen=True)
+class GridConfig(ScenarioConfig):
+    route: str = option("east_then_left", "route through the two junctions",
+                        choices=("east_then_left", "straight_through"))
+    lane_width: float = option(4.0, "lane width [m]", min=2.5, max=8.0)
+    speed_limit: float = option(12.0, "speed limit [m/s]", min=1.0, max=16.67)
+
+
+@dataclass(frozen=True)
+class MapConfig(ScenarioConfig):
+    map: str = option("multi_intersections.xodr", "OpenDRIVE map: a path, or a file name in $HMPC_MAPS_DIR or "
+                      "among the maps shipped with hmpc")
+    start_road: str = option("196", "road id of the ego's start")
+    start_lane: int = option(-1, "lane id of the ego's start (OpenDRIVE's signed id)", min=-50, max=50)
+    start_s: float = option(60.0, "reference-line s of the ego's start [m]", min=0.0, max=1e6)
+    turns: list = option(["left"], "turns at the next junctions in order (left / straight / right); empty: "
+                         "drive to goal_road")
+    goal_road: str = option("", "road to reach when no turns are given ('' = the start road)")
+    goal_lane: int = option(0, "lane id to reach on goal_road (0 = any lane)", min=-50, max=50)
+    lane_change_rule: str = option("attribute", "what grants a lane change: the marks' laneChange attribute "
+                                   "else their type, the type alone, or the standard's default",
+                                   choices=LANE_CHANGE_RULES)
+    default_speed_limit: float = option(13.89, "speed limit of lanes whose map gives none [m/s]", min=1.0, max=40.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        bad = [t for t in self.turns if t not in TURNS]
+        if bad:
+            raise ConfigError(f"key 'turns' must list turns among {list(TURNS)}, got {bad}")
+
+
+@dataclass(frozen=True)
+class CommonRoadConfig(ScenarioConfig):
+    scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive; '' = the synthetic sample shipped "
+                                "with hmpc (hmpc_env/commonroad/sample.py)")
+    planning_problem: int = option(0, "id of the planning problem to drive (0: the file's first)", min=0)
+    vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
+                          choices=tuple(VEHICLE_PRESETS))
+    speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
+                                "times the start speed and 1.1 times the goal's least speed where those are above it",
+                                min=0.0, max=50.0)
+    default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
+                                        min=0.0, max=50.0)
