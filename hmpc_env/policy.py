@@ -9,10 +9,14 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING, Any
 
-from hmpc_env.adapter import PlannerAdapter
 from planners.hierarchical import PlannerConfig
-from planners.policy import HMPCPolicy
+from planners.lower.mpcc import MPCC
+from planners.types import VehicleParams
+
+if TYPE_CHECKING:
+    from planners.policy import HMPCPolicy
 
 
 def planner_config_for(env, mode: str | None = None, config: PlannerConfig | None = None) -> PlannerConfig:
@@ -20,13 +24,20 @@ def planner_config_for(env, mode: str | None = None, config: PlannerConfig | Non
     is given, ``mode`` on top, the env's ego vehicle for both levels (one vehicle), and the
     command period of the env's policy frequency."""
     base = env.unwrapped
+    return scenario_planner_config(base.scenario, getattr(base, "params", None), mode, config)
+
+
+def scenario_planner_config(scenario: Any, vehicle: VehicleParams | None, mode: str | None = None,
+                            config: PlannerConfig | None = None) -> PlannerConfig:
+    """:func:`planner_config_for` from a scenario config (hmpc_env.config.ScenarioConfig) and
+    the ego's vehicle (None: the planner config's own)."""
     if config is None:
-        config = base.scenario.planner  # validated with the scenario (hmpc_env.config)
+        config = scenario.planner  # validated with the scenario (hmpc_env.config)
     if mode is not None:
         config = dataclasses.replace(config, mode=mode)
-    vehicle = getattr(base, "params", None) or config.lower.vehicle
+    vehicle = vehicle or config.lower.vehicle
     # the command is held for one env step: plan and warm-start shift on that period
-    dt = 1.0 / base.scenario.policy_frequency
+    dt = 1.0 / scenario.policy_frequency
     return dataclasses.replace(config, command_dt=dt,
                                upper=dataclasses.replace(config.upper, vehicle=vehicle),
                                lower=dataclasses.replace(config.lower, cycle_dt=dt, vehicle=vehicle))
@@ -38,6 +49,9 @@ def policy_for(env, mode: str | None = None, config: PlannerConfig | None = None
     human action, ``predict`` takes the env's human's proposal (``info["human_action"]``), so
     SB3's ``evaluate_policy`` runs it on a VecEnv of this one env. Its command is physical: an env
     with ``action: normalized`` takes ``env.unwrapped.action_from_command(command)``."""
+    from hmpc_env.adapter import PlannerAdapter
+    from planners.policy import HMPCPolicy
+
     config = planner_config_for(env, mode, config)
     adapter = PlannerAdapter(env, horizon=config.lower.horizon, config=getattr(env.unwrapped.scenario, "adapter", None))
     space = env.unwrapped.physical_space()  # the planner commands in physical units, whatever the env's action key
@@ -47,3 +61,16 @@ def policy_for(env, mode: str | None = None, config: PlannerConfig | None = None
                         default_human=lambda: base.human_proposal())
     policy.resets.append(adapter.reset)
     return policy
+
+
+def start_solver_builds(scenario: Any, mode: str) -> list[Any]:
+    """Start building the solvers a ``mode`` planner of the scripted or map env of ``scenario``
+    will use (their ego is the default :class:`VehicleParams`), and return them without waiting:
+    hold them until the planner is built, which then finds them in the process's solver cache
+    (:data:`planners.lower.mpcc._SOLVERS`). ``hmpc eval`` calls this before it imports the
+    simulator, so on a cold cache the compiler runs while highway-env imports. Another env's
+    ego (CommonRoad's vehicle presets) is only known once its env is built: nothing starts."""
+    if scenario.env == "HMPCCommonRoad-v0":
+        return []
+    config = scenario_planner_config(scenario, VehicleParams(), mode)
+    return MPCC(config.lower).start_builds(config.upper.fit_order)

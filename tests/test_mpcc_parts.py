@@ -129,7 +129,12 @@ def test_other_backends_agree_with_sqp(backend: str) -> None:
 
 
 def test_without_a_compiler_the_solver_runs_in_casadi(monkeypatch: pytest.MonkeyPatch) -> None:
+    import weakref
+
+    from planners.lower import mpcc
+
     monkeypatch.setattr(codegen, "find_compiler", lambda preferred="gcc": None)
+    monkeypatch.setattr(mpcc, "_SOLVERS", weakref.WeakValueDictionary())  # not this process's compiled ones
     planner = MPCC(MPCCConfig(budget="iterations"))
     assert not planner.solver(3, 1).compiled
     plan = planner.solve(EgoState(v=6.0), straight_path(80.0, 2.5, -2.5, 8.0), (), HumanInput())
@@ -186,20 +191,42 @@ def test_a_missing_compiler_is_reported_once(monkeypatch: pytest.MonkeyPatch, tm
     assert not list(tmp_path.glob("*.so"))
 
 
-def test_first_build_is_quick_and_reported_and_the_optimised_one_follows(tmp_path: Path, capfd) -> None:
+_QUICK_RUN = """
+import sys, time
+import casadi as ca
+from planners.lower import codegen
+def tiny(k):
+    x = ca.SX.sym("x")
+    return ca.Function("tiny", [x], [x * k + 1])
+futures = [codegen.start_library(f"tiny{k}", [tiny(k)], ("-O1",), sys.argv[1], quick_flags=("-O0",)) for k in (5, 6)]
+print(*(f.result() for f in futures))
+time.sleep(2.0)  # no optimised build may start while this run lives
+print(len(list(codegen.Path(sys.argv[1]).glob("*.so"))))
+"""
+
+
+def test_first_build_is_quick_and_reported_and_the_optimised_one_follows_the_run(tmp_path: Path) -> None:
     if codegen.find_compiler() is None:
         pytest.skip("no C compiler")
-    futures = [codegen.start_library(f"tiny{k}", [_tiny(k)], ("-O1",), tmp_path, quick_flags=("-O0",)) for k in (5, 6)]
-    quick = [f.result() for f in futures]  # both built concurrently on the pool
-    assert all(q is not None and q.exists() for q in quick)
-    err = capfd.readouterr().err
-    assert err.count("building solvers") == 1 and "2 libraries ... done in" in err and str(tmp_path) in err
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _QUICK_RUN, str(tmp_path)], capture_output=True, text=True,
+                         timeout=120, check=True)
+    lines = run.stdout.split("\n")
+    quick = [Path(q) for q in lines[0].split()]
+    assert len(quick) == 2 and all(q.exists() for q in quick)  # both built concurrently on the pool
+    assert lines[1] == "2", "an optimised build ran beside the run that needed the quick ones"
+    assert run.stderr.count("building solvers") == 1 and "2 libraries ... done in" in run.stderr
+    assert str(tmp_path) in run.stderr
     assert float(ca.external("tiny", str(quick[0]))(2.0)) == 11.0
-    deadline = time.time() + 60  # the optimised builds run detached and niced
+    deadline = time.time() + 60  # the optimised builds run detached and niced, one at a time, after the run
     while len(list(tmp_path.glob("*.so"))) < 4 and time.time() < deadline:
         time.sleep(0.2)
     again = codegen.start_library("tiny5", [_tiny(5)], ("-O1",), tmp_path, quick_flags=("-O0",)).result()
     assert again != quick[0] and again.exists() and float(ca.external("tiny", str(again))(2.0)) == 11.0
+    while list(tmp_path.glob("*.building")) and time.time() < deadline:  # the last one tidies up after its rename
+        time.sleep(0.1)
     assert not list(tmp_path.glob("*.building")) and not list(tmp_path.glob("*.c")) and not list(tmp_path.glob("*.tmp"))
 
 
@@ -235,6 +262,8 @@ def test_prepare_builds_every_bucket() -> None:
     planner = MPCC(MPCCConfig(budget="iterations", n_obstacles=2))
     solvers = planner.prepare(3)
     assert [s.ocp.shape.n_obstacles for s in solvers] == [1, 2]
+    again = MPCC(MPCCConfig(budget="iterations", n_obstacles=2))  # a second planner shares them (one process)
+    assert [a is s for a, s in zip(again.start_builds(3), reversed(solvers), strict=True)] == [True, True]
 
 
 def test_rti_rescues_a_rejected_iteration() -> None:

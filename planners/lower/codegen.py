@@ -9,7 +9,8 @@ thread pool (gcc in subprocesses), so the libraries of several solvers build in 
 first build of a process prints one line to stderr saying what it builds, where, and how long
 it took.  With ``quick_flags`` (the solvers use ``-O0``) a library not yet cached is first
 built with those flags (about three times faster to compile, cycles ~10-20 % slower) and the
-optimised one (``flags``) is built by a detached, niced process for the next run.
+optimised one (``flags``) is built by a detached, niced process for the next run, once this
+process has exited.
 
 Several processes may start at once: each build holds an exclusive file lock and publishes the
 library by an atomic rename, so a reader sees either no file or a complete one.  Without a C
@@ -143,12 +144,19 @@ def _compile(cc: str, flags: Sequence[str], src: Path, target: Path) -> None:
 
 
 # The detached optimised build: standard library only (no hmpc import), niced, survives its parent.
+# It starts once its parent has exited and builds one library at a time (upgrade.lock): on two
+# cores, three niced gcc beside an episode doubled its cycle times and made a tenth of the first
+# run's cycles miss their budget, though nice 19 should have kept them out of its way.
 _UPGRADE = r"""
-import fcntl, os, subprocess, sys
-src, target, marker, *cmd = sys.argv[1:]
+import fcntl, os, subprocess, sys, time
+parent, src, target, marker, *cmd = sys.argv[1:]
 try:
     os.nice(19)
-    with open(target[:-3] + ".lock", "w") as lock:
+    while os.getppid() == int(parent):
+        time.sleep(0.5)
+    with open(os.path.join(os.path.dirname(target), "upgrade.lock"), "w") as one_at_a_time, \
+            open(target[:-3] + ".lock", "w") as lock:
+        fcntl.flock(one_at_a_time, fcntl.LOCK_EX)
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not os.path.exists(target):
             tmp = target[:-3] + ".%d.bg.tmp" % os.getpid()
@@ -179,7 +187,7 @@ def _start_upgrade(cc: str, flags: Sequence[str], source: bytes, target: Path) -
     src = target.with_suffix(".bg.c")
     try:
         src.write_bytes(source)
-        subprocess.Popen([sys.executable, "-c", _UPGRADE, str(src), str(target), str(marker),
+        subprocess.Popen([sys.executable, "-c", _UPGRADE, str(os.getpid()), str(src), str(target), str(marker),
                           *shlex.split(cc), *flags, "-fPIC", "-shared"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True, close_fds=True)

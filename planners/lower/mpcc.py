@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
@@ -226,6 +227,14 @@ class _Attempt:
     guess: _Guess | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
 
 
+# The solvers of this process by (shape, options). A solver keeps no state between solves (the warm
+# start is the MPCC's), so every MPCC of a process shares it: a second planner costs nothing, and
+# a caller may start the builds before it builds the planner (MPCC.start_builds, see
+# hmpc_env.policy.start_solver_builds). Weak: a solver lives while some MPCC holds it. One MPCC
+# per thread at a time: the solvers' buffers are not for concurrent calls.
+_SOLVERS: weakref.WeakValueDictionary[tuple[ProblemShape, SolverOptions], NLPSolver] = weakref.WeakValueDictionary()
+
+
 class MPCC:
     """The shared-control MPCC of eq. (17) with warm start and fallbacks."""
 
@@ -251,8 +260,18 @@ class MPCC:
         (default: the configured number of slots); built on first use."""
         shape = self.config.shape(order, None if n_present is None else self.config.slots(n_present))
         if shape not in self._solvers:
-            self._solvers[shape] = NLPSolver(build_problem(shape), self.config.solver)
+            key = (shape, self.config.solver)
+            solver = _SOLVERS.get(key)
+            if solver is None:
+                solver = _SOLVERS[key] = NLPSolver(build_problem(shape), self.config.solver)
+            self._solvers[shape] = solver
         return self._solvers[shape]
+
+    def start_builds(self, order: int = 3) -> list[NLPSolver]:
+        """Every obstacle bucket's solver for paths of polynomial ``order``, their libraries
+        building (largest first: it takes longest) without waiting for them."""
+        sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)}, reverse=True)
+        return [self.solver(order, n) for n in sizes]
 
     def prepare(self, order: int = 3) -> list[NLPSolver]:
         """Build (and on a fresh machine compile) every obstacle bucket's solver for paths of
@@ -260,10 +279,11 @@ class MPCC:
         for building, loading the library or a first call's allocations (tens of ms)."""
         from planners.lower.paths import straight_path
 
-        sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)})
-        solvers = [self.solver(order, n) for n in sizes]  # their libraries build in parallel
+        solvers = self.start_builds(order)  # their libraries build in parallel
         for s in solvers:
             s.wait()  # before any solve: the SQP time estimate must not count a build
+        solvers.sort(key=lambda s: s.ocp.shape.n_obstacles)
+        sizes = [s.ocp.shape.n_obstacles for s in solvers]
         path = straight_path(120.0, 2.0, -2.0, v_ref=8.0, order=order)
         far = np.tile([60.0, -30.0, 0.0, 0.0], (self.config.horizon.m + 1, 1))
         for n in sizes:
