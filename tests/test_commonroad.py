@@ -98,6 +98,26 @@ def test_sample_network_rows_marks_and_route():
     assert car.at(np.array([400.0]))[0, 0] > car.at(np.array([300.0]))[0, 0] + 99  # 100 steps of 1 m past its end
 
 
+def test_a_file_is_parsed_once_however_its_path_is_spelled(monkeypatch):
+    """`hmpc commonroad scenarios/` names files by relative paths: load read them under the resolved
+    path, the problem's network, obstacles and road boundary under the path as given, a second parse."""
+    from commonroad.common.reader.file_reader_xml import XMLFileReader
+
+    from hmpc_env.commonroad import scenario
+
+    opened = []
+    real = XMLFileReader.open
+    monkeypatch.setattr(XMLFileReader, "open", lambda self, *a, **k: opened.append(1) or real(self, *a, **k))
+    for cached in (scenario._parse, scenario._network, scenario._boundary, scenario._obstacles):
+        cached.cache_clear()
+    monkeypatch.chdir(SAMPLE.parent)
+    problem = load(SAMPLE.name)  # its start is checked against the road boundary
+    problem.network(16.67)
+    problem.obstacles()
+    load(SAMPLE)
+    assert len(opened) == 1
+
+
 def test_bad_files_name_the_file_and_the_element(tmp_path):
     text = SAMPLE.read_text()
     bad = tmp_path / "not.xml"

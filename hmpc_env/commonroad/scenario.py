@@ -192,8 +192,16 @@ def _tag(scenario) -> str:
     return next((name for key, name in TAGS if key in tags), "other")
 
 
-@lru_cache(maxsize=8)
 def _read(path: str):
+    """The (scenario, planning problem set) of a file, parsed once per file: the cache is keyed by
+    the resolved path, not by how the path is spelled (``load`` and the :class:`Problem` it returns
+    read a relative path under one key)."""
+    p = Path(path)
+    return _parse(str(p.resolve()) if p.exists() else path)
+
+
+@lru_cache(maxsize=8)
+def _parse(path: str):
     from commonroad.common.reader.file_reader_xml import XMLFileReader
 
     p = Path(path)
@@ -239,7 +247,7 @@ def load(path: str | Path, planning_problem: int = 0) -> Problem:
     a file that is not CommonRoad, names a lanelet that does not exist or holds a planning
     problem without an initial state raises :class:`CommonRoadError`."""
     path = Path(path)
-    scenario, problems = _read(str(path.resolve()) if path.exists() else str(path))
+    scenario, problems = _read(str(path))
     from hmpc_env.commonroad.network import check_references
 
     check_references(scenario.lanelet_network, path.name)
