@@ -27,10 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 CHILD = """
 import time
 t0 = time.perf_counter()
-from hmpc_env.controllers import make_controller
-from hmpc_env.scenario_args import make_env
-env = make_env({scenario!r}, {{}}, render=False)
-controller = make_controller("hmpc", env)
+from hmpc_env.scenario_args import env_and_controller  # as hmpc eval: the builds start before highway-env imports
+env, controller = env_and_controller({scenario!r}, {{}}, "hmpc")
 obs, info = env.reset(seed=0)
 controller.reset(env)
 controller.act(obs, info)

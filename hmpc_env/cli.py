@@ -24,6 +24,7 @@ from hmpc_env.play import commands as play_commands
 from hmpc_env.report import finite as _finite
 from hmpc_env.report import fmt as _format
 from hmpc_env.report import print_table, write_json
+from hmpc_env.scenario_args import env_and_controller as _env_and_controller
 from hmpc_env.scenario_args import make_env as _make_env
 from hmpc_env.scenario_args import parse_sets, parse_sets_labelled, positive_int, resolve_scenario
 from hmpc_env.sweep import cli as sweep_cli
@@ -40,7 +41,6 @@ def version() -> str:
 def cmd_eval(args) -> int:
     from tqdm import tqdm
 
-    from hmpc_env.controllers import make_controller
     from hmpc_env.runner import run_episode, summary_over
 
     if args.video:  # before the episode runs, not after
@@ -54,16 +54,8 @@ def cmd_eval(args) -> int:
     if args.human:
         overrides["human"] = args.human
         labels[("human",)] = f"--human {args.human}"
-    early = []  # on a cold cache the solvers compile while the simulator imports (start_solver_builds)
-    if args.controller != "human":
-        from hmpc_env.config import load_scenario
-        from hmpc_env.policy import start_solver_builds
-
-        early = start_solver_builds(load_scenario(args.scenario, overrides=overrides, labels=labels, source="--set"),
-                                    args.controller)
-    env = _make_env(args.scenario, overrides, render=bool(args.video), labels=labels)
-    controller = make_controller(args.controller, env)
-    del early
+    env, controller = _env_and_controller(args.scenario, overrides, args.controller, render=bool(args.video),
+                                          labels=labels)
     episodes = []
     frames: list | None = [] if args.video else None
     for k in tqdm(range(args.episodes), desc=f"{args.scenario} [{args.controller}]", unit="ep",

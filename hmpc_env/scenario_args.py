@@ -65,6 +65,27 @@ def make_env(scenario: str, overrides: dict, render: bool, labels: dict | None =
     return gym.make(config.env, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
 
 
+def env_and_controller(scenario: str, overrides: dict, controller: str, render: bool = False,
+                       labels: dict | None = None):
+    """:func:`make_env` and its ``controller`` (hmpc_env.controllers.make_controller). On a cold
+    solver cache the planner's solvers start compiling after the scenario is read and before the
+    simulator is imported (:func:`hmpc_env.policy.start_solver_builds`), so gcc and the imports
+    share the cores."""
+    early: list = []
+    if controller != "human":
+        from hmpc_env.config import load_scenario
+        from hmpc_env.policy import start_solver_builds
+
+        early = start_solver_builds(load_scenario(scenario, overrides=overrides, labels=labels, source="--set"),
+                                    controller)
+    from hmpc_env.controllers import make_controller
+
+    env = make_env(scenario, overrides, render, labels=labels)
+    made = make_controller(controller, env)
+    del early  # the planner holds them now
+    return env, made
+
+
 def resolve_scenario(name: str) -> str:
     """A scenario name (``left-turn``), a YAML path, or a gym id (``HMPCLeftTurn-v0``: the env's
     default scenario) as the scenario name or path to load; ConfigError with the close names

@@ -135,6 +135,8 @@ class HierarchicalPlanner:
     def __init__(self, config: PlannerConfig | None = None):
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
+        self.mpcc.start_builds(self.config.upper.fit_order)
+        self._warm_upper()  # while the solvers compile (on a cold cache)
         self.mpcc.prepare(self.config.upper.fit_order)  # build / load the solvers now, not in the first cycle
         self._set_weights()
         self.warm_up()
@@ -145,6 +147,13 @@ class HierarchicalPlanner:
         # mode filter: J_h alone (the tracking, comfort and speed terms of (7), (9), (10) off)
         self._filter_weights = dataclasses.replace(w, beta1=0.0, beta21=0.0, beta22=0.0, beta23=0.0, beta3=0.0,
                                                    beta5=self.config.filter_decay)
+
+    def _warm_upper(self) -> None:
+        """The upper level once on the warm-up road: its first call imports scipy.interpolate and
+        fills the lattice and fit caches (0.3-0.7 s)."""
+        from planners.warmup import straight_input
+
+        plan_reference(straight_input(self.config.lower.horizon.times, obstacle=False), self.config.upper)
 
     def warm_up(self) -> None:
         """One cycle on a synthetic straight road (:mod:`planners.warmup`), then a reset: the first

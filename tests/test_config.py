@@ -135,7 +135,7 @@ def test_cli_catches_its_own_errors_only(capsys, monkeypatch):
     def boom(*args, **kwargs):
         raise ValueError("a bug, not bad input")
 
-    monkeypatch.setattr("hmpc_env.cli._make_env", boom)
+    monkeypatch.setattr("hmpc_env.cli._env_and_controller", boom)
     with pytest.raises(ValueError, match="a bug"):
         main(["eval", "left-turn"])
 
