@@ -38,6 +38,7 @@ from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
+from planners.types import BoundsError
 from scenarios import scenario_names, scenario_path
 
 
@@ -335,7 +336,8 @@ def _describe_error(err: dict, model, prefix: tuple, source: str, labels: dict |
     elif kind == "less_than_equal":
         text = f"= {value!r} is above its maximum {_fmt(ctx.get('le'))}"
     elif kind == "less_than":
-        text = f"= {value!r} must be below {_fmt(ctx.get('lt'))}"
+        lt = ctx.get("lt")
+        text = f"= {value!r} must be finite" if lt == math.inf else f"= {value!r} must be below {_fmt(lt)}"
     elif kind in ("model_type", "dict_type", "model_attributes_type"):
         sub = _model_at(model, keys)
         names = f" ({', '.join(_keys_of(sub))})" if sub is not None else ""
@@ -368,6 +370,8 @@ def _own_check(err: dict, model, prefix: tuple, source: str, labels: dict | None
         return None
     try:
         dataclasses.replace(cls(), **{keys[-1]: value})
+    except BoundsError:
+        return None  # the range alone, which the layer's own message states
     except (ValueError, TypeError, ArithmeticError) as own:
         path = prefix + keys[:-1]
         msg = _post_init_message(own, cls, path)

@@ -28,6 +28,10 @@ def bounded(default: T, *, min: float | None = None, max: float | None = None,
     return field(default=default, metadata=meta)
 
 
+class BoundsError(ValueError):
+    """A value outside the range its field declares with :func:`bounded` (:func:`check_bounds`)."""
+
+
 def check_bounds(obj: Any) -> None:
     """The ranges of :func:`bounded` for a dataclass built in code: ValueError naming the first
     field (``Class.name``) that is not a number inside its range (None where the default is None;
@@ -44,7 +48,7 @@ def check_bounds(obj: Any) -> None:
             if not ok:
                 rng = ", ".join(f"{'>=' if k == 'min' else '<=' if k == 'max' else '>' if k == 'gt' else '<'} {b}"
                                 for k, b in meta.items())
-                raise ValueError(f"{type(obj).__name__}.{f.name} must be a number {rng}, got {value!r}")
+                raise BoundsError(f"{type(obj).__name__}.{f.name} must be a number {rng}, got {value!r}")
 
 
 @dataclass(frozen=True)
