@@ -20,6 +20,7 @@ from lxml import etree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from xodr_samples import document, geometry, lane, road, section, tee_junction
 
+import hmpc_env.road.network  # noqa: F401  (to_network's highway-env, imported before any deadline can cut an import short)
 from hmpc_env.road.opendrive import OpenDriveError, load_xodr
 from hmpc_env.road.opendrive.geometry import Arc, Line, ParamPoly3, Segment, Spiral, poly3
 
