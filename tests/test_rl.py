@@ -305,6 +305,32 @@ def test_pretraining_imitates_the_automation_then_trains(tmp_path):
         train("overtake", "sac", 256, out=tmp_path / "q.zip", overrides=sets, progress=False, pretrain="auto")
 
 
+def test_dagger_labels_the_learners_states_and_the_imitation_is_evaluated_before_rl(tmp_path):
+    """--dagger: the learner drives (beta: the automation's share), the planner labels every state
+    it reaches; the policy RL starts from is evaluated, so keep=best can return it."""
+    from stable_baselines3 import PPO
+
+    from hmpc_env.rl.envs import make_training_env
+    from hmpc_env.rl.imitation import demonstrations
+    from hmpc_env.rl.train import train
+
+    sets = {"duration": 2.0, "action": "normalized", "observation": "preview", "normalize_observation": True,
+            "human": "idle"}
+    brake = PPO("MlpPolicy", make_training_env("overtake", sets, "none"), seed=0, device="cpu")
+    brake.policy.predict = lambda obs, deterministic=True: (np.array([-1.0, 0.0], dtype=np.float32), None)
+    obs_l, act, _ = demonstrations("overtake", sets, 1, 0, progress=False, learner=brake.policy, beta=0.0)
+    obs_auto, _, _ = demonstrations("overtake", sets, 1, 0, progress=False)
+    assert act[1:, 0].max() > 0.1  # labels: the automation still asks to speed up where the learner brakes
+    assert np.allclose(obs_l[0], obs_auto[0]) and not np.allclose(obs_l[-1], obs_auto[-1])  # the learner's states
+    train("overtake", "ppo", 128, out=tmp_path / "d.zip", seed=4, eval_freq=10_000, eval_episodes=1,
+          overrides={"duration": 2.0}, progress=False, hyper={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+          pretrain="auto", demos=1, dagger=2, pretrain_epochs=20)
+    side = json.loads((tmp_path / "d.json").read_text())
+    assert [r["beta"] for r in side["pretrained"]["dagger"]] == [0.5, 0.25]
+    assert side["pretrained"]["pairs"] == 60  # 3 x 20 steps of 2 s, all labelled
+    assert len(np.load(tmp_path / "d-eval" / "evaluations.npz")["timesteps"]) == 1  # at the start, eval_freq unmet
+
+
 def test_train_human_cli_errors():
     from hmpc_env.cli import main
 

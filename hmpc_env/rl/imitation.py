@@ -10,6 +10,13 @@ reaction delay: the planner assumes its command acts at once, and delayed by one
 braked to a stop behind the first parked car in 2 of 3 overtake seeds. The policy's mean action
 is regressed onto the labels (:func:`fit_policy`, also behaviour cloning's fit of recorded
 drives); PPO then trains from there on the env's own reward, with the delay and the lapses.
+
+Cloning alone drifts: on overtake the cloned policy (16 demonstrations) collided or left the road
+in 10 of 10 unseen seeds, in states the demonstrations never visited. :func:`imitate` therefore
+runs DAgger (Ross et al., 2011) rounds after it: the learner drives (in each step the
+automation's command instead with probability ``beta``, halved each round), the planner labels
+every state the learner reaches with what it would command there, and the policy is fitted again
+on all labels so far.
 """
 from __future__ import annotations
 
@@ -22,9 +29,11 @@ DEMO_SEED_OFFSET = 20_000  # demonstrations draw seeds apart from training (seed
 
 
 def demonstrations(scenario: str, overrides: dict, episodes: int, seed: int,
-                   progress: bool = True) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(observations, actions in the env's action space, stats) of ``episodes`` drives by the
-    planner in ``auto`` mode, with the iteration budget (the same demonstrations on any machine)."""
+                   progress: bool = True, learner=None, beta: float = 1.0) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(observations, actions in the env's action space, stats) of ``episodes`` drives labelled by
+    the planner in ``auto`` mode, with the iteration budget (the same labels on any machine). The
+    planner drives; with ``learner`` (an SB3 policy) the learner's deterministic action is applied
+    instead in each step with probability 1 - ``beta`` (DAgger's mixture)."""
     from tqdm import tqdm
 
     from hmpc_env.policy import planner_config_for, policy_for
@@ -37,15 +46,20 @@ def demonstrations(scenario: str, overrides: dict, episodes: int, seed: int,
     policy = policy_for(env, "auto", dataclasses.replace(config, lower=dataclasses.replace(config.lower,
                                                                                           budget="iterations")))
     obs_rows, act_rows, arrived = [], [], 0
+    rng = np.random.default_rng(seed)
+    what = "demonstrations by auto" if learner is None else f"learner drives, auto labels (beta {beta:.2f})"
     try:
-        for k in tqdm(range(episodes), desc=f"{scenario} [demonstrations by auto]", unit="ep", disable=not progress):
+        for k in tqdm(range(episodes), desc=f"{scenario} [{what}]", unit="ep", disable=not progress):
             obs, info = env.reset(seed=seed + DEMO_SEED_OFFSET + k)
             policy.reset()
             while True:
                 command, _ = policy.predict(obs)
-                action = base.action_from_command(command)
+                label = base.action_from_command(command)
                 obs_rows.append(np.asarray(obs, dtype=np.float32))
-                act_rows.append(np.asarray(action, dtype=np.float32))
+                act_rows.append(np.asarray(label, dtype=np.float32))
+                action = label
+                if learner is not None and rng.random() >= beta:
+                    action, _ = learner.predict(obs, deterministic=True)
                 obs, _, term, trunc, info = env.step(action)
                 if term or trunc:
                     arrived += bool(info["arrived"])
@@ -53,6 +67,28 @@ def demonstrations(scenario: str, overrides: dict, episodes: int, seed: int,
     finally:
         env.close()
     return np.stack(obs_rows), np.stack(act_rows), {"episodes": episodes, "arrived": arrived, "pairs": len(obs_rows)}
+
+
+def imitate(model, scenario: str, overrides: dict, demos: int, rounds: int, seed: int, epochs: int,
+            progress: bool = True) -> dict[str, Any]:
+    """Fit ``model``'s policy (SB3 PPO) to ``demos`` demonstrations by the automation, then run
+    ``rounds`` DAgger rounds of ``demos`` episodes each (beta 0.5, 0.25, ...); returns the record
+    for the model's sidecar."""
+    span = model.action_space.high - model.action_space.low
+    obs, act, stats = demonstrations(scenario, overrides, demos, seed, progress=progress)
+    loss = fit_policy(model.policy, obs, act, span, epochs, seed=seed)
+    record: dict[str, Any] = {"by": "auto", **stats, "epochs": epochs, "loss": loss, "dagger": []}
+    for r in range(1, rounds + 1):
+        beta = 0.5**r
+        # seeds seed + 20000 + 1000 r + k: apart from the demonstrations' (k < 1000) and evaluation's
+        o, a, st = demonstrations(scenario, overrides, demos, seed + 1000 * r,
+                                  progress=progress, learner=model.policy, beta=beta)
+        obs, act = np.concatenate([obs, o]), np.concatenate([act, a])
+        loss = fit_policy(model.policy, obs, act, span, max(epochs // 2, 1), seed=seed + r)
+        record["dagger"].append({"beta": beta, "episodes": demos, "arrived": st["arrived"], "pairs": st["pairs"],
+                                 "loss": loss})
+    record["pairs"] = len(obs)
+    return record
 
 
 def fit_policy(policy, obs: np.ndarray, act: np.ndarray, scale: np.ndarray, epochs: int, lr: float = 1e-3,

@@ -18,7 +18,6 @@ import shutil
 import sys
 import warnings
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -58,19 +57,34 @@ def training_vec_env(factory, envs: int, seed: int, normalize_reward: bool, gamm
     return VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=gamma) if normalize_reward else vec
 
 
+def _eval_from_the_start():
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class EvalFromTheStart(EvalCallback):
+        """SB3's EvalCallback that also evaluates the policy RL starts from (an imitation's)."""
+
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            self._on_step()  # n_calls is 0: the evaluation runs
+
+    return EvalFromTheStart
+
+
 def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str = "none", envs: int = 1,
           out: str | Path = "human.zip", seed: int = 0, tensorboard: str | None = None, eval_freq: int = 10_000,
           eval_episodes: int = 5, overrides: dict | None = None, labels: dict | None = None, progress: bool = True,
           checkpoint_freq: int | None = None, hyper: dict | None = None, command: str = "",
           normalize_reward: bool | None = None, keep: str = "best", pretrain: str = "none", demos: int = 16,
-          pretrain_epochs: int = 100):
+          pretrain_epochs: int = 100, dagger: int = 0):
     """Train, save ``out`` (+ sidecar) and return the saved model. ``overrides`` are scenario keys
     on top of :data:`hmpc_env.rl.envs.TRAINING_DEFAULTS`; errors in them name ``labels``' items.
     ``keep="best"``: ``out`` is the policy of the best evaluation (PPO's last policy is often not
     its best), the last one is ``OUT-last.zip``; ``"last"``: ``out`` is the last policy.
     ``normalize_reward`` (default: for PPO) trains on returns scaled by SB3's ``VecNormalize``.
     ``pretrain="auto"``: before RL, the policy imitates ``demos`` drives of the planner in auto
-    mode (:mod:`hmpc_env.rl.imitation`) for ``pretrain_epochs`` passes."""
+    mode (:mod:`hmpc_env.rl.imitation`) for ``pretrain_epochs`` passes, then ``dagger`` DAgger
+    rounds; the imitation's policy is evaluated before RL, so ``keep="best"`` never returns a
+    policy worse than it."""
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -109,7 +123,11 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         model = algos[algo]("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                             **params)
         # the sidecar's record of the imitation the policy started from (None: from scratch)
-        pretrained = _pretrain(model, scenario, values, demos, seed, pretrain_epochs, progress) if pretrain != "none" else None
+        pretrained = None
+        if pretrain != "none":
+            from hmpc_env.rl.imitation import imitate
+
+            pretrained = imitate(model, scenario, values, demos, dagger, seed, pretrain_epochs, progress)
         stem = out.with_suffix("")
         sidecar = functools.partial(write_sidecar, algo=algo, scenario_config=config, scenario=scenario, under=under,
                                     command=command, timesteps=timesteps, seed=seed, envs=envs, pretrained=pretrained)
@@ -127,8 +145,9 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
         best = Path(str(stem) + "-best")
         best.mkdir(parents=True, exist_ok=True)
         sidecar(best / "best_model.zip")  # before EvalCallback writes the zip: a run stopped early keeps both
-        evaluator = EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1),
-                                 log_path=str(stem) + "-eval", best_model_save_path=str(best), verbose=0)
+        evaluator = (_eval_from_the_start() if pretrained else EvalCallback)(
+            eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // envs, 1), log_path=str(stem) + "-eval",
+            best_model_save_path=str(best), verbose=0)
         callbacks = [evaluator,
                      Checkpoints(save_freq=max((checkpoint_freq or eval_freq) // envs, 1),
                                  save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
@@ -151,16 +170,6 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     return model
 
 
-def _pretrain(model, scenario: str, values: dict, demos: int, seed: int, epochs: int, progress: bool) -> dict[str, Any]:
-    """The policy imitates the automation (:mod:`hmpc_env.rl.imitation`); returns the sidecar's record."""
-    from hmpc_env.rl.imitation import demonstrations, fit_policy
-
-    obs, act, stats = demonstrations(scenario, values, demos, seed, progress=progress)
-    space = model.action_space
-    loss = fit_policy(model.policy, obs, act, space.high - space.low, epochs, seed=seed)
-    return {"by": "auto", **stats, "epochs": epochs, "loss": loss}
-
-
 def cmd_train_human(args) -> int:
     from hmpc_env.scenario_args import parse_sets_labelled, resolve_scenario
 
@@ -174,7 +183,7 @@ def cmd_train_human(args) -> int:
     train(scenario, algo=args.algo, timesteps=args.timesteps, under=args.under, envs=args.envs, out=args.out,
           seed=args.seed, tensorboard=args.tensorboard, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
           overrides=overrides, labels=labels, progress=not args.no_progress, command=command, keep=args.keep,
-          pretrain=args.pretrain, demos=args.demos)
+          pretrain=args.pretrain, demos=args.demos, dagger=args.dagger)
     out = Path(args.out)
     out = out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
     print(f"wrote {out} and {out.with_suffix('.json')}; drive with it: hmpc eval {args.scenario} "
@@ -212,7 +221,11 @@ def register(sub) -> None:
     p.add_argument("--pretrain", default="none", choices=PRETRAIN,
                    help="auto: before RL the policy imitates drives of the planner in auto mode, its commands "
                         "applied with the learner's action noise (README \"Surrogates\")")
-    p.add_argument("--demos", type=positive_int, default=16, help="with --pretrain auto: demonstration episodes")
+    p.add_argument("--demos", type=positive_int, default=16, help="with --pretrain auto: demonstration episodes "
+                   "(and the episodes of each DAgger round)")
+    p.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
+                   help="with --pretrain auto: DAgger rounds after the demonstrations (the learner drives, the "
+                        "automation labels the states it reaches; hmpc_env.rl.imitation)")
     p.add_argument("--keep", default="best", choices=KEEP,
                    help="save as --out the policy of the best evaluation (the last one goes to OUT-last.zip) "
                         "or the last policy")
