@@ -135,7 +135,13 @@ def summarize(steps: list[dict], dt: float) -> dict:
     solved = np.array([lv is not None and lv.solved for lv in level])
     hard = np.array([bool(s.get("plan_obstacle_brake", False)) for s in steps])
     out["obstacle_brakes"] = int(hard.sum())
-    for name, mask in (("solved", solved), ("fallback", fallback & ~hard), ("obstacle_brake", hard)):
+    # a fallback right after an obstacle brake starts from that brake's steering, which (4b)'s rate
+    # bound unwinds only so fast: while its lateral acceleration falls it is the brake's, not its own
+    # (map-e6mini at 16 m/s: 3.1 m/s^2 braking for a car, then 1.7 in the next cycle's plain brake)
+    after = hard.copy()
+    for k in range(1, len(steps)):
+        after[k] = after[k] or (after[k - 1] and fallback[k] and not solved[k] and lat[k] <= lat[k - 1])
+    for name, mask in (("solved", solved), ("fallback", fallback & ~after), ("obstacle_brake", after)):
         vals = lat[mask & np.isfinite(lat)]
         out[f"max_lat_acc_{name}_mps2"] = float(vals.max()) if vals.size else float("nan")
     return out

@@ -126,6 +126,14 @@ def test_summarize_values_on_hand_made_steps():
     assert out["obstacle_brakes"] == 1 and out["max_lat_acc_obstacle_brake_mps2"] == pytest.approx(2.0)
     assert math.isnan(out["max_lat_acc_fallback_mps2"]) and out["fallbacks"] == 1
     assert out["cycle_ms_p99"] == pytest.approx(np.percentile([4.0, 10.0, 6.0], 99))
+    # a plain fallback right after it, its lateral acceleration still falling: the brake's tail
+    tail = {**steps[1], "plan_obstacle_brake": False, "lat_acc_mps2": 1.5}
+    out = summarize([steps[0], steps[1], tail, steps[2]], dt=0.1)
+    assert out["obstacle_brakes"] == 1 and math.isnan(out["max_lat_acc_fallback_mps2"])
+    out = summarize([steps[0], steps[1], {**tail, "lat_acc_mps2": 2.5}, steps[2]], dt=0.1)  # rising: its own
+    assert out["max_lat_acc_fallback_mps2"] == pytest.approx(2.5)
+    out = summarize([steps[0], steps[1], steps[2], tail], dt=0.1)  # after a solved cycle: its own
+    assert out["max_lat_acc_fallback_mps2"] == pytest.approx(1.5)
 
 
 def test_summarize_without_arrival_or_planner():
