@@ -39,7 +39,12 @@ def demonstrations(scenario: str, overrides: dict, episodes: int, seed: int,
     from hmpc_env.policy import planner_config_for, policy_for
     from hmpc_env.rl.envs import make_training_env
 
-    likeness = {**overrides.get("human_likeness", {}), "delay_steps": 0, "lapse_rate": 0.0}
+    # the planner drives without the reaction delay (it stalls behind parked cars with it); the
+    # learner drives with it, as it will be evaluated; lapses (a frozen observation) never: the labels
+    # are for the state the learner saw
+    likeness = {**overrides.get("human_likeness", {}), "lapse_rate": 0.0}
+    if learner is None:
+        likeness["delay_steps"] = 0
     env = make_training_env(scenario, {**overrides, "human_likeness": likeness}, "none")
     base: Any = env.unwrapped  # an hmpc env
     config = planner_config_for(env, "auto")

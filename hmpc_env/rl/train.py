@@ -170,6 +170,19 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     return model
 
 
+def _layers(text: str) -> list[int]:
+    """``--net 256,256``: hidden layer sizes."""
+    import argparse
+
+    try:
+        sizes = [int(x) for x in text.split(",")]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"--net {text!r}: give hidden layer sizes such as 256,256")
+    return sizes
+
+
 def cmd_train_human(args) -> int:
     from hmpc_env.scenario_args import parse_sets_labelled, resolve_scenario
 
@@ -183,7 +196,9 @@ def cmd_train_human(args) -> int:
     train(scenario, algo=args.algo, timesteps=args.timesteps, under=args.under, envs=args.envs, out=args.out,
           seed=args.seed, tensorboard=args.tensorboard, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
           overrides=overrides, labels=labels, progress=not args.no_progress, command=command, keep=args.keep,
-          pretrain=args.pretrain, demos=args.demos, dagger=args.dagger)
+          pretrain=args.pretrain, demos=args.demos, dagger=args.dagger,
+          hyper=None if args.net is None else {"policy_kwargs": {**HYPER[args.algo].get("policy_kwargs", {}),
+                                                                 "net_arch": args.net}})
     out = Path(args.out)
     out = out if out.suffix == ".zip" else out.with_name(out.name + ".zip")
     print(f"wrote {out} and {out.with_suffix('.json')}; drive with it: hmpc eval {args.scenario} "
@@ -226,6 +241,8 @@ def register(sub) -> None:
     p.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
                    help="with --pretrain auto: DAgger rounds after the demonstrations (the learner drives, the "
                         "automation labels the states it reaches; hmpc_env.rl.imitation)")
+    p.add_argument("--net", type=_layers, default=None, metavar="N,N",
+                   help="hidden layer sizes of the policy and value networks (default: SB3's 64,64)")
     p.add_argument("--keep", default="best", choices=KEEP,
                    help="save as --out the policy of the best evaluation (the last one goes to OUT-last.zip) "
                         "or the last policy")
