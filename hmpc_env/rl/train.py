@@ -12,6 +12,7 @@ The same ``--seed`` and ``--envs`` give the same model.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import shlex
 import shutil
@@ -57,6 +58,25 @@ def training_vec_env(factory, envs: int, seed: int, normalize_reward: bool, gamm
     return VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=gamma) if normalize_reward else vec
 
 
+PRETRAINED_LOG_STD = -2.0  # exploration std e^-2 = 0.14 of the normalized range after an imitation
+
+
+@contextlib.contextmanager
+def _actor_frozen(model):
+    """PPO trains only its value function meanwhile: a random critic's advantages wrecked an
+    imitated overtake policy within 40k steps (evaluated return 52 -> 10); with the critic
+    fitted first (and PRETRAINED_LOG_STD) it rose from 77 to 220 in 120k steps."""
+    actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters(),
+             model.policy.log_std]
+    for p in actor:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in actor:
+            p.requires_grad_(True)
+
+
 def _eval_from_the_start():
     from stable_baselines3.common.callbacks import EvalCallback
 
@@ -65,7 +85,8 @@ def _eval_from_the_start():
 
         def _on_training_start(self) -> None:
             super()._on_training_start()
-            self._on_step()  # n_calls is 0: the evaluation runs
+            if self.n_calls == 0:  # once, not again when learn() continues
+                self._on_step()
 
     return EvalFromTheStart
 
@@ -75,7 +96,7 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
           eval_episodes: int = 5, overrides: dict | None = None, labels: dict | None = None, progress: bool = True,
           checkpoint_freq: int | None = None, hyper: dict | None = None, command: str = "",
           normalize_reward: bool | None = None, keep: str = "best", pretrain: str = "none", demos: int = 16,
-          pretrain_epochs: int = 100, dagger: int = 0):
+          pretrain_epochs: int = 100, dagger: int = 0, critic_steps: int = 40_000):
     """Train, save ``out`` (+ sidecar) and return the saved model. ``overrides`` are scenario keys
     on top of :data:`hmpc_env.rl.envs.TRAINING_DEFAULTS`; errors in them name ``labels``' items.
     ``keep="best"``: ``out`` is the policy of the best evaluation (PPO's last policy is often not
@@ -84,7 +105,7 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
     ``pretrain="auto"``: before RL, the policy imitates ``demos`` drives of the planner in auto
     mode (:mod:`hmpc_env.rl.imitation`) for ``pretrain_epochs`` passes, then ``dagger`` DAgger
     rounds; the imitation's policy is evaluated before RL, so ``keep="best"`` never returns a
-    policy worse than it."""
+    policy worse than it, and PPO first fits only its value function for ``critic_steps``."""
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -128,6 +149,9 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
             from hmpc_env.rl.imitation import imitate
 
             pretrained = imitate(model, scenario, values, demos, dagger, seed, pretrain_epochs, progress)
+            with torch.no_grad():  # explore around the imitation, not 0.37 of the range away from it
+                model.policy.log_std.fill_(PRETRAINED_LOG_STD)
+            pretrained.update(log_std=PRETRAINED_LOG_STD, critic_steps=critic_steps)
         stem = out.with_suffix("")
         sidecar = functools.partial(write_sidecar, algo=algo, scenario_config=config, scenario=scenario, under=under,
                                     command=command, timesteps=timesteps, seed=seed, envs=envs, pretrained=pretrained)
@@ -153,8 +177,14 @@ def train(scenario: str, algo: str = "ppo", timesteps: int = 100_000, under: str
                                  save_path=str(stem) + "-checkpoints", name_prefix=stem.name)]
         with warnings.catch_warnings():  # a DummyVecEnv evaluates beside SubprocVecEnv workers, on purpose
             warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-            model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress,
-                        tb_log_name=stem.name)
+            first = 0
+            if pretrained and critic_steps > 0:
+                first = min(critic_steps, timesteps)
+                with _actor_frozen(model):
+                    model.learn(total_timesteps=first, callback=callbacks, progress_bar=progress, tb_log_name=stem.name)
+            if timesteps > first:
+                model.learn(total_timesteps=timesteps - first, callback=callbacks, progress_bar=progress,
+                            tb_log_name=stem.name, reset_num_timesteps=first == 0)
     finally:
         vec.close()
         eval_env.close()
@@ -196,7 +226,7 @@ def cmd_train_human(args) -> int:
     train(scenario, algo=args.algo, timesteps=args.timesteps, under=args.under, envs=args.envs, out=args.out,
           seed=args.seed, tensorboard=args.tensorboard, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
           overrides=overrides, labels=labels, progress=not args.no_progress, command=command, keep=args.keep,
-          pretrain=args.pretrain, demos=args.demos, dagger=args.dagger,
+          pretrain=args.pretrain, demos=args.demos, dagger=args.dagger, critic_steps=args.critic_steps,
           hyper=None if args.net is None else {"policy_kwargs": {**HYPER[args.algo].get("policy_kwargs", {}),
                                                                  "net_arch": args.net}})
     out = Path(args.out)
@@ -241,6 +271,8 @@ def register(sub) -> None:
     p.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
                    help="with --pretrain auto: DAgger rounds after the demonstrations (the learner drives, the "
                         "automation labels the states it reaches; hmpc_env.rl.imitation)")
+    p.add_argument("--critic-steps", type=int, default=40_000, metavar="N",
+                   help="with --pretrain auto: PPO's first N steps train only the value function")
     p.add_argument("--net", type=_layers, default=None, metavar="N,N",
                    help="hidden layer sizes of the policy and value networks (default: SB3's 64,64)")
     p.add_argument("--keep", default="best", choices=KEEP,
