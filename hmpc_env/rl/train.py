@@ -227,6 +227,7 @@ def cmd_train_human(args) -> int:
           seed=args.seed, tensorboard=args.tensorboard, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
           overrides=overrides, labels=labels, progress=not args.no_progress, command=command, keep=args.keep,
           pretrain=args.pretrain, demos=args.demos, dagger=args.dagger, critic_steps=args.critic_steps,
+          pretrain_epochs=args.pretrain_epochs,
           hyper=None if args.net is None else {"policy_kwargs": {**HYPER[args.algo].get("policy_kwargs", {}),
                                                                  "net_arch": args.net}})
     out = Path(args.out)
@@ -271,6 +272,8 @@ def register(sub) -> None:
     p.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
                    help="with --pretrain auto: DAgger rounds after the demonstrations (the learner drives, the "
                         "automation labels the states it reaches; hmpc_env.rl.imitation)")
+    p.add_argument("--pretrain-epochs", type=positive_int, default=100, metavar="E",
+                   help="with --pretrain auto: passes over the labels in each fit (DAgger rounds: half as many)")
     p.add_argument("--critic-steps", type=int, default=40_000, metavar="N",
                    help="with --pretrain auto: PPO's first N steps train only the value function")
     p.add_argument("--net", type=_layers, default=None, metavar="N,N",
