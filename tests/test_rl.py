@@ -386,6 +386,14 @@ def test_the_shipped_left_turn_surrogate_waits_for_the_gap_and_arrives():
         assert info["arrived"] and not (info["collided"] or info["offroad"]) and total > 80, (seed, total, info)
 
 
+def test_the_shipped_overtake_surrogate_passes_both_parked_cars_and_arrives():
+    """model:overtake alone, on seeds its training never saw: two lane changes and the sharp turn."""
+    for seed in (900, 901):
+        total, info = _episode_return("HMPCOvertake-v0", {"human": "model:overtake"},
+                                      lambda i, n: i["human_action"], seed=seed)
+        assert info["arrived"] and not (info["collided"] or info["offroad"]), (seed, total, info)
+
+
 def test_the_shipped_surrogate_keeps_its_lane():
     """model:shared-control (hmpc_env/humans/models/) over its scenario's 15 s, without the step."""
     total, info = _episode_return("HMPCSharedControl-v0", {"human": "model:shared-control"},
