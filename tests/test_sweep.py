@@ -116,7 +116,7 @@ def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subproce
     deadline = time.monotonic() + 120
     while len(list((out / "rows").glob("part-*.parquet"))) < rows and proc.poll() is None:
         assert time.monotonic() < deadline, f"fewer than {rows} rows after 120 s"
-        time.sleep(0.05)
+        time.sleep(0.01)
     proc.send_signal(sig)
     proc.wait(timeout=120)
     return proc
@@ -125,7 +125,9 @@ def _start_and_stop(args: list[str], out: Path, rows: int, sig: int) -> subproce
 @pytest.mark.slow
 def test_interrupted_and_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     out = tmp_path / "killed"
-    args = ["sweep", *SMALL, "--set", "duration=2", "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "2",
+    # 6 s episodes (about 0.5 s each): with 2 s ones the resumed driver once finished its last six
+    # between two looks at the folder, before the kill
+    args = ["sweep", *SMALL, "--set", "duration=6", "--grid", "planner.beta41=0.5,1,2,4", "--episodes", "2",
             "--batch", "1", "--out", str(out)]
     # Ctrl-C on 2 workers: nothing new starts, the running episodes finish and are kept
     proc = _start_and_stop([*args, "--workers", "2"], out, 1, signal.SIGINT)
