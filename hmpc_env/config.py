@@ -38,7 +38,7 @@ from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
-from planners.types import BoundsError
+from planners.types import BoundsError, VehicleParams
 from scenarios import scenario_names, scenario_path
 
 
@@ -156,6 +156,12 @@ class ScenarioConfig:
         from hmpc_env.humans import check_human  # drivers register at run time
 
         check_human(self.human)
+
+    def ego_vehicle(self) -> VehicleParams | None:
+        """The ego's parameters as far as the keys fix them: the paper's for the scripted and
+        map envs; None where the env fixes them only once built (CommonRoad's preset takes its
+        speed bound from the scenario file)."""
+        return VehicleParams()
 
 
 # ---- the pydantic models derived from the dataclasses ---------------------------------------------

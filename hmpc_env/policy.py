@@ -64,13 +64,14 @@ def policy_for(env, mode: str | None = None, config: PlannerConfig | None = None
 
 
 def start_solver_builds(scenario: Any, mode: str) -> list[Any]:
-    """Start building the solvers a ``mode`` planner of the scripted or map env of ``scenario``
-    will use (their ego is the default :class:`VehicleParams`), and return them without waiting:
-    hold them until the planner is built, which then finds them in the process's solver cache
-    (:data:`planners.lower.mpcc._SOLVERS`). ``hmpc eval`` calls this before it imports the
-    simulator, so on a cold cache the compiler runs while highway-env imports. Another env's
-    ego (CommonRoad's vehicle presets) is only known once its env is built: nothing starts."""
-    if scenario.env == "HMPCCommonRoad-v0":
+    """Start building the solvers a ``mode`` planner of ``scenario``'s env will use, and return
+    them without waiting: hold them until the planner is built, which then finds them in the
+    process's solver cache (:data:`planners.lower.mpcc._SOLVERS`). ``hmpc eval`` calls this
+    before it imports the simulator, so on a cold cache the compiler runs while highway-env
+    imports. Where the ego is known only once the env is built (``ScenarioConfig.ego_vehicle``
+    is None: CommonRoad), nothing starts."""
+    vehicle = scenario.ego_vehicle()
+    if vehicle is None:
         return []
-    config = scenario_planner_config(scenario, VehicleParams(), mode)
+    config = scenario_planner_config(scenario, vehicle, mode)
     return MPCC(config.lower).start_builds(config.upper.fit_order)

@@ -43,25 +43,36 @@ def parse_sets_labelled(items: list[str]) -> tuple[dict, dict]:
     return out, labels
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1 (``--episodes``, ``--workers``, ...)."""
+def _int_at_least(text: str, least: int) -> int:
     import argparse
 
     n = int(text)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    if n < least:
+        raise argparse.ArgumentTypeError(f"must be >= {least}, got {n}")
     return n
 
 
-def make_env(scenario: str, overrides: dict, render: bool, labels: dict | None = None):
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (``--episodes``, ``--workers``, ...)."""
+    return _int_at_least(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (``--dagger``, ``--critic-steps``)."""
+    return _int_at_least(text, 0)
+
+
+def make_env(scenario: str, overrides: dict, render: bool, labels: dict | None = None, config=None):
     """The env of a scenario with ``overrides`` on top; the file and then the overrides are
-    validated first, so an error names the file or the ``--set`` item (``labels``)."""
+    validated first, so an error names the file or the ``--set`` item (``labels``). ``config``:
+    that validation's result when the caller has it already."""
     import gymnasium as gym
 
     import hmpc_env  # noqa: F401  (registers the envs)
     from hmpc_env.config import load_scenario
 
-    config = load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
+    if config is None:
+        config = load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
     return gym.make(config.env, config=overrides, scenario=scenario, render_mode="rgb_array" if render else None)
 
 
@@ -71,16 +82,14 @@ def env_and_controller(scenario: str, overrides: dict, controller: str, render: 
     solver cache the planner's solvers start compiling after the scenario is read and before the
     simulator is imported (:func:`hmpc_env.policy.start_solver_builds`), so gcc and the imports
     share the cores."""
-    early: list = []
-    if controller != "human":
-        from hmpc_env.config import load_scenario
-        from hmpc_env.policy import start_solver_builds
+    from hmpc_env.config import load_scenario
+    from hmpc_env.policy import start_solver_builds
 
-        early = start_solver_builds(load_scenario(scenario, overrides=overrides, labels=labels, source="--set"),
-                                    controller)
+    config = load_scenario(scenario, overrides=overrides, labels=labels, source="--set")
+    early = start_solver_builds(config, controller) if controller != "human" else []
     from hmpc_env.controllers import make_controller
 
-    env = make_env(scenario, overrides, render, labels=labels)
+    env = make_env(scenario, overrides, render, labels=labels, config=config)
     made = make_controller(controller, env)
     del early  # the planner holds them now
     return env, made

@@ -64,7 +64,7 @@ class HMPCEnv(AbstractEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None, scenario: str | None = None):
         self.scenario = load_scenario(scenario or self.SCENARIO, self.Config)  # errors name the file's path
-        self.params = VehicleParams()
+        self.params = self.scenario.ego_vehicle() or VehicleParams()  # CommonRoad's: at configure
         self._built: BuiltRoad | None = None
         self._built_key = None
         self.tracker: RouteTracker | None = None

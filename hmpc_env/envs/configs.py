@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from hmpc_env.config import ConfigError, ScenarioConfig, option
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
 from hmpc_env.road.opendrive.links import TURNS
-from planners.types import VEHICLE_PRESETS
+from planners.types import VEHICLE_PRESETS, VehicleParams
 
 
 @dataclass(frozen=True)
@@ -102,3 +102,6 @@ class CommonRoadConfig(ScenarioConfig):
                                 min=0.0, max=50.0)
     default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
                                         min=0.0, max=50.0)
+
+    def ego_vehicle(self) -> VehicleParams | None:
+        return None  # the preset's speed bound depends on the scenario file (CommonRoadEnv.configure)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_env.errors import ConfigError
-from hmpc_env.scenario_args import positive_int
+from hmpc_env.scenario_args import non_negative_int, positive_int
 
 # hyperparameters per algorithm. PPO: long credit assignment (gamma 0.995, GAE 0.98: a left turn
 # waits 5-10 s for its gap) and 10 epochs over rollouts of 1024 steps per env; measured on
@@ -269,12 +269,12 @@ def register(sub) -> None:
                         "applied with the learner's action noise (README \"Surrogates\")")
     p.add_argument("--demos", type=positive_int, default=16, help="with --pretrain auto: demonstration episodes "
                    "(and the episodes of each DAgger round)")
-    p.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
+    p.add_argument("--dagger", type=non_negative_int, default=0, metavar="ROUNDS",
                    help="with --pretrain auto: DAgger rounds after the demonstrations (the learner drives, the "
                         "automation labels the states it reaches; hmpc_env.rl.imitation)")
     p.add_argument("--pretrain-epochs", type=positive_int, default=100, metavar="E",
                    help="with --pretrain auto: passes over the labels in each fit (DAgger rounds: half as many)")
-    p.add_argument("--critic-steps", type=int, default=40_000, metavar="N",
+    p.add_argument("--critic-steps", type=non_negative_int, default=40_000, metavar="N",
                    help="with --pretrain auto: PPO's first N steps train only the value function")
     p.add_argument("--net", type=_layers, default=None, metavar="N,N",
                    help="hidden layer sizes of the policy and value networks (default: SB3's 64,64)")
