@@ -16,6 +16,7 @@ from hmpc_env.frames import map_to_ego, sim_to_map
 from hmpc_env.junction import JunctionRule, JunctionState
 from hmpc_env.road.network import LaneNetwork, LaneSpan
 from hmpc_env.vehicles import recorded_accel
+from planners.lower.problem import FAR
 from planners.types import (
     EgoState,
     Horizon,
@@ -171,13 +172,17 @@ class PlannerAdapter:
         predicted = [(v, self.predict(v, times)) for v in (near if cfg.selection == "relevance" else near[: cfg.max_obstacles])]
         if cfg.selection == "relevance" and len(predicted) > cfg.max_obstacles:
             ego = self.ego_nominal(times)
-            score = [float(np.min(np.hypot(st[:, 0] - ego[:, 0], st[:, 1] - ego[:, 1]) + cfg.relevance_time_weight * times))
-                     for _, st in predicted]
+            score = [float(np.nanmin(np.hypot(st[:, 0] - ego[:, 0], st[:, 1] - ego[:, 1]) + cfg.relevance_time_weight * times,
+                                     initial=np.inf)) for _, st in predicted]
             predicted = [predicted[k] for k in np.argsort(score, kind="stable")[: cfg.max_obstacles]]
+        ego = env.vehicle
         for v, states in predicted:
             x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
-            tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH),
-                                        states=np.column_stack([x, y, h, states[:, 3]])))
+            st = np.column_stack([x, y, h, states[:, 3]])
+            st[~np.isfinite(st).all(axis=1)] = [FAR, 0.0, 0.0, 0.0]  # absent there (a recording's end): parked as a free slot
+            tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH), states=st,
+                                        follower=is_follower(x[0], y[0], h[0], ego, v),
+                                        exact=getattr(v, "predict_map", None) is not None))
         return tuple(tracks)
 
     def ego_nominal(self, times: np.ndarray) -> np.ndarray:
@@ -248,3 +253,12 @@ class PlannerAdapter:
         out[:, 3] = np.gradient(dist, times) if len(times) > 1 else speed
         out[:, 2] = np.unwrap(out[:, 2])
         return out
+
+
+def is_follower(x: float, y: float, heading: float, ego, other) -> bool:
+    """Whether ``other`` (at ``x, y, heading`` in the ego frame, now) follows the ego: wholly
+    behind it, within the ego's width plus its own, heading within 45 deg of the ego's."""
+    behind = x + 0.5 * float(other.LENGTH) < -0.5 * float(ego.LENGTH)
+    return bool(behind and abs(y) < 0.5 * (float(ego.WIDTH) + float(other.WIDTH)) and abs(np.cos(heading)) > 0.7
+                and np.cos(heading) > 0.0)
+

@@ -5,7 +5,7 @@ import numpy as np
 
 from hmpc_env.frames import ego_to_map, map_to_sim
 from hmpc_env.policy import policy_for
-from planners.lower.problem import ellipse_axes
+from planners.lower.problem import track_axes
 from planners.policy import HMPCPolicy
 
 
@@ -37,9 +37,7 @@ def _ellipses(track, lower, every: int = 5, n: int = 24) -> list[np.ndarray]:
     """The obstacle's ellipses of eqs. (15)-(16) at every ``every``-th horizon node, as outlines
     in the ego frame (semi-axes as the lower level sets them, problem.obstacle_params)."""
     st = np.asarray(track.states, dtype=float)[::every]
-    a_min = track.length / np.sqrt(2.0) if lower.ellipse_a_min is None else lower.ellipse_a_min
-    b_min = track.width / np.sqrt(2.0) if lower.ellipse_b_min is None else lower.ellipse_b_min
-    a, b = ellipse_axes(st[:, 3], a_min, b_min, lower.ellipse_growth, lower.ellipse_rate)
+    a, b = track_axes(track, st, lower.ellipse_a_min, lower.ellipse_b_min, lower.ellipse_growth, lower.ellipse_rate)
     t = np.linspace(0.0, 2.0 * np.pi, n)
     out = []
     for (x, y, phi, _), ak, bk in zip(st, a, b):

@@ -164,6 +164,20 @@ class ObstacleTrack:
     length: float
     width: float
     states: np.ndarray  # (m + 1, 4)
+    # behind the ego in its lane and heading its way: keeping the distance is the follower's
+    # duty, so eq. (15)'s speed growth is left out (the ego keeps clear of its body only);
+    # a grown ellipse around a close follower holds the ego from the start and made every
+    # plan infeasible in dense recorded traffic (CommonRoad), whose braking fallback then
+    # got the ego rear-ended
+    follower: bool = False
+    # the prediction is the vehicle's recorded future (a CommonRoad replay), exact by the
+    # benchmark's definition: eq. (15)'s growth, which covers prediction error, is left out
+    exact: bool = False
+
+    @property
+    def grows(self) -> bool:
+        """Whether eq. (15)'s speed growth applies to its ellipse."""
+        return not (self.follower or self.exact)
 
     @property
     def position(self) -> np.ndarray:

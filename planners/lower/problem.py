@@ -95,6 +95,23 @@ def ellipse_axes(
     return a_min + growth * (1.0 - np.exp(-rate * v)) * v, np.full_like(v, b_min)
 
 
+def track_axes(
+    track: ObstacleTrack,
+    states: np.ndarray,
+    a_min: float | None,
+    b_min: float | None,
+    growth: float = 3.0,
+    rate: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (15)'s semi-axes for ``states`` (rows of ``track.states``): a_min and b default to
+    the obstacle's length and width over sqrt(2) (its box's circumscribed ellipse); a
+    follower's ellipse does not grow with its speed (``ObstacleTrack.follower``)."""
+    am = track.length / np.sqrt(2.0) if a_min is None else a_min
+    bm = track.width / np.sqrt(2.0) if b_min is None else b_min
+    speed = states[:, 3] if track.grows else np.zeros(len(states))
+    return ellipse_axes(speed, am, bm, growth, rate)
+
+
 # --------------------------------------------------------------------------------------------
 # Parameters
 # --------------------------------------------------------------------------------------------
@@ -157,9 +174,7 @@ def obstacle_params(
         st = np.asarray(ob.states, dtype=float)
         if st.shape != (m + 1, 4):
             raise ValueError(f"ObstacleTrack.states must have shape {(m + 1, 4)}, got {st.shape}")
-        am = ob.length / np.sqrt(2.0) if a_min is None else a_min
-        bm = ob.width / np.sqrt(2.0) if b_min is None else b_min
-        a, b = ellipse_axes(st[1:, 3], am, bm, growth, rate)
+        a, b = track_axes(ob, st[1:], a_min, b_min, growth, rate)
         data[i, :, 0:3] = st[1:, 0:3]
         data[i, :, 3] = a
         data[i, :, 4] = b
