@@ -266,9 +266,11 @@ def _solver_part(config: PlannerConfig) -> PlannerConfig:
 
 def road_limits(road: RoadView) -> Limits:
     """What the road view asks of the lower level beyond the path: a stop before a conflict
-    area the ego yields at (Sec. 3.1.4), or the committed area it must clear, and the route
-    lane's heading for the speed envelope."""
+    area the ego yields at or at the end of its route (Sec. 3.1.4; the upper level's v_ref
+    stops there too), or the committed area it must clear, and the route lane's heading for the
+    speed envelope."""
     lane = road.lanes[road.ego_lane] if road.lanes else None
     heading = (lane.station, lane.heading) if lane is not None and len(lane.station) > 1 else None
     c = road.conflict
-    return Limits(stop=None if c is None else c.stop, conflict=c, road_heading=heading)
+    stops = [d for d in (None if c is None else c.stop, road.stop_station) if d is not None]
+    return Limits(stop=min(stops) if stops else None, conflict=c, road_heading=heading)

@@ -10,6 +10,10 @@ the road ahead implies, so the human's throttle is overridden before the turn, n
   else of the reference path's) and sqrt(2 a d) to a stop station d ahead, each reached from
   behind at the comfortable deceleration a (a backward pass, V(s) = min(V_c(s),
   sqrt(V(s + ds)^2 + 2 a ds)));
+  and, behind a **lead vehicle** on the path (:func:`lead_on_path`), sqrt(v_l^2 + 2 a (d - s)):
+  the ego reaches the lead's speed v_l before the distance d where its front would enter the
+  lead's ellipse of eq. (15) (extends (15)-(16), whose ellipse a speed-seeking plan otherwise
+  runs into and is rejected for its slack; a human's throttle is overridden before the gap closes);
 * a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4);
 * a **clearance** s_k >= S_k (a committed conflict area): the ego keeps moving until its
   centroid has left the area, whatever the human does.
@@ -20,11 +24,12 @@ relaxed where the ego cannot meet it from z_0 at full braking, so the problem st
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from planners.types import Conflict, ReferencePath, VehicleParams, bounded, check_bounds
+from planners.types import Conflict, ObstacleTrack, ReferencePath, VehicleParams, bounded, check_bounds
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,9 @@ class Limits:
     # (station, heading) of the route's lane ahead: the envelope's curvature comes from the road
     # when given (a lane change in the reference path is not a turn), else from the path
     road_heading: tuple[np.ndarray, np.ndarray] | None = None
+    # (d, v_l) per predicted node of the nearest vehicle ahead on the path: the path distance
+    # where the ego's front would meet its ellipse, and its speed along the path (lead_on_path)
+    lead: tuple[np.ndarray, np.ndarray] | None = None
 
     def must_clear(self, v0: float, decel: float) -> float | None:
         """The distance the centroid must pass, once the ego's front is in the committed area or
@@ -72,8 +80,8 @@ class Limits:
 
 
 def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, stop: float | None,
-                   reach: float, road_heading: tuple[np.ndarray, np.ndarray] | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   reach: float, road_heading: tuple[np.ndarray, np.ndarray] | None = None,
+                   lead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(s, V(s)) on [0, reach] (see the module docstring)."""
     s = np.arange(0.0, max(reach, cfg.ds) + cfg.ds, cfg.ds)
     if road_heading is not None:
@@ -98,10 +106,40 @@ def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeCon
     v = np.clip(v, cfg.v_floor, vehicle.speed_max)
     if stop is not None:
         v = np.minimum(v, np.sqrt(2.0 * cfg.decel * np.maximum(stop - s, 0.0)))
+    if lead is not None:  # each predicted node of the lead: at its speed from where its ellipse begins
+        d, v_l = (np.asarray(a, dtype=float) for a in lead)
+        cap = np.sqrt(v_l[None, :] ** 2 + 2.0 * cfg.decel * np.maximum(d[None, :] - s[:, None], 0.0)).min(axis=1)
+        v = np.minimum(v, np.maximum(cap, 0.0))
     # backward pass: V(s_i) = min over j >= i of sqrt(v_j^2 + 2 a (s_j - s_i))
     a2 = 2.0 * cfg.decel
     v2 = np.minimum.accumulate((v**2 + a2 * s)[::-1])[::-1] - a2 * s
     return s, np.sqrt(np.maximum(v2, 0.0))
+
+
+def lead_on_path(path: ReferencePath, obstacles: Sequence[ObstacleTrack], vehicle: VehicleParams,
+                 semi_axis: Callable[[ObstacleTrack], np.ndarray], ds: float = 1.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """The nearest vehicle ahead on the path (its centre within half the two widths of the path
+    and heading within 45 deg of it, now), as (d, v_l) per predicted node: d the path distance
+    at which the ego's front reaches the rear of the lead's ellipse (``semi_axis``: eq. (15)'s a
+    per node), v_l its speed along the path; None when there is none. A follower is never one."""
+    s = np.arange(0.0, path.length + ds, ds)
+    px, py, phi = path.evaluate(s)[:3]
+    best = None
+    for ob in obstacles:
+        if ob.follower:
+            continue
+        st = np.asarray(ob.states, dtype=float)
+        dist = np.hypot(st[:, 0, None] - px[None, :], st[:, 1, None] - py[None, :])  # (nodes, path samples)
+        k = np.argmin(dist, axis=1)
+        on = dist[np.arange(len(k)), k] < 0.5 * (vehicle.width + ob.width)
+        align = np.cos(st[:, 2] - phi[k])
+        if not (on[0] and align[0] > 0.7 and 0.0 < k[0] < len(s) - 1):
+            continue
+        d = s[k] - semi_axis(ob) - vehicle.front_overhang
+        d = np.where(on, d, np.inf)  # a node off the path (the lead turned away) asks nothing
+        if best is None or d[0] < best[0][0]:
+            best = (d, np.maximum(st[:, 3] * align, 0.0))
+    return best
 
 
 def _window_min(grid: np.ndarray, values: np.ndarray, lo: np.ndarray, width: float) -> np.ndarray:
@@ -134,7 +172,7 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
     if cfg.enabled:
         # far enough that whatever lies beyond can be met braking at decel from full speed
         reach = float(np.max(s_guess)) + cfg.lookahead_margin + vehicle.speed_max**2 / (2.0 * cfg.decel)
-        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading)
+        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading, limits.lead)
         v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
     if limits.stop is not None:
         s_hi = np.maximum(np.full(m1, limits.stop), relax_s + 0.05)

@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, state_bounds
+from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
 from planners.lower.fallback import Replay, braking_plan, plan_is_safe, shift_trajectory
 from planners.lower.model import NX
 from planners.lower.problem import (
@@ -29,6 +29,7 @@ from planners.lower.problem import (
     build_problem,
     clip_initial_state,
     obstacle_params,
+    track_axes,
     pack_params,
     select_windows,
     stage_factors,
@@ -414,6 +415,9 @@ class MPCC:
         obs_data, active = obstacle_params(
             shape, chosen, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
         )
+        if cfg.envelope.enabled and limits.lead is None:
+            limits = replace(limits, lead=lead_on_path(path, chosen, cfg.vehicle, lambda ob: track_axes(
+                ob, ob.states, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate)[0]))
         dts = np.asarray(shape.dts)
         levels = [PlanLevel.AUTO if weights.human_free else PlanLevel.SHARED]
         if cfg.fallback_auto and levels[0] is PlanLevel.SHARED:
