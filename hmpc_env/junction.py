@@ -84,6 +84,11 @@ class JunctionRule:
     def ego_pose(self) -> tuple[float, float, float]:
         return self._pose()
 
+    @property
+    def params(self) -> VehicleParams:
+        """The ego's parameters (the env's, which the planner's vehicle is too)."""
+        return getattr(self.env, "params", None) or VehicleParams()
+
     def reset(self) -> None:
         """Forget the junction decisions of the last episode (call on every env reset; a new
         episode is also detected by itself, by the env's road or ego being new objects)."""
@@ -192,7 +197,7 @@ class JunctionRule:
 
     def _dangerous(self, area, gap, speed: float, line: float, reach: float):
         """See :meth:`_decide`, the dangerous case; returns (state, wall or None)."""
-        cfg, p = self.config, getattr(self.env, "params", None) or VehicleParams()
+        cfg, p = self.config, self.params
         half = 0.5 * self.env.vehicle.LENGTH
         hard = min(cfg.hard_decel, -p.accel_min)
         cycle = 1.0 / getattr(getattr(self.env, "scenario", None), "policy_frequency", 10.0)
@@ -276,7 +281,7 @@ class JunctionRule:
         ``accel`` up to the speed limit and sqrt(lat_max / |kappa|), braking towards slower
         parts at ``yield_decel`` (v0 itself is kept: the ego is where it is)."""
         net, cfg = self.env.road.network, self.config
-        lat_max = VehicleParams().lat_max
+        lat_max = self.params.lat_max
         ds = 0.5
         st, cap = [], []
         off = -area.offset
@@ -293,7 +298,7 @@ class JunctionRule:
         st, cap = np.concatenate(([0.0], st[keep])), np.concatenate(([cap[keep][0] if keep.any() else cap[-1]], cap[keep]))
         if st[-1] < until:  # the route ends: the last speed holds
             st, cap = np.append(st, until + ds), np.append(cap, cap[-1])
-        cap = np.minimum(cap, VehicleParams().speed_max)
+        cap = np.minimum(cap, self.params.speed_max)
         # backward pass at yield_decel, forward pass at accel from v0 (kept)
         d = np.diff(st)
         v2 = cap**2
@@ -356,6 +361,8 @@ class JunctionRule:
         """When ``vehicle`` is in the conflict with the area, on each way it may drive (its route
         where it decides, every successor where not): (t_in, t_out) of its body at constant speed,
         or accelerating as it does now up to its target speed (:func:`_time_to`)."""
+        if getattr(vehicle, "predict_map", None) is not None:  # a replayed recording knows its future
+            return self._recorded_occupancy(vehicle, area, horizon)
         net: LaneNetwork = self.env.road.network
         index = vehicle.lane_index
         lon, _ = net.lane(index).local_coordinates(vehicle.position)
@@ -390,6 +397,48 @@ class JunctionRule:
                     break
         return out
 
+    def _recorded_occupancy(self, vehicle, area: _Area, horizon: float, dt: float = 0.1) -> list[_Blocker]:
+        """(t_in, t_out) of a recorded vehicle (``predict_map``: its own future) in the area: while
+        its centre is within half the area's width, half the ego's and half its own length of the
+        area's centre line, crossing it (heading more than 45 deg off the area's there: one driving
+        along the area is a lead or a follower, the MPCC's to keep clear of)."""
+        times = np.arange(0.0, horizon + dt, dt)
+        st = vehicle.predict_map(times)
+        pts, stations, heading, width = self._area_line(area)
+        reach = 0.5 * width + 0.5 * self.env.vehicle.WIDTH + 0.5 * float(vehicle.LENGTH)
+        d = np.hypot(st[:, 0, None] - pts[None, :, 0], st[:, 1, None] - pts[None, :, 1])
+        d = np.where(np.isfinite(d), d, np.inf)  # absent before its recording starts
+        nearest = np.argmin(d, axis=1)
+        crossing = np.abs(np.cos(st[:, 2] - heading[nearest])) < np.sqrt(0.5)
+        close = (d[np.arange(len(times)), nearest] < reach) & crossing
+        if not close.any():
+            return []
+        k = np.nonzero(close)[0]
+        cols = np.nonzero((d[k] < reach).any(axis=0))[0]
+        t_out = float(times[k[-1]] + dt) if k[-1] < len(times) - 1 else np.inf
+        return [_Blocker(ident=id(vehicle), t_in=float(times[k[0]]), t_out=t_out,
+                         ego_from=float(stations[cols.min()]), ego_to=float(stations[cols.max()]))]
+
+    def _area_line(self, area: _Area) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The area's centre line every 0.5 m: map points, stations from the area's start,
+        headings, and the widest of its lanes (cached per area)."""
+        key = ("line", area.key)
+        if key not in self._crossings:
+            net: LaneNetwork = self.env.road.network
+            pts, st, hd = [], [], []
+            off, width = 0.0, 0.0
+            for i in area.lanes:
+                a = net.lane(i)
+                s = np.linspace(0.0, a.length, max(int(np.ceil(a.length / 0.5)), 2) + 1)
+                pts.append(a.map_points(s))
+                st.append(off + s)
+                hd.append(a.map_heading(s))
+                off += a.length
+                width = max(width, a.width)
+            self._crossings[key] = (np.concatenate(pts), np.concatenate(st), np.concatenate(hd), width)
+        line: tuple[np.ndarray, np.ndarray, np.ndarray, float] = self._crossings[key]
+        return line
+
     def _ways(self, vehicle, index, lon: float, reach: float) -> list[list]:
         """The lane sequences ``vehicle`` may follow from ``lon`` on ``index`` for ``reach`` metres: its route
         where a successor's edge is on it, else every successor (highway-env picks one at random)."""
@@ -422,17 +471,7 @@ class JunctionRule:
         hit = None
         if (lane_index not in area.lanes and lane.meta.junction == area.junction
                 and not area.entry & set(net.predecessors(lane_index))):
-            pts, st = [], []
-            off = 0.0
-            width = 0.0
-            for i in area.lanes:
-                a = net.lane(i)
-                s = np.linspace(0.0, a.length, max(int(np.ceil(a.length / 0.5)), 2) + 1)
-                pts.append(a.map_points(s))
-                st.append(off + s)
-                off += a.length
-                width = max(width, a.width)
-            mine, mst = np.concatenate(pts), np.concatenate(st)
+            mine, mst, _, width = self._area_line(area)
             gap = 0.5 * width + 0.5 * self.env.vehicle.WIDTH
             s = np.linspace(0.0, lane.length, max(int(np.ceil(lane.length / 0.5)), 2) + 1)
             other = lane.map_points(s)

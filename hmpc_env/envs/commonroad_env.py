@@ -41,7 +41,7 @@ class CommonRoadEnv(HMPCEnv):
             raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
         init = self.problem.problem.initial_state
         bound = c.speed_bound or self.auto_speed_bound()
-        self.params = vehicle_preset(c.vehicle, speed_max=bound)
+        self.params = vehicle_preset(c.vehicle, speed_max=bound, lat_max=c.lat_max)
         freq = max(int(round(1.0 / self.problem.dt)), 1)
         horizon = sum(c.planner.lower.horizon.dts)
         lookahead = max(c.adapter.lookahead, bound * horizon + 30.0)
