@@ -202,7 +202,7 @@ class JunctionRule:
         hard = min(cfg.hard_decel, -p.accel_min)
         cycle = 1.0 / getattr(getattr(self.env, "scenario", None), "policy_frequency", 10.0)
         d_hard = speed * speed / (2.0 * hard) + speed * cycle  # the centroid's stopping distance, one cycle late
-        if line - reach >= d_hard:
+        if line - reach >= d_hard and not self._run_into(area, line - reach):
             return "yield", self._wall(area, station=line, why="hard")  # (1)
         if not gap.exit_free:  # a stopped car after the exit: the ego stops in the area anyway, stop soonest
             self._hard_at = d_hard + reach - area.start
@@ -223,6 +223,27 @@ class JunctionRule:
             self._hard_at = wall - area.start
             return "hard", self._wall(area, station=wall, why="hard")  # (3)
         return "commit", None  # (4)
+
+    def _run_into(self, area: _Area, station: float, wait: float = 5.0, dt: float = 0.1) -> bool:
+        """Whether a recorded vehicle (``predict_map``: it does not react) runs into the ego at
+        rest with its centroid ``station`` along the route, within ``wait`` seconds: a hard stop
+        there is no safer than going (simulated drivers react, and are predicted to stop behind)."""
+        env = self.env
+        index, s_at = self._locate_along(area.spans, station + area.offset)
+        lane = env.road.network.lane(index)
+        x, y = lane.map_points(np.array(s_at))
+        pose = (float(x), float(y), float(lane.map_heading(np.array(s_at))))
+        times = np.arange(0.0, wait + dt, dt)
+        for v in env.road.vehicles:
+            predict = getattr(v, "predict_map", None)
+            if v is env.vehicle or predict is None or getattr(v, "lane_index", None) is None:
+                continue
+            st = predict(times)
+            ok = np.isfinite(st[:, 0])
+            dx, dy, _ = map_to_ego(st[ok, 0], st[ok, 1], st[ok, 2], pose)
+            if np.any((np.abs(dx) < 0.5 * (env.vehicle.LENGTH + v.LENGTH)) & (np.abs(dy) < 0.5 * (env.vehicle.WIDTH + v.WIDTH))):
+                return True
+        return False
 
     def _wall(self, area, station: float, why: str) -> tuple[float, ObstacleTrack]:
         """(centroid stop station, wall obstacle) with the wall across the lane at ``station``
