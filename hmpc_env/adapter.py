@@ -149,7 +149,9 @@ class PlannerAdapter:
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right,
                 lanes_to_route=to_route))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
-        return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop)
+        goal = getattr(env, "goal_remaining", None)  # a goal region that far before the route's end
+        route_by = None if goal is None else max(pos.remaining - goal, 0.0)
+        return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop, route_by=route_by)
 
     # ---- traffic rules: junctions (hmpc_env.junction) ----------------------------------
     def reset(self) -> None:

@@ -226,6 +226,9 @@ class RoadView:
     ego_lane: int  # index of the route's lane, whose station is the reference
     stop_station: float | None = None  # the ego must stop before this station (Sec. 3.1.4)
     conflict: Conflict | None = None  # the next conflict area on the route, when one is in view
+    # the route's lane must be reached by this station (a goal region that begins there); None:
+    # by the lattice's last row (planners.upper.planner, alpha_route)
+    route_by: float | None = None
 
 
 @dataclass(frozen=True)

@@ -141,6 +141,11 @@ class Problem:
                 return float(v.start), float(v.end)
         return None
 
+    def in_goal_position(self, points: np.ndarray) -> np.ndarray:
+        """Which map points (n, 2) lie in the goal's position region (all False without one)."""
+        shapes = [st.position for st in self.problem.goal.state_list if getattr(st, "position", None) is not None]
+        return np.array([any(sh.contains_point(np.asarray(p, float)) for sh in shapes) for p in points], dtype=bool)
+
     def has_goal_position(self) -> bool:
         return any(getattr(st, "position", None) is not None for st in self.problem.goal.state_list)
 

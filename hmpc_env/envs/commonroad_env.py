@@ -77,7 +77,24 @@ class CommonRoadEnv(HMPCEnv):
                 route.append((f, t, None))
             self.route_targets[(f, t)] = i
         self.route_lanelets = ids
+        self.goal_remaining = self._goal_remaining(net, route)
         return BuiltRoad(net, {"main": route})
+
+    def _goal_remaining(self, net, route: list[tuple], ds: float = 0.5) -> float | None:
+        """How far before the route's end its lane enters the goal's position region (the
+        adapter's ``RoadView.route_by``: the route's lane is wanted from there); None without one."""
+        if not self.problem.has_goal_position():
+            return None
+        lanes = [net.lane((f, t, self.route_targets[(f, t)])) for f, t, _ in route]
+        total = sum(lane.length for lane in lanes)
+        start = 0.0
+        for lane in lanes:
+            s = np.arange(0.0, lane.length, ds)
+            inside = self.problem.in_goal_position(lane.map_points(s))
+            if inside.any():
+                return float(total - start - s[int(np.argmax(inside))])
+            start += lane.length
+        return None
 
     def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
         from hmpc_env.commonroad.replay import ReplayVehicle

@@ -148,9 +148,12 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
                          lat.lane_id[eb[:ns]], geo, obs, cfg.w, cfg.alpha, cfg.r_dynamic,
                          samples=tuple(a[:ns] for a in pts))
     # only the last row counts: the path must be in the route's lane by then, and A* is free to
-    # pick the smoothest lane changes on the way (an off-route cost per row forces the earliest)
-    last_row = lat.row[eb[:ns]] == lat.rows
-    total = costs.total + cfg.alpha_route * last_row * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
+    # pick the smoothest lane changes on the way (an off-route cost per row forces the earliest);
+    # with a route_by station (a goal region there) every endpoint past it counts too
+    counted = lat.row[eb[:ns]] == lat.rows
+    if road.route_by is not None:
+        counted = counted | (lat.station[eb[:ns]] >= road.route_by)
+    total = costs.total + cfg.alpha_route * counted * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges[:ns], total, 0, lat.rows)
