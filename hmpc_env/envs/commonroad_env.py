@@ -23,6 +23,14 @@ from planners.types import VehicleParams, vehicle_preset
 PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
 
 
+def ks_accel_max(speed_bound: float, a_max: float = 11.5, v_switch: float = 7.319, share: float = 0.9) -> float:
+    """The BMW 320i's acceleration bound for the MPCC's constant (4b): the KS model's engine
+    limit a_max v_switch / v (commonroad-vehicle-models, vehicle 2), which the checker tests,
+    at the speed bound, with ``share`` of it to spare; at most a_max. The preset's 2.5 m/s^2
+    (that limit at 33.7 m/s) left the ego unable to reach goals the recorded driver reached."""
+    return float(min(a_max, share * a_max * v_switch / max(speed_bound, v_switch)))
+
+
 class CommonRoadEnv(HMPCEnv):
     """A CommonRoad scenario (``scenario_file``). Nothing is randomised: the recording is the
     traffic; the seed reaches only the human driver."""
@@ -41,7 +49,8 @@ class CommonRoadEnv(HMPCEnv):
             raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
         init = self.problem.problem.initial_state
         bound = c.speed_bound or self.auto_speed_bound()
-        self.params = vehicle_preset(c.vehicle, speed_max=bound, lat_max=c.lat_max)
+        overrides = {"accel_max": ks_accel_max(bound)} if c.vehicle == "bmw_320i" else {}
+        self.params = vehicle_preset(c.vehicle, speed_max=bound, lat_max=c.lat_max, **overrides)
         freq = max(int(round(1.0 / self.problem.dt)), 1)
         horizon = sum(c.planner.lower.horizon.dts)
         lookahead = max(c.adapter.lookahead, bound * horizon + 30.0)
