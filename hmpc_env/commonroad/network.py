@@ -15,6 +15,8 @@ junction and turn kind from the ``Intersection`` incomings.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from commonroad.scenario.lanelet import Lanelet, LaneletNetwork, LaneletType, LineMarking
 from highway_env.road.lane import LineType
@@ -139,9 +141,15 @@ def junctions(ln: LaneletNetwork) -> dict[int, tuple[str, str]]:
 
 
 def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM",
-               file: str | None = None) -> LaneNetwork:
+               file: str | None = None, extend: float = 0.0) -> LaneNetwork:
     """The lanelet network as a finalized LaneNetwork; ``net.commonroad_lanes`` maps each lanelet
-    id to its highway-env lane index and ``net.commonroad_lanelets`` back."""
+    id to its highway-env lane index and ``net.commonroad_lanelets`` back.
+
+    ``extend`` > 0: each row of lanelets without a successor (where the map ends) is carried on
+    straight for that many metres, in the planner's view only (``net.commonroad_extensions``:
+    lanelet id -> lane index of its extension): a recorded scene ends where its map does, not
+    at a wall, and a goal at the map's end is reached at speed; the checker's road boundary
+    (the env's off-road test) still ends there."""
     check_references(ln, file)
     by_id = {lan.lanelet_id: lan for lan in ln.lanelets}
     keep = {lid for lid, lan in by_id.items() if drivable(lan)}
@@ -167,10 +175,32 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
             index[lid] = (f, t, i)
     for a, b in links:
         net.connect(index[a], index[b])
+    extensions: dict[int, tuple[str, str, int]] = {}
+    if extend > 0.0:
+        for k, row in enumerate(groups):
+            if any(b in keep for lid in row for b in by_id[lid].successor):
+                continue
+            f, t = index[row[0]][:2]
+            for i, lid in enumerate(row):
+                extensions[lid] = (t, f"{t}+", i)
+                net.add_lane(t, f"{t}+", _extension(net.lane(index[lid]), extend))
+                net.connect(index[lid], extensions[lid])
     net.finalize(infer_links=False)
     net.commonroad_lanes = index
     net.commonroad_lanelets = {v: k for k, v in index.items()}
+    net.commonroad_extensions = extensions
     return net
+
+
+def _extension(lane: SampledLane, length: float) -> SampledLane:
+    """A straight lane of ``length`` from ``lane``'s end, at its end heading and width."""
+    end = float(lane.length)
+    x, y = (float(c) for c in lane.map_points(np.array(end)))
+    h = float(lane.map_heading(np.array(end)))
+    s = np.arange(0.0, length + SPACING, SPACING)
+    centre = np.column_stack([x + s * np.cos(h), y + s * np.sin(h)])
+    meta = dataclasses.replace(lane.meta, road_id=f"{lane.meta.road_id}+", junction=None, turn=None)
+    return SampledLane(centre, float(lane.widths(np.array(end))), meta, line_types=lane.line_types)
 
 
 def _lane(lan: Lanelet, i: int, n: int, speed: float, junction: tuple[str, str] | None,

@@ -149,8 +149,8 @@ class Problem:
     def has_goal_position(self) -> bool:
         return any(getattr(st, "position", None) is not None for st in self.problem.goal.state_list)
 
-    def network(self, default_speed: float):
-        return _network(str(self.path), default_speed)
+    def network(self, default_speed: float, extend: float = 0.0):
+        return _network(str(self.path), default_speed, extend)
 
     def route(self) -> list[int]:
         """The lanelet ids of a route from the start to the goal (``RoutePlanner``; a survival
@@ -222,10 +222,10 @@ def _parse(path: str):
 
 
 @lru_cache(maxsize=8)
-def _network(path: str, default_speed: float):
+def _network(path: str, default_speed: float, extend: float = 0.0):
     scenario, _ = _read(path)
     return to_network(scenario.lanelet_network, default_speed=default_speed,
-                      country=scenario.scenario_id.country_id, file=Path(path).name)
+                      country=scenario.scenario_id.country_id, file=Path(path).name, extend=extend)
 
 
 @lru_cache(maxsize=8)

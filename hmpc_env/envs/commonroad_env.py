@@ -73,15 +73,21 @@ class CommonRoadEnv(HMPCEnv):
 
     def _road_key(self):
         c = self.scenario
-        return (str(self.problem.path), c.planning_problem, self.params.speed_max, c.default_speed_limit)
+        return (str(self.problem.path), c.planning_problem, self.params.speed_max, c.default_speed_limit,
+                sum(c.planner.lower.horizon.dts))
 
     def _build_road(self) -> BuiltRoad:
-        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max)
+        # a goal region ahead: the map's end is carried on (to_network's extend) so that the
+        # planner reaches the goal at speed instead of stopping at the end of the map
+        extend = self.params.speed_max * sum(self.scenario.planner.lower.horizon.dts) if self.problem.has_goal_position() else 0.0
+        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max, extend)
         ids = self.problem.route()
         route: list[tuple] = []
         self.route_targets = {}
-        for lid in ids:
-            f, t, i = net.commonroad_lanes[lid]
+        lanes = [net.commonroad_lanes[lid] for lid in ids]
+        if ids and ids[-1] in net.commonroad_extensions:
+            lanes.append(net.commonroad_extensions[ids[-1]])
+        for f, t, i in lanes:
             if not route or route[-1][:2] != (f, t):
                 route.append((f, t, None))
             self.route_targets[(f, t)] = i
