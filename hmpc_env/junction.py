@@ -185,7 +185,7 @@ class JunctionRule:
                 state = "commit"  # in the area (it started there): complete the crossing
             elif state == "hard":
                 result = self._wall(area, station=area.start + self._hard_at, why="hard")  # keep waiting there
-            elif stop_at >= speed * speed / (2.0 * cfg.commit_decel):
+            elif stop_at >= speed * speed / (2.0 * cfg.commit_decel) and not self._run_into(area, stop_at):
                 state, result = "yield", self._wall(area, station=line, why="yield")
             else:
                 state, result = self._dangerous(area, gap, speed, line, reach)
@@ -219,7 +219,7 @@ class JunctionRule:
             return "commit", None  # (2)
         first = area.start + min(b.ego_from for b in gap.blockers)
         wall = first - cfg.hard_buffer  # the front stops before the first blocking vehicle's path
-        if d_hard <= wall - reach:
+        if d_hard <= wall - reach and not self._run_into(area, wall - reach):
             self._hard_at = wall - area.start
             return "hard", self._wall(area, station=wall, why="hard")  # (3)
         return "commit", None  # (4)

@@ -5,13 +5,16 @@ description: a CommonRoad scenario file (scenario_file), its planning problem an
 human: lane-keep
 vehicle: bmw_320i
 traffic: 0
-# An offline benchmark, judged by CommonRoad's checker and not by the clock: a cycle may take
-# up to 250 ms, so that a loaded machine does not decide the outcome (the cycle times are
-# reported all the same). Real-time use: --set planner.budget_ms=20 planner.lower.budget_ms=18.
+# An offline benchmark, judged by CommonRoad's checker and not by the clock: the solves are bounded
+# by their iteration caps, not by wall time, so that the same file gives the same solution on any
+# machine and under any load (the cycle times are reported all the same; with a 250 ms wall budget
+# USA_US101-4 passed or failed from run to run). Real-time use:
+# --set planner.lower.budget=wall planner.budget_ms=20 planner.lower.budget_ms=18.
 planner:
   budget_ms: 250
   lower:
     budget_ms: 230
+    budget: iterations
 # recorded scenes hold up to 57 moving vehicles: pass the MPCC's 4 slots the vehicles whose
 # recordings come nearest to the ego's way soonest, not merely the nearest now
 adapter:
