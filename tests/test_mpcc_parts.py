@@ -266,7 +266,7 @@ def test_prepare_builds_every_bucket() -> None:
     assert [a is s for a, s in zip(again.start_builds(3), reversed(solvers), strict=True)] == [True, True]
 
 
-def test_rti_rescues_a_rejected_iteration() -> None:
+def test_rti_rescues_a_rejected_iteration(monkeypatch: pytest.MonkeyPatch) -> None:
     """A car appears in the lane: one real-time iteration cannot absorb it, the full SQP does."""
     planner = MPCC(MPCCConfig(budget="iterations", solver=SolverOptions(backend="rti")))
     path = straight_path(100.0, 2.5, -2.5, 8.0)
@@ -284,7 +284,7 @@ def test_rti_rescues_a_rejected_iteration() -> None:
         calls.append((kwargs.get("one_iteration"), res.status))
         return res
 
-    solver.solve = spy
+    monkeypatch.setattr(solver, "solve", spy)  # undone after the test: the solver is the process's, shared
     car = ObstacleTrack(3, 4.7, 1.8, np.tile([30.0, 0.0, 0.0, 0.0], (31, 1)))
     plan = planner.solve(ego, path, (car,), HumanInput())
     assert plan.ok
@@ -293,10 +293,20 @@ def test_rti_rescues_a_rejected_iteration() -> None:
 
 
 def test_compiled_and_virtual_machine_solvers_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    import weakref
+
+    from planners.lower import mpcc
+
     path = arc_path(40.0, 5.0, np.pi / 2, 2.5, -2.5, 8.0)
     car = ObstacleTrack(3, 4.7, 1.8, np.tile([20.0, 4.5, 0.0, 0.0], (31, 1)))
-    compiled = MPCC(MPCCConfig(budget="iterations")).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    first = MPCC(MPCCConfig(budget="iterations"))
+    compiled = first.solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
     monkeypatch.setattr(codegen, "find_compiler", lambda preferred="gcc": None)
-    vm = MPCC(MPCCConfig(budget="iterations")).solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    # not this process's compiled solvers: while any planner of the same shape lives (the session's
+    # `mpcc` fixture, or the one above) the process's cache would hand the second planner the compiled one
+    monkeypatch.setattr(mpcc, "_SOLVERS", weakref.WeakValueDictionary())
+    second = MPCC(MPCCConfig(budget="iterations"))
+    vm = second.solve(EgoState(v=6.0), path, (car,), HumanInput(steer=0.05))
+    assert all(s.compiled for s in first._solvers.values()) and not any(s.compiled for s in second._solvers.values())
     assert compiled.ok and vm.ok
     np.testing.assert_allclose(compiled.u, vm.u, atol=1e-8)
