@@ -16,6 +16,22 @@ def pytest_collection_modifyitems(config, items):
         items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def solvers_live_for_the_session():
+    """The process's solver cache (``planners.lower.mpcc._SOLVERS``) keeps a solver only while some
+    MPCC holds it, so each test's env built its planner's solvers again (CasADi's problem and
+    the compiled library loaded: about 0.2 s a solver, 15 in one RL test). For the tests' process
+    it holds them all: a solver keeps no state between solves, as every MPCC of a process already
+    shares it. A test that needs solvers of its own (no compiler, a fresh cache folder) replaces
+    the cache with monkeypatch, as before."""
+    from planners.lower import mpcc as module
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(module, "_SOLVERS", dict(module._SOLVERS.items()))
+    yield
+    patch.undo()
+
+
 @pytest.fixture(scope="session")
 def mpcc() -> MPCC:
     """One MPCC per test process, solvers prepared, with no wall-clock budget: these tests check
