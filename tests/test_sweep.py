@@ -54,8 +54,35 @@ def test_bad_specs_are_clear_errors_naming_the_spec(tmp_path, capsys, args, word
     assert not (tmp_path / "s" / "rows").exists()  # nothing ran
 
 
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray for this module's two Ray tests (a start and a shutdown take about 5 s):
+    started by a RayBackend as ``--backend ray --workers 2`` starts it, its two actors stopped at
+    once (their CPUs are the tests' backends'), shut down by that backend's ``close`` after the
+    tests. The tests' backends find it running, as on a cluster, and leave it up. Without Ray:
+    None, and each test fails or skips as it did alone."""
+    try:
+        import ray
+    except ImportError:
+        yield None
+        return
+    from hmpc_env.sweep.backends import RayBackend
+
+    owner = RayBackend(workers=2)
+    assert owner._started  # this fixture's Ray: its close() shuts it down
+    for actor in owner.actors:
+        ray.kill(actor)
+    owner.actors = []
+    try:
+        yield owner
+    finally:
+        owner.close()
+
+
+# both on one local Ray (local_ray): one worker, one after the other (both slow: together at the front)
 @pytest.mark.slow
-def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
+@pytest.mark.xdist_group("ray")
+def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys, local_ray):
     """The deterministic budget: every row but its timings is the same on any backend and worker
     count; a worker retunes its planner between points instead of building another."""
     from hmpc_env.sweep import tasks as worker
@@ -90,13 +117,15 @@ def test_same_rows_on_one_and_two_local_workers_and_on_ray(tmp_path, capsys):
     assert "holds a different sweep" in capsys.readouterr().err
 
 
-def test_ray_actors_run_at_the_drivers_priority_not_rays_worker_niceness():
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray")
+def test_ray_actors_run_at_the_drivers_priority_not_rays_worker_niceness(local_ray):
     """Ray starts workers at niceness +15: on a shared machine an episode in an actor then waits
     for a core a pool worker gets. The actors keep the raylet's niceness (a local Ray's: ours)."""
     pytest.importorskip("ray")
     from hmpc_env.sweep.backends import RayBackend
 
-    backend = RayBackend(workers=1)
+    backend = RayBackend(workers=1)  # on local_ray, the Ray this process started
     try:
         actor = backend.actors[0]
         nice = backend.ray.get(actor.__ray_call__.remote(lambda self: os.nice(0)))
