@@ -19,6 +19,7 @@ from hmpc_env.vehicles import recorded_accel
 from planners.lower.problem import FAR
 from planners.types import (
     EgoState,
+    Goal,
     Horizon,
     HumanInput,
     LaneView,
@@ -149,9 +150,10 @@ class PlannerAdapter:
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right,
                 lanes_to_route=to_route))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
-        goal = getattr(env, "goal_remaining", None)  # a goal region that far before the route's end
-        route_by = None if goal is None else max(pos.remaining - goal, 0.0)
-        return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop, route_by=route_by)
+        g = getattr(env, "goal_on_route", None)  # a goal region, in distances before the route's end
+        goal = None if g is None else Goal(start=pos.remaining - g["start"], end=pos.remaining - g["end"],
+                                           opens=g["opens"] - env.time, closes=g["closes"] - env.time, v_max=g["v_max"])
+        return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop, goal=goal)
 
     # ---- traffic rules: junctions (hmpc_env.junction) ----------------------------------
     def reset(self) -> None:

@@ -273,4 +273,4 @@ def road_limits(road: RoadView) -> Limits:
     heading = (lane.station, lane.heading) if lane is not None and len(lane.station) > 1 else None
     c = road.conflict
     stops = [d for d in (None if c is None else c.stop, road.stop_station) if d is not None]
-    return Limits(stop=min(stops) if stops else None, conflict=c, road_heading=heading)
+    return Limits(stop=min(stops) if stops else None, conflict=c, road_heading=heading, goal=road.goal)

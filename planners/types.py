@@ -214,6 +214,24 @@ class LaneView:
 
 
 @dataclass(frozen=True)
+class Goal:
+    """A goal region on the route, beyond the paper (a CommonRoad planning problem's goal): where
+    the route's lane is in its position region (stations, ego at 0), when its time window opens
+    and closes (seconds from now) and the speed it asks for there.
+
+    The upper level wants the route's lane from ``start`` on (its route cost counts at every
+    lattice endpoint past it), and caps v_ref so as to arrive as the window opens; the lower
+    level keeps the ego before ``end`` until the window opens and under ``v_max`` from
+    ``start`` on (planners.lower.envelope)."""
+
+    start: float
+    end: float
+    opens: float = 0.0
+    closes: float = inf
+    v_max: float = inf
+
+
+@dataclass(frozen=True)
 class RoadView:
     """The driving area ahead as the planner sees it (Sec. 2.1.4).
 
@@ -226,9 +244,7 @@ class RoadView:
     ego_lane: int  # index of the route's lane, whose station is the reference
     stop_station: float | None = None  # the ego must stop before this station (Sec. 3.1.4)
     conflict: Conflict | None = None  # the next conflict area on the route, when one is in view
-    # the route's lane must be reached by this station (a goal region that begins there); None:
-    # by the lattice's last row (planners.upper.planner, alpha_route)
-    route_by: float | None = None
+    goal: Goal | None = None  # a goal region on the route (a CommonRoad planning problem's)
 
 
 @dataclass(frozen=True)

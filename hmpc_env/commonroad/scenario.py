@@ -177,6 +177,24 @@ class Problem:
                                                                        not self.has_goal_position() else length(ids)))
         return list(best)
 
+    def successors_beyond(self, lanelet_id: int, length: float) -> list[int]:
+        """Lanelets after ``lanelet_id`` along successors for ``length`` metres, at each split the
+        one that turns least (the way on past a goal)."""
+        ln = self.scenario.lanelet_network
+        out, cur, run = [], ln.find_lanelet_by_id(lanelet_id), 0.0
+        while run < length and cur.successor:
+            def turn(lid: int) -> float:
+                v = np.asarray(ln.find_lanelet_by_id(lid).center_vertices, float)
+                a, b = np.diff(cur.center_vertices[-2:], axis=0)[0], v[min(2, len(v) - 1)] - v[0]
+                return abs(float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
+            nxt = min(cur.successor, key=turn)
+            if nxt in out or nxt == lanelet_id:
+                break
+            out.append(nxt)
+            cur = ln.find_lanelet_by_id(nxt)
+            run += float(cur.distance[-1])
+        return out
+
     def obstacles(self) -> list[Recorded]:
         return _obstacles(str(self.path))
 

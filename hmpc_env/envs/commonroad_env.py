@@ -77,39 +77,52 @@ class CommonRoadEnv(HMPCEnv):
                 sum(c.planner.lower.horizon.dts))
 
     def _build_road(self) -> BuiltRoad:
-        # a goal region ahead: the map's end is carried on (to_network's extend) so that the
-        # planner reaches the goal at speed instead of stopping at the end of the map
-        extend = self.params.speed_max * sum(self.scenario.planner.lower.horizon.dts) if self.problem.has_goal_position() else 0.0
-        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max, extend)
+        # a goal region ahead: the route goes on past it along the goal lanelet's successors, and
+        # the map's end is carried on (to_network's extend), so that the planner reaches the goal
+        # at speed and in its lane instead of stopping at the route's or the map's end
+        goal = self.problem.has_goal_position()
+        reach = self.params.speed_max * sum(self.scenario.planner.lower.horizon.dts)
+        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max, reach if goal else 0.0)
         ids = self.problem.route()
+        if goal and ids:
+            ids = ids + self.problem.successors_beyond(ids[-1], reach)
         route: list[tuple] = []
         self.route_targets = {}
-        lanes = [net.commonroad_lanes[lid] for lid in ids]
-        if ids and ids[-1] in net.commonroad_extensions:
+        lanes = [net.commonroad_lanes[lid] for lid in ids if lid in net.commonroad_lanes]
+        if goal and ids and ids[-1] in net.commonroad_extensions:
             lanes.append(net.commonroad_extensions[ids[-1]])
         for f, t, i in lanes:
             if not route or route[-1][:2] != (f, t):
                 route.append((f, t, None))
             self.route_targets[(f, t)] = i
         self.route_lanelets = ids
-        self.goal_remaining = self._goal_remaining(net, route)
+        self.goal_on_route = self._goal_on_route(net, route)
         return BuiltRoad(net, {"main": route})
 
-    def _goal_remaining(self, net, route: list[tuple], ds: float = 0.5) -> float | None:
-        """How far before the route's end its lane enters the goal's position region (the
-        adapter's ``RoadView.route_by``: the route's lane is wanted from there); None without one."""
+    def _goal_on_route(self, net, route: list[tuple], ds: float = 0.5) -> dict | None:
+        """The goal region along the route's lanes (the adapter's ``RoadView.goal``): how far before
+        the route's end its position region begins and ends, when its window opens and closes
+        (episode time) and its top speed; None when the goal has no position on the route."""
         if not self.problem.has_goal_position():
             return None
-        lanes = [net.lane((f, t, self.route_targets[(f, t)])) for f, t, _ in route]
-        total = sum(lane.length for lane in lanes)
-        start = 0.0
-        for lane in lanes:
+        stations, inside, off = [], [], 0.0
+        for f, t, _ in route:
+            lane = net.lane((f, t, self.route_targets[(f, t)]))
             s = np.arange(0.0, lane.length, ds)
-            inside = self.problem.in_goal_position(lane.map_points(s))
-            if inside.any():
-                return float(total - start - s[int(np.argmax(inside))])
-            start += lane.length
-        return None
+            stations.append(off + s)
+            inside.append(self.problem.in_goal_position(lane.map_points(s)))
+            off += lane.length
+        s, within = np.concatenate(stations), np.concatenate(inside)
+        if not within.any():
+            return None
+        first = int(np.argmax(within))
+        last = first + int(np.argmin(np.append(within[first:], False))) - 1  # the first stretch inside
+        total = off
+        lo, hi = self.problem.goal_steps()
+        t0 = int(self.problem.problem.initial_state.time_step)
+        speed = self.problem.goal_speed()
+        return {"start": float(total - s[first]), "end": float(total - s[last]), "opens": (lo - t0) * self.problem.dt,
+                "closes": (hi - t0) * self.problem.dt, "v_max": speed[1] if speed else float("inf")}
 
     def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
         from hmpc_env.commonroad.replay import ReplayVehicle

@@ -14,7 +14,9 @@ the road ahead implies, so the human's throttle is overridden before the turn, n
   the ego reaches the lead's speed v_l before the distance d where its front would enter the
   lead's ellipse of eq. (15) (extends (15)-(16), whose ellipse a speed-seeking plan otherwise
   runs into and is rejected for its slack; a human's throttle is overridden before the gap closes);
-* a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4);
+  and in a **goal region** (``Goal``, a CommonRoad goal) its v_max;
+* a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4), and s_k <= the goal
+  region's end while its time window is not yet open (the ego waits in it);
 * a **clearance** s_k >= S_k (a committed conflict area): the ego keeps moving until its
   centroid has left the area, whatever the human does.
 
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.types import Conflict, ObstacleTrack, ReferencePath, VehicleParams, bounded, check_bounds
+from planners.types import Conflict, Goal, ObstacleTrack, ReferencePath, VehicleParams, bounded, check_bounds
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,7 @@ class EnvelopeConfig:
     road_window: float = bounded(8.0, gt=0.0, lt=np.inf)  # the same over the road's heading (Limits.road_heading) [m]
     clear_speed: float = bounded(1.5, gt=0.0, lt=np.inf)  # a committed ego keeps at least this speed in the conflict area [m/s]
     clear_accel: float = bounded(1.0, gt=0.0, lt=np.inf)  # ... reached at this acceleration [m/s^2]
+    goal_margin: float = bounded(1.0, min=0.0, lt=np.inf)  # a goal region's end the waiting ego keeps off [m]
     tol: float = bounded(0.3, gt=0.0, lt=np.inf)  # a solution above the envelope at its own s by more than this is solved again [m/s]
 
     def __post_init__(self) -> None:
@@ -66,6 +69,7 @@ class Limits:
     # (station, heading) of the route's lane ahead: the envelope's curvature comes from the road
     # when given (a lane change in the reference path is not a turn), else from the path
     road_heading: tuple[np.ndarray, np.ndarray] | None = None
+    goal: Goal | None = None  # a goal region on the route: wait in it for its window, keep its speed
     # (d, v_l) per predicted node of the nearest vehicle ahead on the path: the path distance
     # where the ego's front would meet its ellipse, and its speed along the path (lead_on_path)
     lead: tuple[np.ndarray, np.ndarray] | None = None
@@ -81,7 +85,8 @@ class Limits:
 
 def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, stop: float | None,
                    reach: float, road_heading: tuple[np.ndarray, np.ndarray] | None = None,
-                   lead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   lead: tuple[np.ndarray, np.ndarray] | None = None, goal: Goal | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """(s, V(s)) on [0, reach] (see the module docstring)."""
     s = np.arange(0.0, max(reach, cfg.ds) + cfg.ds, cfg.ds)
     if road_heading is not None:
@@ -106,6 +111,8 @@ def speed_envelope(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeCon
     v = np.clip(v, cfg.v_floor, vehicle.speed_max)
     if stop is not None:
         v = np.minimum(v, np.sqrt(2.0 * cfg.decel * np.maximum(stop - s, 0.0)))
+    if goal is not None and np.isfinite(goal.v_max):  # the goal's speed from where its region begins
+        v = np.where(s >= goal.start, np.minimum(v, goal.v_max), v)
     if lead is not None:  # each predicted node of the lead: at its speed from where its ellipse begins
         d, v_l = (np.asarray(a, dtype=float) for a in lead)
         cap = np.sqrt(v_l[None, :] ** 2 + 2.0 * cfg.decel * np.maximum(d[None, :] - s[:, None], 0.0)).min(axis=1)
@@ -172,10 +179,14 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
     if cfg.enabled:
         # far enough that whatever lies beyond can be met braking at decel from full speed
         reach = float(np.max(s_guess)) + cfg.lookahead_margin + vehicle.speed_max**2 / (2.0 * cfg.decel)
-        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading, limits.lead)
+        grid, env = speed_envelope(path, vehicle, cfg, limits.stop, reach, limits.road_heading, limits.lead, limits.goal)
         v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
     if limits.stop is not None:
         s_hi = np.maximum(np.full(m1, limits.stop), relax_s + 0.05)
+    goal = limits.goal
+    if goal is not None and goal.opens > 0.0:  # in the goal region before its window opens: wait there
+        early = t < goal.opens
+        s_hi = np.where(early, np.minimum(s_hi, np.maximum(goal.end - cfg.goal_margin, relax_s + 0.05)), s_hi)
     clear = limits.must_clear(v0, cfg.decel)
     if clear is not None and not safe_stop:
         # the progress of a profile that reaches clear_speed at clear_accel (or brakes to it from

@@ -149,10 +149,10 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
                          samples=tuple(a[:ns] for a in pts))
     # only the last row counts: the path must be in the route's lane by then, and A* is free to
     # pick the smoothest lane changes on the way (an off-route cost per row forces the earliest);
-    # with a route_by station (a goal region there) every endpoint past it counts too
+    # with a goal region on the route (RoadView.goal) every endpoint past its start counts too
     counted = lat.row[eb[:ns]] == lat.rows
-    if road.route_by is not None:
-        counted = counted | (lat.station[eb[:ns]] >= road.route_by)
+    if road.goal is not None:
+        counted = counted | (lat.station[eb[:ns]] >= road.goal.start)
     total = costs.total + cfg.alpha_route * counted * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
     t3 = time.perf_counter()
 
@@ -253,6 +253,9 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     v_ref = reference_speed(float(inp.ego.v), lat.speed_limit[nodes], stop or status is PathStatus.NO_PATH,
                             cfg.speed_gain, stop_in=road.stop_station if status is not PathStatus.NO_PATH else None,
                             stop_decel=cfg.stop_decel)
+    goal = road.goal
+    if goal is not None and goal.opens > 0.0:  # beyond Sec. 3.1.4: reach the goal region's middle as its window opens
+        v_ref = min(v_ref, max(0.5 * (goal.start + goal.end), 0.0) / goal.opens)
     path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
                          lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
                          fit_error=fit_error, status=status)
