@@ -95,7 +95,7 @@ def test_sample_network_rows_marks_and_route():
     car = problem.obstacles()[0]  # 10 m/s along the right lane from x = 50 m
     assert len(problem.obstacles()) == 1 and car.at(np.array([10.0]))[0, 3] == pytest.approx(10.0)
     assert np.isnan(car.at(np.array([-1.0]))[0, 0])  # not there before its recording
-    assert car.at(np.array([400.0]))[0, 0] > car.at(np.array([300.0]))[0, 0] + 99  # 100 steps of 1 m past its end
+    assert np.isnan(car.at(np.array([len(car.states) + 0.5]))[0, 0])  # nor after it
 
 
 def test_a_file_is_parsed_once_however_its_path_is_spelled(monkeypatch):
@@ -152,3 +152,35 @@ def test_hmpc_commonroad_writes_a_solution_the_checker_accepts(shared_scenario, 
     problem = load(path)
     solution = CommonRoadSolutionReader.open(row["solution"])  # the file, not hmpc's objects
     assert valid_solution(problem.scenario, problem.problems, solution)[0]
+
+
+def test_a_recording_predicts_nothing_past_its_end_and_the_goal_lies_on_the_route():
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+
+    env = gym.make("HMPCCommonRoad-v0")  # the shipped sample: one recorded car
+    env.reset(seed=0)
+    base = env.unwrapped
+    car = next(v for v in base.road.vehicles if hasattr(v, "predict_map"))
+    last = (car.record.first + len(car.record.states) - 1 - car.step_now) * car.dt
+    st = car.predict_map(np.array([0.0, last - 0.05, last + 0.2]))
+    assert np.isfinite(st[:2]).all() and np.isnan(st[2]).all()  # absent past its end, as in the simulation
+    g = base.goal_on_route
+    if base.problem.has_goal_position():
+        assert g is not None and g["start"] >= g["end"] >= 0.0 and g["closes"] >= g["opens"]
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [
+    "FRA_Anglet-1_1_T-1.xml",  # a hard stop at the junction would get it rear-ended by a recorded follower
+    "DEU_Test-1_1_T-1.xml",  # past a parked car and back into the goal's lane before the goal's window
+    "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
+    "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader
+])
+def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
+    from hmpc_env.commonroad.command import run_scenario
+
+    row = run_scenario({"path": str(shared_scenario(name)), "controller": "auto", "out": str(tmp_path)})
+    assert row["counted"] and row["solved"], row["reason"]

@@ -68,10 +68,7 @@ class ReplayVehicle(QuickCollisionCheck, Vehicle):
         vehicle is absent, before its recording and past its end, as in the simulation. Not
         extrapolated: a straight line at its last velocity drove recorded turners through the
         ego's way after the scenario had ended, and the plans that kept clear were infeasible."""
-        steps = self.step_now + np.asarray(times, float) / self.dt
-        out = self.record.at(steps)
-        if not self.record.static:
-            out[steps > self._last_step() + 1e-9] = np.nan
+        out = self.record.at(self.step_now + np.asarray(times, float) / self.dt)
         ok = np.isfinite(out[:, 2])
         out[ok, 2] = np.unwrap(out[ok, 2])
         return out

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import atexit
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from itertools import pairwise
 from pathlib import Path
@@ -38,8 +38,8 @@ class Recorded:
     static: bool = False
 
     def at(self, steps: np.ndarray) -> np.ndarray:
-        """States at (fractional) time steps, interpolated; before ``first`` NaN, after the last
-        recorded step extrapolated at the last velocity along the last heading."""
+        """States at (fractional) time steps, interpolated; NaN before ``first`` and after the
+        last recorded step (the obstacle is absent then, in the simulation and in predictions)."""
         steps = np.asarray(steps, dtype=float)
         k = steps - self.first
         last = len(self.states) - 1
@@ -50,16 +50,10 @@ class Recorded:
             heading = np.unwrap(self.states[:, 2])
             out = np.column_stack([np.interp(k, grid, self.states[:, 0]), np.interp(k, grid, self.states[:, 1]),
                                    np.interp(k, grid, heading), np.interp(k, grid, self.states[:, 3])])
-            beyond = k > last
-            if beyond.any():
-                x, y, h, v = self.states[-1]
-                d = (k[beyond] - last) * v * self._dt
-                out[beyond] = np.column_stack([x + d * np.cos(h), y + d * np.sin(h), np.full(len(d), h), np.full(len(d), v)])
         if not self.static:
-            out[k < -1e-9] = np.nan
+            out[(k < -1e-9) | (k > last + 1e-9)] = np.nan
         return out
 
-    _dt: float = field(default=0.1, repr=False)
 
 
 def _shape_box(shape) -> tuple[float, float, float, np.ndarray]:
@@ -100,8 +94,7 @@ def recorded_obstacles(scenario, file: str | None = None) -> list[Recorded]:
         if trajectory is not None:
             states += [s for s in trajectory.state_list if s.time_step > obs.initial_state.time_step]
         rows = np.array([_state_row(s, offset, centre) for s in states])
-        out.append(Recorded(int(obs.obstacle_id), length, width, int(obs.initial_state.time_step), rows, static,
-                            _dt=float(scenario.dt)))
+        out.append(Recorded(int(obs.obstacle_id), length, width, int(obs.initial_state.time_step), rows, static))
     return out
 
 

@@ -1,0 +1,100 @@
+"""Beyond the paper, for recorded traffic and goal regions (CommonRoad): the ellipse of eq. (15)
+without its growth for followers and exact predictions, the speed envelope behind a lead
+vehicle, the route's end as a stop of the lower level, and a goal region's bounds; the closed
+loop on the real solver."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planners.hierarchical import road_limits
+from planners.lower.envelope import EnvelopeConfig, Limits, lead_on_path, speed_envelope, state_bounds
+from planners.lower.mpcc import MPCC
+from planners.lower.paths import straight_path
+from planners.lower.problem import ellipse_axes, track_axes
+from planners.types import EgoState, Goal, Horizon, HumanInput, ObstacleTrack, PlanLevel, RoadView, VehicleParams
+from tests.mpcc_checks import assert_plan_feasible
+from tests.roadviews import multilane_view
+
+VEH = VehicleParams()
+DTS = Horizon().dts
+TIMES = Horizon().times
+LANE = 2.5
+
+
+def car(x: float, y: float = 0.0, v: float = 0.0, **flags) -> ObstacleTrack:
+    """A car driving along x at v from (x, y)."""
+    st = np.zeros((len(TIMES), 4))
+    st[:, 0], st[:, 1], st[:, 3] = x + v * TIMES, y, v
+    return ObstacleTrack(ident=3, length=4.7, width=1.8, states=st, **flags)
+
+
+def test_the_ellipse_grows_with_speed_except_for_followers_and_exact_predictions() -> None:
+    moving = car(20.0, v=10.0)
+    grown, _ = track_axes(moving, moving.states, None, None)
+    assert np.allclose(grown, ellipse_axes(moving.states[:, 3], 4.7 / math.sqrt(2), 1.8 / math.sqrt(2))[0])
+    assert grown[0] > 4.7 / math.sqrt(2) + 10.0  # eq. (15): 3 (1 - e^-0.5) 10 = 11.8 m more
+    for flags in ({"follower": True}, {"exact": True}):
+        track = car(20.0, v=10.0, **flags)
+        assert not track.grows
+        assert np.allclose(track_axes(track, track.states, None, None)[0], 4.7 / math.sqrt(2))
+
+
+def test_a_lead_on_the_path_caps_the_envelope_at_its_speed_before_its_ellipse() -> None:
+    path = straight_path(150.0, LANE, -LANE, v_ref=15.0)
+    lead = car(40.0, v=8.0)
+
+    def axis(ob):
+        return track_axes(ob, ob.states, None, None)[0]
+
+    found = lead_on_path(path, (lead,), VEH, axis)
+    assert found is not None
+    d, v_l = found
+    assert d[0] == pytest.approx(40.0 - axis(lead)[0] - VEH.length / 2, abs=1.0)
+    assert np.allclose(v_l, 8.0)
+    cfg = EnvelopeConfig()
+    s, v = speed_envelope(path, VEH, cfg, None, 120.0, lead=found)
+    assert v[s >= d[0]].max() <= 8.0 + 1e-6  # the lead's speed from its ellipse on
+    i = int(np.searchsorted(s, 0.0))
+    assert v[i] == pytest.approx(math.sqrt(64.0 + 2.0 * cfg.decel * d[0]), rel=0.02)  # reached braking comfortably
+    # not a lead: beside the path (the next lane), behind the ego, or a follower
+    for other in (car(40.0, y=3.5, v=8.0), car(-20.0, v=8.0), car(40.0, v=8.0, follower=True)):
+        assert lead_on_path(path, (other,), VEH, axis) is None
+
+
+def test_the_route_end_and_a_goal_region_bound_the_lower_level() -> None:
+    view = multilane_view(n_lanes=2)
+    assert road_limits(RoadView(view.lanes, view.ego_lane, stop_station=42.0)).stop == 42.0
+    path = straight_path(150.0, LANE, -LANE, v_ref=10.0)
+    goal = Goal(start=30.0, end=36.0, opens=3.0, closes=4.0, v_max=4.0)
+    b = state_bounds(path, VEH, EnvelopeConfig(), Limits(goal=goal), TIMES, 10.0, 10.0 * TIMES)
+    early = (TIMES < goal.opens) & (TIMES > 0)
+    # before the window opens the ego stays short of the region's end (where braking allows)
+    assert np.all(b["s_hi"][early] <= goal.end - EnvelopeConfig().goal_margin + 1e-9)
+    assert np.all(np.isinf(b["s_hi"][TIMES >= goal.opens]))
+    s, v = speed_envelope(path, VEH, EnvelopeConfig(), None, 120.0, goal=goal)
+    assert v[s >= goal.start].max() <= goal.v_max + 1e-9
+
+
+def test_behind_a_slow_lead_the_plan_slows_to_its_speed_without_a_fallback(planner: MPCC) -> None:
+    """10 m/s, the human on the throttle, towards a 6 m/s lead 20 m ahead whose prediction is
+    exact: the plan brakes comfortably now instead of running into the ellipse and falling back."""
+    path = straight_path(200.0, LANE, -LANE, v_ref=14.0)
+    lead = car(20.0, v=6.0, exact=True)
+    plan = planner.solve(EgoState(v=10.0), path, (lead,), HumanInput(accel=3.0))
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
+    assert plan.command()[0] < 0.0  # against the human's throttle
+    assert plan.z[-1, 2] <= 6.0 + EnvelopeConfig().tol
+    gap = lead.states[:, 0] - plan.z[:, 0]
+    assert gap.min() > 4.7 / math.sqrt(2) + VEH.length / 2 - 0.5  # never into the lead's ellipse
+    assert_plan_feasible(plan, path, (lead,), VEH, DTS)
+
+
+def test_a_goal_window_holds_the_plan_in_the_region_until_it_opens(planner: MPCC) -> None:
+    path = straight_path(200.0, LANE, -LANE, v_ref=10.0)
+    goal = Goal(start=20.0, end=26.0, opens=6.0, closes=7.0)
+    plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(), limits=Limits(goal=goal))
+    assert plan.status.solved, plan.solver_status
+    assert plan.z[:, 5].max() <= goal.end - EnvelopeConfig().goal_margin + 0.05
