@@ -7,9 +7,9 @@ protobuf reader, which fails with the protobuf 6 that Ray needs.
 from __future__ import annotations
 
 import atexit
+import functools
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -175,12 +175,13 @@ class Problem:
         one that turns least (the way on past a goal)."""
         ln = self.scenario.lanelet_network
         out, cur, run = [], ln.find_lanelet_by_id(lanelet_id), 0.0
+        def turn(here, lid: int) -> float:  # heading change from ``here``'s end into lanelet lid
+            v = np.asarray(ln.find_lanelet_by_id(lid).center_vertices, float)
+            a, b = np.diff(here.center_vertices[-2:], axis=0)[0], v[min(2, len(v) - 1)] - v[0]
+            return abs(float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
+
         while run < length and cur.successor:
-            def turn(lid: int) -> float:
-                v = np.asarray(ln.find_lanelet_by_id(lid).center_vertices, float)
-                a, b = np.diff(cur.center_vertices[-2:], axis=0)[0], v[min(2, len(v) - 1)] - v[0]
-                return abs(float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
-            nxt = min(cur.successor, key=turn)
+            nxt = min(cur.successor, key=functools.partial(turn, cur))
             if nxt in out or nxt == lanelet_id:
                 break
             out.append(nxt)
@@ -216,7 +217,7 @@ def _read(path: str):
     return _parse(str(p.resolve()) if p.exists() else path)
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def _parse(path: str):
     from commonroad.common.reader.file_reader_xml import XMLFileReader
 
@@ -232,14 +233,14 @@ def _parse(path: str):
                               element="commonRoad") from None
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def _network(path: str, default_speed: float, extend: float = 0.0):
     scenario, _ = _read(path)
     return to_network(scenario.lanelet_network, default_speed=default_speed,
                       country=scenario.scenario_id.country_id, file=Path(path).name, extend=extend)
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def _boundary(path: str):
     atexit.register(_boundary.cache_clear)  # free the checker's objects before the interpreter goes
     from commonroad_dc.boundary import construction
@@ -252,7 +253,7 @@ def _boundary(path: str):
         return None
 
 
-@lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=8)
 def _obstacles(path: str) -> list[Recorded]:
     return recorded_obstacles(_read(path)[0], Path(path).name)
 

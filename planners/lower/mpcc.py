@@ -29,10 +29,10 @@ from planners.lower.problem import (
     build_problem,
     clip_initial_state,
     obstacle_params,
-    track_axes,
     pack_params,
     select_windows,
     stage_factors,
+    track_axes,
     windows_cover,
 )
 from planners.lower.solvers import NLPSolver, SolveResult, SolverOptions
