@@ -171,15 +171,11 @@ class PlannerAdapter:
         env, cfg = self.env, self.config
         pose = self.ego_pose
         times = self.horizon.times
-        tracks = []
         near = env.nearby_vehicles(cfg.perception)
-        predicted = [(v, self.predict(v, times)) for v in (near if cfg.selection == "relevance" else near[: cfg.max_obstacles])]
-        if cfg.selection == "relevance" and len(predicted) > cfg.max_obstacles:
-            ego = self.ego_nominal(times)
-            score = [float(np.nanmin(np.hypot(st[:, 0] - ego[:, 0], st[:, 1] - ego[:, 1]) + cfg.relevance_time_weight * times,
-                                     initial=np.inf)) for _, st in predicted]
-            predicted = [predicted[k] for k in np.argsort(score, kind="stable")[: cfg.max_obstacles]]
+        relevance = cfg.selection == "relevance"
+        predicted = [(v, self.predict(v, times)) for v in (near if relevance else near[: cfg.max_obstacles])]
         ego = env.vehicle
+        tracks = []
         for v, states in predicted:
             x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
             st = np.column_stack([x, y, h, states[:, 3]])
@@ -187,6 +183,12 @@ class PlannerAdapter:
             tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH), states=st,
                                         follower=is_follower(x[0], y[0], h[0], ego, v),
                                         exact=getattr(v, "predict_map", None) is not None))
+        if relevance and len(tracks) > cfg.max_obstacles:  # followers last: they bound no plan (planners.lower.mpcc)
+            nominal = self.ego_nominal(times)
+            score = [(tr.follower, float(np.nanmin(np.hypot(st[:, 0] - nominal[:, 0], st[:, 1] - nominal[:, 1])
+                                                   + cfg.relevance_time_weight * times, initial=np.inf)))
+                     for tr, (_, st) in zip(tracks, predicted)]
+            tracks = [tracks[k] for k in sorted(range(len(tracks)), key=score.__getitem__)[: cfg.max_obstacles]]
         return tuple(tracks)
 
     def ego_nominal(self, times: np.ndarray) -> np.ndarray:

@@ -165,10 +165,9 @@ class ObstacleTrack:
     width: float
     states: np.ndarray  # (m + 1, 4)
     # behind the ego in its lane and heading its way: keeping the distance is the follower's
-    # duty, so eq. (15)'s speed growth is left out (the ego keeps clear of its body only);
-    # a grown ellipse around a close follower holds the ego from the start and made every
-    # plan infeasible in dense recorded traffic (CommonRoad), whose braking fallback then
-    # got the ego rear-ended
+    # duty, so it bounds no plan of the lower level (planners.lower.mpcc) and its ellipse does
+    # not grow; a follower made every plan infeasible in dense recorded traffic (CommonRoad),
+    # whose braking fallback then got the ego rear-ended
     follower: bool = False
     # the prediction is the vehicle's recorded future (a CommonRoad replay), exact by the
     # benchmark's definition: eq. (15)'s growth, which covers prediction error, is left out

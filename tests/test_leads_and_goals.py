@@ -98,3 +98,15 @@ def test_a_goal_window_holds_the_plan_in_the_region_until_it_opens(planner: MPCC
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(), limits=Limits(goal=goal))
     assert plan.status.solved, plan.solver_status
     assert plan.z[:, 5].max() <= goal.end - EnvelopeConfig().goal_margin + 0.05
+
+
+def test_a_follower_bounds_no_plan(planner: MPCC) -> None:
+    """A recorded car 8 m behind at 15 m/s drives through the 8 m/s ego: as a follower it is its own
+    duty and the plan is the first level's; as any other obstacle no plan keeps clear of it."""
+    path = straight_path(200.0, LANE, -LANE, v_ref=8.0)
+    follower = car(-8.0, v=15.0, follower=True, exact=True)
+    plan = planner.solve(EgoState(v=8.0), path, (follower,), HumanInput())
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
+    planner.reset()
+    plan = planner.solve(EgoState(v=8.0), path, (car(-8.0, v=15.0, exact=True),), HumanInput())
+    assert not plan.status.solved or plan.z[:, 2].max() > 12.0  # braking, or fleeing at speed

@@ -400,7 +400,10 @@ class MPCC:
     ) -> Plan:
         cfg = self.config
         order = int(np.asarray(path.coeffs).shape[2]) - 1
-        chosen = self._select_obstacles(obstacles)
+        # a follower's distance is its own duty: it bounds no plan (a recorded follower, which does
+        # not react, made every plan that kept ahead of it infeasible, and the braking fallback got
+        # the ego rear-ended); it still counts for the upper level's J_dynamic
+        chosen = self._select_obstacles([o for o in obstacles if not o.follower])
         t_build = time.perf_counter()
         solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
         # a cold cycle or one after a fallback (a streak) gets the recovery budget
