@@ -152,7 +152,7 @@ class PlannerAdapter:
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
         g = getattr(env, "goal_on_route", None)  # a goal region, in distances before the route's end
         goal = None if g is None else Goal(start=pos.remaining - g["start"], end=pos.remaining - g["end"],
-                                           opens=g["opens"] - env.time, closes=g["closes"] - env.time, v_max=g["v_max"])
+                                           opens=g["opens"] - env.time, v_max=g["v_max"])
         return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop, goal=goal)
 
     # ---- traffic rules: junctions (hmpc_env.junction) ----------------------------------
@@ -265,6 +265,5 @@ def is_follower(x: float, y: float, heading: float, ego, other) -> bool:
     """Whether ``other`` (at ``x, y, heading`` in the ego frame, now) follows the ego: wholly
     behind it, within the ego's width plus its own, heading within 45 deg of the ego's."""
     behind = x + 0.5 * float(other.LENGTH) < -0.5 * float(ego.LENGTH)
-    return bool(behind and abs(y) < 0.5 * (float(ego.WIDTH) + float(other.WIDTH)) and abs(np.cos(heading)) > 0.7
-                and np.cos(heading) > 0.0)
+    return bool(behind and abs(y) < 0.5 * (float(ego.WIDTH) + float(other.WIDTH)) and np.cos(heading) > 0.7)
 

@@ -77,6 +77,7 @@ class JunctionRule:
         self._pose = ego_pose
         self._last_time = 0.0
         self._crossings: dict = {}  # (area lanes, lane) -> where they conflict, see _crossing
+        self._lines: dict = {}  # area lanes -> its centre line, see _area_line
         self._hard_at = 0.0
         self.reset()
 
@@ -97,6 +98,7 @@ class JunctionRule:
         self._yielding = False  # a stop line is up
         self._cycle = None
         self._crossings = {}
+        self._lines = {}
         self.last_junction: JunctionState | None = None
 
     def _new_episode(self) -> bool:
@@ -443,8 +445,7 @@ class JunctionRule:
     def _area_line(self, area: _Area) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """The area's centre line every 0.5 m: map points, stations from the area's start,
         headings, and the widest of its lanes (cached per area)."""
-        key = ("line", area.key)
-        if key not in self._crossings:
+        if area.key not in self._lines:
             net: LaneNetwork = self.env.road.network
             pts, st, hd = [], [], []
             off, width = 0.0, 0.0
@@ -456,8 +457,8 @@ class JunctionRule:
                 hd.append(a.map_heading(s))
                 off += a.length
                 width = max(width, a.width)
-            self._crossings[key] = (np.concatenate(pts), np.concatenate(st), np.concatenate(hd), width)
-        line: tuple[np.ndarray, np.ndarray, np.ndarray, float] = self._crossings[key]
+            self._lines[area.key] = (np.concatenate(pts), np.concatenate(st), np.concatenate(hd), width)
+        line: tuple[np.ndarray, np.ndarray, np.ndarray, float] = self._lines[area.key]
         return line
 
     def _ways(self, vehicle, index, lon: float, reach: float) -> list[list]:

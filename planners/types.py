@@ -165,18 +165,13 @@ class ObstacleTrack:
     width: float
     states: np.ndarray  # (m + 1, 4)
     # behind the ego in its lane and heading its way: keeping the distance is the follower's
-    # duty, so it bounds no plan of the lower level (planners.lower.mpcc) and its ellipse does
-    # not grow; a follower made every plan infeasible in dense recorded traffic (CommonRoad),
-    # whose braking fallback then got the ego rear-ended
+    # duty, so it bounds no plan of the lower level (planners.lower.mpcc); a follower made every
+    # plan infeasible in dense recorded traffic (CommonRoad), whose braking fallback then got
+    # the ego rear-ended
     follower: bool = False
     # the prediction is the vehicle's recorded future (a CommonRoad replay), exact by the
     # benchmark's definition: eq. (15)'s growth, which covers prediction error, is left out
     exact: bool = False
-
-    @property
-    def grows(self) -> bool:
-        """Whether eq. (15)'s speed growth applies to its ellipse."""
-        return not (self.follower or self.exact)
 
     @property
     def position(self) -> np.ndarray:
@@ -216,7 +211,7 @@ class LaneView:
 class Goal:
     """A goal region on the route, beyond the paper (a CommonRoad planning problem's goal): where
     the route's lane is in its position region (stations, ego at 0), when its time window opens
-    and closes (seconds from now) and the speed it asks for there.
+    (seconds from now) and the speed it asks for there.
 
     The upper level wants the route's lane from ``start`` on (its route cost counts at every
     lattice endpoint past it), and caps v_ref so as to arrive as the window opens; the lower
@@ -226,7 +221,6 @@ class Goal:
     start: float
     end: float
     opens: float = 0.0
-    closes: float = inf
     v_max: float = inf
 
 

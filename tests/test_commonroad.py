@@ -166,9 +166,8 @@ def test_a_recording_predicts_nothing_past_its_end_and_the_goal_lies_on_the_rout
     last = (car.record.first + len(car.record.states) - 1 - car.step_now) * car.dt
     st = car.predict_map(np.array([0.0, last - 0.05, last + 0.2]))
     assert np.isfinite(st[:2]).all() and np.isnan(st[2]).all()  # absent past its end, as in the simulation
-    g = base.goal_on_route
-    if base.problem.has_goal_position():
-        assert g is not None and g["start"] >= g["end"] >= 0.0 and g["closes"] >= g["opens"]
+    g = base.goal_on_route  # the sample's goal is a lanelet region on the route, open from step 0
+    assert g is not None and g["start"] >= g["end"] >= 0.0 and g["opens"] == 0.0
     env.close()
 
 

@@ -31,15 +31,13 @@ def car(x: float, y: float = 0.0, v: float = 0.0, **flags) -> ObstacleTrack:
     return ObstacleTrack(ident=3, length=4.7, width=1.8, states=st, **flags)
 
 
-def test_the_ellipse_grows_with_speed_except_for_followers_and_exact_predictions() -> None:
+def test_the_ellipse_grows_with_speed_except_for_exact_predictions() -> None:
     moving = car(20.0, v=10.0)
     grown, _ = track_axes(moving, moving.states, None, None)
     assert np.allclose(grown, ellipse_axes(moving.states[:, 3], 4.7 / math.sqrt(2), 1.8 / math.sqrt(2))[0])
     assert grown[0] > 4.7 / math.sqrt(2) + 10.0  # eq. (15): 3 (1 - e^-0.5) 10 = 11.8 m more
-    for flags in ({"follower": True}, {"exact": True}):
-        track = car(20.0, v=10.0, **flags)
-        assert not track.grows
-        assert np.allclose(track_axes(track, track.states, None, None)[0], 4.7 / math.sqrt(2))
+    exact = car(20.0, v=10.0, exact=True)
+    assert np.allclose(track_axes(exact, exact.states, None, None)[0], 4.7 / math.sqrt(2))
 
 
 def test_a_lead_on_the_path_caps_the_envelope_at_its_speed_before_its_ellipse() -> None:
@@ -68,7 +66,7 @@ def test_the_route_end_and_a_goal_region_bound_the_lower_level() -> None:
     view = multilane_view(n_lanes=2)
     assert road_limits(RoadView(view.lanes, view.ego_lane, stop_station=42.0)).stop == 42.0
     path = straight_path(150.0, LANE, -LANE, v_ref=10.0)
-    goal = Goal(start=30.0, end=36.0, opens=3.0, closes=4.0, v_max=4.0)
+    goal = Goal(start=30.0, end=36.0, opens=3.0, v_max=4.0)
     b = state_bounds(path, VEH, EnvelopeConfig(), Limits(goal=goal), TIMES, 10.0, 10.0 * TIMES)
     early = (TIMES < goal.opens) & (TIMES > 0)
     # before the window opens the ego stays short of the region's end (where braking allows)
@@ -94,7 +92,7 @@ def test_behind_a_slow_lead_the_plan_slows_to_its_speed_without_a_fallback(plann
 
 def test_a_goal_window_holds_the_plan_in_the_region_until_it_opens(planner: MPCC) -> None:
     path = straight_path(200.0, LANE, -LANE, v_ref=10.0)
-    goal = Goal(start=20.0, end=26.0, opens=6.0, closes=7.0)
+    goal = Goal(start=20.0, end=26.0, opens=6.0)
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput(), limits=Limits(goal=goal))
     assert plan.status.solved, plan.solver_status
     assert plan.z[:, 5].max() <= goal.end - EnvelopeConfig().goal_margin + 0.05

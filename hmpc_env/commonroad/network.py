@@ -177,7 +177,7 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
         net.connect(index[a], index[b])
     extensions: dict[int, tuple[str, str, int]] = {}
     if extend > 0.0:
-        for k, row in enumerate(groups):
+        for row in groups:
             if any(b in keep for lid in row for b in by_id[lid].successor):
                 continue
             f, t = index[row[0]][:2]

@@ -95,14 +95,13 @@ class CommonRoadEnv(HMPCEnv):
             if not route or route[-1][:2] != (f, t):
                 route.append((f, t, None))
             self.route_targets[(f, t)] = i
-        self.route_lanelets = ids
         self.goal_on_route = self._goal_on_route(net, route)
         return BuiltRoad(net, {"main": route})
 
     def _goal_on_route(self, net, route: list[tuple], ds: float = 0.5) -> dict | None:
         """The goal region along the route's lanes (the adapter's ``RoadView.goal``): how far before
-        the route's end its position region begins and ends, when its window opens and closes
-        (episode time) and its top speed; None when the goal has no position on the route."""
+        the route's end its position region begins and ends, when its window opens (episode
+        time) and its top speed; None when the goal has no position on the route."""
         if not self.problem.has_goal_position():
             return None
         stations, inside, off = [], [], 0.0
@@ -118,11 +117,11 @@ class CommonRoadEnv(HMPCEnv):
         first = int(np.argmax(within))
         last = first + int(np.argmin(np.append(within[first:], False))) - 1  # the first stretch inside
         total = off
-        lo, hi = self.problem.goal_steps()
+        lo, _ = self.problem.goal_steps()
         t0 = int(self.problem.problem.initial_state.time_step)
         speed = self.problem.goal_speed()
         return {"start": float(total - s[first]), "end": float(total - s[last]), "opens": (lo - t0) * self.problem.dt,
-                "closes": (hi - t0) * self.problem.dt, "v_max": speed[1] if speed else float("inf")}
+                "v_max": speed[1] if speed else float("inf")}
 
     def _populate(self, built: BuiltRoad, rng: np.random.Generator) -> list:
         from hmpc_env.commonroad.replay import ReplayVehicle

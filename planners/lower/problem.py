@@ -104,11 +104,11 @@ def track_axes(
     rate: float = 0.05,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (15)'s semi-axes for ``states`` (rows of ``track.states``): a_min and b default to
-    the obstacle's length and width over sqrt(2) (its box's circumscribed ellipse); a
-    follower's ellipse does not grow with its speed (``ObstacleTrack.follower``)."""
+    the obstacle's length and width over sqrt(2) (its box's circumscribed ellipse); the ellipse
+    of an exact prediction does not grow with its speed (``ObstacleTrack.exact``)."""
     am = track.length / np.sqrt(2.0) if a_min is None else a_min
     bm = track.width / np.sqrt(2.0) if b_min is None else b_min
-    speed = states[:, 3] if track.grows else np.zeros(len(states))
+    speed = np.zeros(len(states)) if track.exact else states[:, 3]
     return ellipse_axes(speed, am, bm, growth, rate)
 
 
