@@ -153,3 +153,54 @@ def test_a_committed_conflict_keeps_the_ego_moving_against_a_human_who_brakes(pl
     free = planner.solve(EgoState(v=2.0), path, (), HumanInput(accel=-7.0))
     assert free.command()[0] < -3.0 and free.z[10, 2] < 0.1
     assert plan.command()[0] > free.command()[0] + 1.0
+
+
+def _deadline_now(planner: MPCC, monkeypatch, results: list) -> None:
+    """Every SQP solve of ``planner`` gets a deadline already past (the step it starts with is taken)."""
+    for solver in planner._solvers.values():
+        inner = solver.solve
+
+        def solve(*a, _inner=inner, **k):
+            k["deadline"] = time.perf_counter()
+            res = _inner(*a, **k)
+            results.append((k.get("one_iteration", False), res))
+            return res
+
+        monkeypatch.setattr(solver, "solve", solve)
+
+
+def test_a_solve_stops_at_its_deadline_and_goes_on_next_cycle(planner: MPCC, monkeypatch) -> None:
+    # a cold start 1.5 m off the lane centre, turned away from it: an SQP needs several iterations
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    ego = EgoState(y=1.5, phi=0.2, v=6.0)
+    planner.reset()
+    free = planner.solve(ego, path, (), HumanInput())
+    assert free.iterations > 1  # without a deadline the cold solve takes more than its first step
+    results: list = []
+    _deadline_now(planner, monkeypatch, results)
+    planner.reset()
+    plan = planner.solve(ego, path, (), HumanInput())
+    full = [res for one, res in results if not one]
+    assert full and all(res.iterations == 1 and res.status == "User_Requested_Stop" for res in full)
+    assert plan.status is not PlanLevel.SHARED or plan.iterations == len(results)
+    if not plan.status.solved:  # a fallback served: the cut solve's iterate and duals warm-start the next cycle
+        assert planner._warm is not None and planner._warm.lam_x is not None
+
+
+def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:
+    from planners.lower.fallback import plan_is_safe, safety_violation
+
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    m = len(DTS)
+    z = np.zeros((m + 1, 6))
+    z[:, 0] = np.linspace(0.0, 20.0, m + 1)
+    z[:, 2], z[:, 5] = 5.0, z[:, 0]
+    none = np.zeros((0, 1))
+    inside = safety_violation(z, path, none, np.zeros(0, bool), VEH)
+    assert inside == 0.0 and plan_is_safe(z, path, none, np.zeros(0, bool), VEH, 0.02)
+    z[5:, 1] = LANE  # the centre on the left boundary: the left corners half a width beyond it
+    out = safety_violation(z, path, none, np.zeros(0, bool), VEH)
+    assert out == pytest.approx(VEH.width / 2, abs=0.05)
+    assert not plan_is_safe(z, path, none, np.zeros(0, bool), VEH, 0.02)
+    z[5:, 1] = np.nan
+    assert safety_violation(z, path, none, np.zeros(0, bool), VEH) == math.inf

@@ -9,6 +9,7 @@ if it still satisfies the constraints in numpy, else a braking plan along the re
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 
 import casadi as ca
@@ -71,20 +72,27 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
     return out
 
 
+def safety_violation(
+    z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
+    corners: bool = True, n_circles: int = 4,
+) -> float:
+    """How far the plan leaves the boundaries (14) (with the body corners unless ``corners`` is
+    False) [m], the ellipses (16) [radii] or rollover (17e) [m/s^2] on nodes 1..m, the largest of
+    the three (0: inside all; inf: not finite)."""
+    if not np.all(np.isfinite(z)):
+        return math.inf
+    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
+    return max(0.0, -float(np.min(boundary_margin(z[1:], path, vehicle, corners))),
+               -float(np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles), initial=np.inf)),
+               float(np.max(lat)) - vehicle.lat_max)
+
+
 def plan_is_safe(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
     corners: bool = True, n_circles: int = 4,
 ) -> bool:
-    """Boundaries (14) (with the body corners unless ``corners`` is False), rollover (17e) and
-    ellipses (16) hold within tol on nodes 1..m."""
-    if not np.all(np.isfinite(z)):
-        return False
-    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
-    return bool(
-        np.min(boundary_margin(z[1:], path, vehicle, corners)) >= -tol
-        and np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles), initial=np.inf) >= -tol
-        and np.max(lat) <= vehicle.lat_max + tol
-    )
+    """Boundaries (14), rollover (17e) and ellipses (16) hold within tol on nodes 1..m."""
+    return safety_violation(z, path, obstacle_data, active, vehicle, corners, n_circles) <= tol
 
 
 def _brake_input(zk: ca.SX, rows: Rows, dt: ca.SX, vehicle: VehicleParams, decel: ca.SX, lookahead: float,

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
-from planners.lower.fallback import Replay, braking_plan, plan_is_safe, shift_trajectory
+from planners.lower.fallback import Replay, braking_plan, plan_is_safe, safety_violation, shift_trajectory
 from planners.lower.model import NX
 from planners.lower.problem import (
     NU,
@@ -129,6 +129,9 @@ class MPCCConfig:
     # serving one more fallback costs more than the time (a shifted plan warm-starts the next cycle
     # into the same failure, cycle after cycle, when the rescue's window re-solves are cut short)
     recovery_budget_factor: float = bounded(2.0, min=1.0, max=5.0)
+    # a real-time iteration whose replay left (14)/(16)/(17e) by at most this (fallback.safety_violation:
+    # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
+    rti_retry_violation: float = bounded(0.25, gt=0.0)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
@@ -226,6 +229,7 @@ class _Attempt:
     slack: float
     why: str  # why it was rejected ("" when ok)
     guess: _Guess | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
+    violation: float = 0.0  # a real-time iteration's: how far its replay left (14)/(16)/(17e) (fallback.safety_violation)
 
 
 # The solvers of this process by (shape, options). A solver keeps no state between solves (the warm
@@ -468,10 +472,12 @@ class MPCC:
                                     short)
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
                 if one and out.why == "unsafe replay" and out.guess is not None and \
+                        out.violation <= cfg.rti_retry_violation and \
                         time.perf_counter() + 1e-3 * self._expected_ms(1) <= deadline:
                     # a second real-time iteration from the first's iterate and duals: the replay of a
                     # single step often misses (14)/(16)/(17e) by the linearisation error only, which
-                    # one more step removes at a fraction of a converged rescue's cost
+                    # one more step removes at a fraction of a converged rescue's cost (a step that missed
+                    # by more went astray: the rescue gets the time)
                     iters += out.iterations
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
@@ -505,9 +511,16 @@ class MPCC:
         plan = self._fallback(ego, path, obs_data, active, t0, why, iters,
                               math.nan if last is None else last.slack, math.nan if last is None else last.res.cost,
                               brake_plan)
-        # the next cycle starts from the fallback plan (primal only): a cold start would drive
-        # into what the failed solve could not avoid and fail again
-        self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
+        if last is not None and last.guess is not None and last.res.status == "User_Requested_Stop":
+            # a solve the deadline cut short goes on next cycle from its iterate and duals (a
+            # real-time iteration's idea; its slack says nothing yet): restarted from the fallback plan,
+            # a rescue that needs more than one cycle's time never converged, and the shifted plan
+            # served until the car crawled
+            self._warm = _WarmStart(shape, *last.guess)
+        else:
+            # the next cycle starts from the fallback plan (primal only): a cold start would drive
+            # into what the failed solve could not avoid and fail again
+            self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
         return plan
 
     def _expected_ms(self, iterations: int) -> float:
@@ -521,23 +534,22 @@ class MPCC:
 
     def _verdict(
         self, ocp: OCP, res: SolveResult, z0: np.ndarray, path: ReferencePath, obs_data: np.ndarray, active: np.ndarray, one: bool
-    ) -> tuple[bool, float, np.ndarray | None]:
-        """(accepted, max slack, states) of one solver result.
+    ) -> tuple[bool, float, np.ndarray | None, float]:
+        """(accepted, max slack, states, the replay's violation) of one solver result.
 
         A converged SQP/ipopt result is accepted when its slack is below slack_tol.  A single
         real-time iteration is not converged: its inputs are replayed through the model and the
         resulting states must also pass the numpy check of (14), (16) and (17e)."""
         cfg = self.config
         if not np.all(np.isfinite(res.w)):
-            return False, math.inf, None
+            return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
         if not one:
-            return res.success and slack <= cfg.slack_tol, slack, z
+            return res.success and slack <= cfg.slack_tol, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
-        safe = res.success and plan_is_safe(z, path, obs_data, active, cfg.vehicle, cfg.safety_tol, cfg.body_corners,
-                                            cfg.n_circles)
-        return safe and slack <= cfg.slack_tol, slack, z
+        violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
+        return res.success and violation <= cfg.safety_tol and slack <= cfg.slack_tol, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
@@ -561,10 +573,10 @@ class MPCC:
             windows, cover = select_windows(path, z[:, 5], shape.window, shape.order)
             p = pack_params(shape, path, (human.accel, human.steer), *data, windows)
             t_start = time.perf_counter()
-            res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one, short=short)
+            res = solver.solve(w0, p, *bounds, lam_x, lam_g, one_iteration=one, short=short, deadline=deadline)
             self._record_ms(1e3 * (time.perf_counter() - t_start), res.iterations)
             iters += res.iterations
-            ok, slack, zs = self._verdict(ocp, res, z0, path, obs_data, active, one)
+            ok, slack, zs, violation = self._verdict(ocp, res, z0, path, obs_data, active, one)
             if zs is None:
                 return _Attempt(res, iters, None, False, slack, "not finite", None)
             z, uu = ocp.split(res.w)
@@ -573,7 +585,7 @@ class MPCC:
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
                 why = "slack" if slack > cfg.slack_tol else ("unsafe replay" if one else "not converged")
-                return _Attempt(res, iters, zs, False, slack, why, nxt)
+                return _Attempt(res, iters, zs, False, slack, why, nxt, violation)
             if (covered and inside) or one:  # a real-time iteration's replay passed plan_is_safe on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)
             why = "window" if not covered else "envelope"

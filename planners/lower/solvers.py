@@ -15,6 +15,7 @@ a compiler they run in CasADi's virtual machine (one warning says so).  :meth:`N
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -26,6 +27,7 @@ from planners.lower.problem import OCP, gauss_newton_hessian
 from planners.types import bounded
 
 BACKENDS = ("sqp", "rti", "ipopt")
+STOPPED = ("Maximum_Iterations_Exceeded", "User_Requested_Stop")  # an SQP solve cut short by its cap or its deadline
 SQP_FUNCTIONS = ("nlp_fg", "nlp_jac_fg", "nlp_grad")
 IPOPT_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
@@ -91,6 +93,45 @@ class SolveResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class Deadline(ca.Callback):
+    """sqpmethod's ``iteration_callback``: ends the solve (status ``User_Requested_Stop``) before an
+    iteration that would end past :attr:`at` (``time.perf_counter`` seconds; inf: never), judging an
+    iteration by the last one's duration. The first step is always taken. Without it a solve ran
+    all its ``max_iter`` iterations whatever the budget: a cold start inside an obstacle's ellipse,
+    whose QPs take ~10 ms each, took 80 ms."""
+
+    def __init__(self, nw: int, ng: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nw, "lam_x": nw, "g": ng, "lam_g": ng, "f": 1}
+        self.at = math.inf
+        self._last: float | None = None
+        self.construct("deadline", {})
+
+    def arm(self, at: float) -> None:
+        self.at, self._last = at, None
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = self._sizes.get(ca.nlpsol_out(i), 0)
+        return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        now = time.perf_counter()
+        last, self._last = self._last, now
+        return [int(last is not None and now + (now - last) > self.at)]
+
+
 class NLPSolver:
     """One CasADi nlpsol for one OCP and one backend.
 
@@ -104,6 +145,7 @@ class NLPSolver:
         self._compiled = False
         self._pending = None
         nlp = {"x": ocp.w, "p": ocp.p, "f": ocp.f, "g": ocp.g}
+        self._deadline = Deadline(ocp.nw, len(ocp.lbg)) if options.backend != "ipopt" else None
         self._opts = self._nlpsol_options()
         self._name = f"mpcc_{options.backend}"
         self._plugin = "ipopt" if options.backend == "ipopt" else "sqpmethod"
@@ -144,6 +186,7 @@ class NLPSolver:
         self._one = None
         if self.options.backend == "rti":
             one = {**self._opts, "max_iter": 1}
+            one.pop("iteration_callback", None)  # one step: nothing to stop
             if not self.options.rti_line_search:
                 one["max_iter_ls"] = 0  # the full step (see SolverOptions.rti_line_search)
             self._one = ca.nlpsol(self._name + "_one", self._plugin, source, one)
@@ -196,6 +239,7 @@ class NLPSolver:
             "print_header": False,
             "print_iteration": False,
             "print_status": False,
+            "iteration_callback": self._deadline,
         }
 
     def solve(
@@ -210,14 +254,19 @@ class NLPSolver:
         lam_g0: np.ndarray | None = None,
         one_iteration: bool = False,
         short: bool = False,
+        deadline: float = math.inf,
     ) -> SolveResult:
         """Run the backend once; numerical failure is reported, not raised.
 
         ``one_iteration`` (backend "rti" only) takes a single SQP step and reports success
         whenever the result is finite: the caller checks the resulting plan itself. ``short``
-        (SQP backends) stops after ``fallback_max_iter`` iterations.
+        (SQP backends) stops after ``fallback_max_iter`` iterations. An SQP solve also stops before an
+        iteration that would end past ``deadline`` (``time.perf_counter`` seconds; :class:`Deadline`)
+        and is then judged as one that hit its iteration cap.
         """
         self.wait()
+        if self._deadline is not None:
+            self._deadline.arm(deadline)
         one = one_iteration and self._one is not None
         buffer = self._buffers[1] if one else (self._buffers[2] if short and self._buffers[2] is not None else self._buffers[0])
         assert buffer is not None  # the second buffer exists whenever self._one does
@@ -235,7 +284,7 @@ class NLPSolver:
         success = bool(stats.get("success", False))
         if one:
             success = status in ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
-        elif not success and self.options.backend != "ipopt" and status == "Maximum_Iterations_Exceeded":
+        elif not success and self.options.backend != "ipopt" and status in STOPPED:
             g = sol["g"]
             viol = max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
             success = bool(np.isfinite(viol) and viol <= self.options.accept_pr)
