@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -126,7 +127,7 @@ class Deadline(ca.Callback):
         n = self._sizes.get(ca.nlpsol_out(i), 0)
         return ca.Sparsity.dense(n) if n else ca.Sparsity(0, 0)
 
-    def eval(self, arg: list) -> list:
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
         now = time.perf_counter()
         last, self._last = self._last, now
         return [int(last is not None and now + (now - last) > self.at)]
