@@ -30,7 +30,15 @@ MAX_TRAFFIC = 6
 AT_REST_MPS = 0.3  # below this the ego counts as stopped
 SPEED_TOLERANCE_MPS = 0.5  # "lawful": at most the lane's limit plus this
 LANE_TOLERANCE_M = 0.2  # "in its lane": the body within the lane plus this on each side
-REAL_TIME = {"planner": {"budget_ms": 20.0, "lower": {"budget": "wall", "budget_ms": 18.0}}}  # the planner's defaults
+
+
+def real_time() -> dict:
+    """The planner keys of the real-time budget: the planner's defaults."""
+    from planners.hierarchical import PlannerConfig
+    from planners.lower.mpcc import MPCCConfig
+
+    return {"planner": {"budget_ms": PlannerConfig.budget_ms,
+                        "lower": {"budget": "wall", "budget_ms": MPCCConfig.budget_ms}}}
 
 
 # ---- drawing the settings ------------------------------------------------------------------
@@ -208,7 +216,7 @@ def make_jobs(scenarios: list[str], episodes: int, seed: int, controller: str, f
     for scenario in scenarios:
         fields = scenario_fields(scenario)
         # CommonRoad is stressed in real time, not on its offline iteration budget (the user's --set wins)
-        kept = _merge(REAL_TIME, fixed) if "scenario_file" in fields else fixed
+        kept = _merge(real_time(), fixed) if "scenario_file" in fields else fixed
         for k in range(episodes):
             fixed_human = humans[k % len(humans)] if humans else None
             human, settings = draw_settings(scenario, fields, episode_rng(seed, scenario, k), fixed_human)

@@ -59,8 +59,10 @@ class PlannerConfig:
     command_dt: float | None = bounded(None, gt=0.0, max=1.0)  # how long the command is
     # held (the env's policy period) [s]; None: dts[0]
     reuse_max_offset: float = bounded(1.0, min=0.0)  # a kept reference path must pass within this of the ego [m]
-    # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]
-    budget_ms: float = bounded(20.0, min=5.0, max=1000.0)
+    # wall-clock budget of a whole cycle; the lower level gets what the upper left [ms]. 18, not 20:
+    # a cycle that spends its budget ends 1-3 ms past it (the fallback's numpy, a QP the deadline
+    # cannot cut), so the cycles stay within 20 ms (issue 9's p99)
+    budget_ms: float = bounded(18.0, min=5.0, max=1000.0)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

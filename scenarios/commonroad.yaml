@@ -9,7 +9,7 @@ traffic: 0
 # by their iteration caps, not by wall time, so that the same file gives the same solution on any
 # machine and under any load (the cycle times are reported all the same; with a 250 ms wall budget
 # USA_US101-4 passed or failed from run to run). Real-time use:
-# --set planner.lower.budget=wall planner.budget_ms=20 planner.lower.budget_ms=18.
+# --set planner.lower.budget=wall planner.budget_ms=18 planner.lower.budget_ms=16.
 planner:
   budget_ms: 250
   lower:

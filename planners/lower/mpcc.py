@@ -120,15 +120,16 @@ class MPCCConfig:
     # the fallback chain (PlanLevel): shared -> auto -> safe stop -> shifted plan -> braking plan
     fallback_auto: bool = True  # try the automation solve (beta41 = beta42 = 0) when the shared one fails
     fallback_safe_stop: bool = True  # then a solve that stops within the driving area
-    budget_ms: float = bounded(18.0, min=2.0, max=1000.0)  # wall-clock budget of one solve; no level starts an SQP solve it cannot finish in it
+    budget_ms: float = bounded(16.0, min=2.0, max=1000.0)  # wall-clock budget of one solve (solvers.Deadline cuts an SQP solve at it)
     # wall: budget_ms (and PlannerConfig.budget_ms) bound a solve, so which level serves depends on the
     # machine's load; iterations: no wall-clock check, only the iteration caps (solver.max_iter,
     # solver.fallback_max_iter, max_window_resolves): the same inputs give the same plan on any machine (sweeps)
     budget: Literal["wall", "iterations"] = "wall"
-    # a cycle that starts cold (no previous plan) or follows a fallback may take this many budgets:
-    # serving one more fallback costs more than the time (a shifted plan warm-starts the next cycle
-    # into the same failure, cycle after cycle, when the rescue's window re-solves are cut short)
-    recovery_budget_factor: float = bounded(2.0, min=1.0, max=5.0)
+    # a cycle that starts cold (no previous plan) or follows a fallback may take this many budgets. 1:
+    # a solve the deadline cuts goes on next cycle from its iterate, so a rescue spreads over two
+    # cycles instead of doubling one (stress seed 7100, 48 episodes: with 2, max 45.8 ms, p99 19.3,
+    # 133 fallbacks; with 1, max 24.0, p99 17.0, 132 fallbacks)
+    recovery_budget_factor: float = bounded(1.0, min=1.0, max=5.0)
     # a real-time iteration whose replay left (14)/(16)/(17e) by at most this (fallback.safety_violation:
     # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
     rti_retry_violation: float = bounded(0.25, gt=0.0)
@@ -251,6 +252,7 @@ class MPCC:
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
+        self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
 
@@ -414,7 +416,8 @@ class MPCC:
         streak = self._warm is None or (self._last is not None and not self._last.status.solved)
         if streak:
             budget_ms *= cfg.recovery_budget_factor
-        deadline = t0 + 1e-3 * budget_ms + (time.perf_counter() - t_build)
+        # the solves end early enough for the fallback levels to run within the budget after them
+        deadline = t0 + 1e-3 * (budget_ms - self._ms_fallback) + (time.perf_counter() - t_build)
         if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
             deadline = math.inf
         ocp, shape = solver.ocp, solver.ocp.shape
@@ -483,13 +486,12 @@ class MPCC:
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
                                         True, deadline)
                     self.trace.append((level, "rti2", out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
-                # a rejected real-time iteration is converged from at the same level; from one rejected
-                # for slack (a basin that needs it) that takes a full solve, from an unsafe replay ~3 iterations
-                rescue_iters = cfg.solver.max_iter if out.why == "slack" else 3
-                # in a streak of fallbacks the rescue runs even past the budget: skipped for time cycle
-                # after cycle (CPU load), the shifted plan would serve until the car crawls
+                # a rejected real-time iteration is converged from at the same level, when two SQP
+                # iterations still fit: the deadline cuts the rescue, and one cut goes on next cycle from
+                # its iterate (the fallback serves meanwhile), so a rescue never waits for a cycle with
+                # room for all its iterations (under CPU load the shifted plan served until the car crawled)
                 if one and not out.ok and out.guess is not None and \
-                        (streak or time.perf_counter() + 1e-3 * self._expected_ms(rescue_iters) <= deadline):
+                        time.perf_counter() + 1e-3 * self._expected_ms(2) <= deadline:
                     iters += out.iterations
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
@@ -508,9 +510,12 @@ class MPCC:
                 if out.guess is not None:
                     failed = out.guess
         why = "over budget" if last is None else f"{last.res.status}; rejected: {last.why}"
+        t_f = time.perf_counter()
         plan = self._fallback(ego, path, obs_data, active, t0, why, iters,
                               math.nan if last is None else last.slack, math.nan if last is None else last.res.cost,
                               brake_plan)
+        ms = 1e3 * (time.perf_counter() - t_f)
+        self._ms_fallback = max(0.9 * self._ms_fallback + 0.1 * ms, ms if brake_plan is None else 0.0)
         if last is not None and last.guess is not None and last.res.status == "User_Requested_Stop":
             # a solve the deadline cut short goes on next cycle from its iterate and duals (a
             # real-time iteration's idea; its slack says nothing yet): restarted from the fallback plan,
