@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from hmpc_env.adapter_config import AdapterConfig
-from hmpc_env.frames import map_to_ego, sim_to_map
+from hmpc_env.frames import map_to_ego, mirror, sim_to_map
 from hmpc_env.junction import JunctionRule, JunctionState
 from hmpc_env.road.network import LaneNetwork, LaneSpan
 from hmpc_env.vehicles import recorded_accel
@@ -254,7 +254,7 @@ class PlannerAdapter:
                 continue
             s = sp.s_from + dist[sel] - offsets[k]
             ln = net.lane(sp.index)
-            out[sel, :2] = ln.map_points(s, -lat)
+            out[sel, :2] = ln.map_points(s, mirror(lat))
             out[sel, 2] = ln.map_heading(s)
         out[:, 3] = np.gradient(dist, times) if len(times) > 1 else speed
         out[:, 2] = np.unwrap(out[:, 2])

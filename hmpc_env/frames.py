@@ -14,6 +14,8 @@ Curvatures and steering angles are positive to the left in the map and ego frame
 """
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from planners.geometry import wrap_angle  # noqa: F401  (one definition, re-exported)
@@ -31,7 +33,14 @@ sim_to_map = map_to_sim
 
 def mirror(value):
     """A signed angular or lateral quantity (heading, curvature, yaw rate, offset to the left)
-    between the map frame and highway-env's mirrored frame (its own inverse)."""
+    between the map frame and highway-env's mirrored frame (its own inverse).
+
+    A lane's lateral coordinate in highway-env is positive to the driver's right, so it is the
+    mirror of the offset to the driver's left (``RoutePosition.lateral_left``). CARLA's world
+    frame is mirrored the same way (its y is the map's -y). A number stays a number (a float);
+    anything else becomes a float array."""
+    if isinstance(value, numbers.Real):
+        return -float(value)
     return -np.asarray(value, dtype=float)
 
 

@@ -3,7 +3,7 @@ import gymnasium as gym
 import numpy as np
 
 import hmpc_env  # noqa: F401
-from hmpc_env.frames import ego_to_map, ego_to_sim, map_to_ego, sim_to_ego, sim_to_map, wrap_angle
+from hmpc_env.frames import ego_to_map, ego_to_sim, map_to_ego, mirror, sim_to_ego, sim_to_map, wrap_angle
 
 
 def test_round_trips():
@@ -12,6 +12,13 @@ def test_round_trips():
     pose = (3.0, -4.0, 0.7)
     assert np.allclose(np.stack(ego_to_map(*map_to_ego(x, y, h, pose), pose)), np.stack([x, y, h]))
     assert np.allclose(np.stack(ego_to_sim(*sim_to_ego(x, y, h, pose), pose)), np.stack([x, y, h]))
+
+
+def test_mirror_is_its_own_inverse_and_keeps_numbers_numbers():
+    assert mirror(1.5) == -1.5 and type(mirror(1.5)) is float and type(mirror(np.float64(2.0))) is float
+    a = np.array([0.5, -2.0])
+    assert np.array_equal(mirror(a), -a) and np.array_equal(mirror(mirror(a)), a)
+    assert mirror([1, 2]).dtype == float
 
 
 def test_left_turn_is_counter_clockwise_in_map_and_ego_frames():

@@ -40,6 +40,7 @@ from hmpc_env.envs.spaces import (
     action_box,
     to_normalized,
 )
+from hmpc_env.frames import mirror
 from hmpc_env.humans import make_human
 from hmpc_env.metrics import TTC_RADIUS, clearance, time_to_collision
 from hmpc_env.road.builders import BuiltRoad
@@ -305,7 +306,7 @@ class HMPCEnv(AbstractEnv):
     # ---- helpers for scenarios ------------------------------------------------------
     def _make_ego(self, lane_index, longitudinal: float, speed: float, lateral_left: float = 0.0) -> EgoVehicle:
         lane = self.road.network.lane(lane_index)
-        pos = lane.position(longitudinal, -lateral_left)
+        pos = lane.position(longitudinal, mirror(lateral_left))
         ego = EgoVehicle(self.road, pos, lane.heading_at(longitudinal), speed, params=self.params,
                          command_period=1.0 / self.scenario.policy_frequency)
         ego.command = np.array([0.0, 0.0])

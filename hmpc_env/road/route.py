@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 from highway_env.road.road import LaneIndex
 
-from hmpc_env.frames import wrap_angle
+from hmpc_env.frames import mirror, wrap_angle
 from hmpc_env.road.network import LaneNetwork
 
 
@@ -62,6 +62,6 @@ class RouteTracker:
                     best = (score, k, index, lane, lon, lat)
         _, k, index, lane, lon, lat = best
         self.k = k
-        err = float(wrap_angle(lane.heading_at(lon) - heading))  # sim headings are mirrored
-        return RoutePosition(index, lon, -lat, err, self.offsets[k] + lon, lane.length - lon + self.after[k])
+        err = float(wrap_angle(mirror(heading) - mirror(lane.heading_at(lon))))  # in the map frame
+        return RoutePosition(index, lon, mirror(lat), err, self.offsets[k] + lon, lane.length - lon + self.after[k])
 

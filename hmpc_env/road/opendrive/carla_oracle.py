@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpc_env.frames import mirror
 from hmpc_env.road.opendrive.lanes import mark_at, mark_owner
 from hmpc_env.road.opendrive.map import OpenDriveMap, load_xodr
 
@@ -48,7 +49,7 @@ def compare_with_carla(path: str | Path, spacing: float = 1.0) -> CarlaCompariso
     wps = cmap.generate_waypoints(spacing)
     standard = load_xodr(path, lane_change_rule="standard")
     default = load_xodr(path)
-    rows = [(str(w.road_id), w.lane_id, w.s, w.transform.location.x, -w.transform.location.y, w.lane_width,
+    rows = [(str(w.road_id), w.lane_id, w.s, w.transform.location.x, mirror(w.transform.location.y), w.lane_width,
              _FLAGS[str(w.lane_change)]) for w in wps]
     err = np.empty(len(rows))
     werr = np.empty(len(rows))
