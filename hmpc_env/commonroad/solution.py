@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.lower.model import slip_angle
 from planners.types import VehicleParams
 
 KS_B = 1.4227170936  # CommonRoad's BMW 320i: centre to rear axle [m] (vehicle parameters 2, "b")
@@ -24,7 +25,7 @@ def ks_state(z, params: VehicleParams, time_step: int, b: float = KS_B):
     from commonroad.scenario.state import KSState
 
     x, y, v, phi, delta = (float(a) for a in z[:5])
-    beta = np.arctan(params.l_r * np.tan(delta) / params.wheelbase)
+    beta = slip_angle(delta, params)
     shift = b - params.l_r
     return KSState(time_step=int(time_step), position=np.array([x + shift * np.cos(phi), y + shift * np.sin(phi)]),
                    steering_angle=delta, velocity=float(v * np.cos(beta)), orientation=phi)

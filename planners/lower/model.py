@@ -37,6 +37,13 @@ def yaw_rate(v: Any, delta: Any, params: VehicleParams) -> Any:
     return v * tan(delta) / params.wheelbase
 
 
+def slip_angle(delta: Any, params: VehicleParams) -> Any:
+    """beta = arctan(l_r tan(delta) / (l_f + l_r)): the angle between the centroid's velocity
+    and the heading in eq. (1)."""
+    lib = ca if _symbolic(delta) else np
+    return lib.arctan(params.l_r * lib.tan(delta) / params.wheelbase)
+
+
 def bicycle_rhs(z: Any, u: Any, params: VehicleParams) -> Any:
     """z_dot of eq. (1).  numpy arrays may carry leading batch axes: z (..., 6), u (..., 2)."""
     sym = _symbolic(z) or _symbolic(u)
@@ -48,7 +55,7 @@ def bicycle_rhs(z: Any, u: Any, params: VehicleParams) -> Any:
         z, u = np.asarray(z, dtype=float), np.asarray(u, dtype=float)
         v, phi, delta = z[..., 2], z[..., 3], z[..., 4]
         ddelta, dv = u[..., 0], u[..., 1]
-    slip = lib.arctan(params.l_r * lib.tan(delta) / params.wheelbase)
+    slip = slip_angle(delta, params)
     return _stack(
         [v * lib.cos(phi + slip), v * lib.sin(phi + slip), dv, yaw_rate(v, delta, params), ddelta, v],
         sym,
