@@ -234,6 +234,16 @@ def corner_point(x: Any, y: Any, phi: Any, lon: Any, lat: Any, lib: Any = np) ->
     return x + lon * c - lat * s, y + lon * s + lat * c
 
 
+def pure_pursuit_steer(x: Any, y: Any, phi: Any, tx: Any, ty: Any, ld: Any, wheelbase: float,
+                       lib: Any = np) -> Any:
+    """Pure pursuit: the steering angle atan(2 l sin(alpha) / ld) of a bicycle of wheelbase ``l``
+    at (x, y, phi) towards the target (tx, ty) at look-ahead distance ``ld`` > 0, alpha the
+    target's bearing from the heading (positive left in a right-handed frame). ``lib`` is math,
+    numpy or casadi: the scripted humans steer with it, and so does the braking fallback."""
+    alpha = lib.atan2(ty - y, tx - x) - phi
+    return lib.atan2(2.0 * wheelbase * lib.sin(alpha), ld)
+
+
 def body_corners(position: ArrayLike, heading: float, length: float, width: float) -> np.ndarray:
     """The four corners (front left, front right, rear right, rear left) of a rectangle centred at
     ``position``, shape (4, 2). In highway-env's mirrored frame the same formula holds (the

@@ -4,7 +4,7 @@ import pytest
 
 from hmpc_env.road import builders
 from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
-from planners.geometry import body_corners
+from planners.geometry import body_corners, pure_pursuit_steer
 
 # its module-scoped fixture is built once: under xdist every test of the module runs in one worker
 pytestmark = pytest.mark.xdist_group("road")
@@ -128,3 +128,19 @@ def test_bad_lane_input_is_named():
 def test_body_corners():
     c = body_corners((0.0, 0.0), 0.0, 4.0, 2.0)
     assert np.allclose(sorted(map(tuple, c)), sorted([(2, 1), (2, -1), (-2, -1), (-2, 1)]))
+
+
+def test_pure_pursuit_steers_onto_the_circle_through_the_target_in_math_numpy_and_casadi():
+    import math
+
+    import casadi as ca
+
+    radius, wheelbase, theta = 12.0, 2.7, 0.8  # the target on a left circle tangent to the heading at the pose
+    x, y, phi = 3.0, -1.0, 0.4
+    tx, ty = x + radius * (math.sin(phi + theta) - math.sin(phi)), y - radius * (math.cos(phi + theta) - math.cos(phi))
+    ld = 2.0 * radius * math.sin(theta / 2)
+    for lib in (math, np, ca):
+        steer = float(pure_pursuit_steer(x, y, phi, tx, ty, ld, wheelbase, lib))
+        assert math.isclose(steer, math.atan(wheelbase / radius), rel_tol=1e-12)
+    assert pure_pursuit_steer(0.0, 0.0, 0.0, 5.0, 0.0, 5.0, wheelbase, math) == 0.0
+    assert pure_pursuit_steer(0.0, 0.0, 0.0, 5.0, -1.0, 5.1, wheelbase, math) < 0.0  # right of the heading

@@ -5,9 +5,12 @@ episode through ``reset(env, rng)``. Steering angles are positive to the left (m
 """
 from __future__ import annotations
 
-from math import atan, atan2, radians, sin, sqrt
+import math
+from math import radians, sqrt
 
 import numpy as np
+
+from planners.geometry import pure_pursuit_steer
 
 COMFORT_LAT_ACC = 2.0  # a human's lateral acceleration in curves [m/s^2]
 SPEED_GAIN = 1.0  # [1/s]
@@ -47,9 +50,7 @@ class HumanDriver:
         x, y, _, phi, _, _ = ego.state
         ld = max(6.0, 1.2 * ego.speed)
         (tx, ty), kappa = self.lookahead(env, ld)
-        alpha = atan2(ty - y, tx - x) - phi
-        steer = atan(2.0 * ego.params.wheelbase * sin(alpha) / ld)
-        return steer, kappa
+        return pure_pursuit_steer(x, y, phi, tx, ty, ld, ego.params.wheelbase, math), kappa
 
     def speed_control(self, env, target: float) -> float:
         return SPEED_GAIN * (target - env.vehicle.speed)

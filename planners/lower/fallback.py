@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
+from planners.geometry import pure_pursuit_steer
 from planners.lower.model import NX, rk4_step, yaw_rate
 from planners.lower.solvers import BufferedFunction
 from planners.lower.terms import (
@@ -105,8 +106,7 @@ def _brake_input(zk: ca.SX, rows: Rows, dt: ca.SX, vehicle: VehicleParams, decel
     s_c = contouring(zk, rows)["s_c"]
     ld = ca.fmax(3.0, lookahead * v)
     tx, ty = rows(s_c + ld, (0, 1))
-    alpha = ca.atan2(ty - y, tx - x) - phi
-    target = ca.atan2(2 * vehicle.wheelbase * ca.sin(alpha), ld)
+    target = pure_pursuit_steer(x, y, phi, tx, ty, ld, vehicle.wheelbase, ca)
     limit = ca.fmin(vehicle.steer_max, ca.atan(lat_limit * vehicle.wheelbase / ca.fmax(v**2, 1e-2)))
     target = ca.fmin(ca.fmax(target, -limit), limit)
     ddelta = ca.fmin(ca.fmax((target - delta) / dt, -vehicle.steer_rate_max), vehicle.steer_rate_max)
