@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -21,13 +22,22 @@ from hmpc_env.vehicles import recorded_accel
 from planners.types import Conflict, Horizon, ObstacleTrack, VehicleParams
 
 
+class JunctionDecision(Enum):
+    """What the junction rule decided at the area ahead (see :meth:`JunctionRule._decide`)."""
+
+    GO = "go"  # the gap is open, not yet committed: free to go, decided again next cycle
+    COMMIT = "commit"  # going through, latched until the ego's rear has left the area
+    YIELD = "yield"  # waiting behind the stop line
+    HARD = "hard"  # the dangerous case: stopping hard, maybe inside the connector, and waiting there
+
+
 @dataclass(frozen=True)
 class JunctionState:
     """The junction rule's outcome for one cycle (:meth:`PlannerAdapter.junction`)."""
 
     wall: tuple[float, ObstacleTrack] | None = None  # (centroid stop station, stop line) while yielding
     conflict: Conflict | None = None  # the next conflict area in view, for RoadView.conflict
-    state: str | None = None  # None (no area) | "go" (gap open, not yet committed) | "commit" | "yield" | "hard"
+    state: JunctionDecision | None = None  # None: no conflict area in view
     gap: _Gap | None = None  # the gap check of this cycle, when one was made (not once committed)
 
 
@@ -93,7 +103,7 @@ class JunctionRule:
     def reset(self) -> None:
         """Forget the junction decisions of the last episode (call on every env reset; a new
         episode is also detected by itself, by the env's road or ego being new objects)."""
-        self._decision = None  # (area key, "commit" | "yield" | "hard") of the area ahead
+        self._decision: tuple[tuple, JunctionDecision] | None = None  # (area key, decision other than GO) of the area ahead
         self._episode = (getattr(self.env, "road", None), getattr(self.env, "vehicle", None))
         self._yielding = False  # a stop line is up
         self._cycle = None
@@ -168,47 +178,48 @@ class JunctionRule:
         enter, exit_ = area.start - half, area.end + half
         state = self._decision[1] if self._decision is not None and self._decision[0] == area.key else None
         if not cfg.yield_at_junctions:
-            state = "commit"  # the rule is off: the ego never yields, so it always goes through
+            state = JunctionDecision.COMMIT  # the rule is off: the ego never yields, so it always goes through
         speed = float(env.vehicle.speed)
         line = area.start - cfg.stop_line_gap  # where the stop line is
         reach = half + 1.0  # the centroid stops about half a body (and the wall's ellipse) before the line
         result, gap = None, None
-        if state == "commit" and enter > 0.0 and speed < cfg.stopped_speed and cfg.yield_at_junctions:
+        if state is JunctionDecision.COMMIT and enter > 0.0 and speed < cfg.stopped_speed and cfg.yield_at_junctions:
             state = None  # at rest before the area (a human who stopped): a stale commit is checked again
-        if state != "commit" and cfg.yield_at_junctions:
+        if state is not JunctionDecision.COMMIT and cfg.yield_at_junctions:
             gap = self._gap(area, speed)
             decision_point = speed * speed / (2.0 * cfg.commit_decel) + speed * cfg.commit_time + cfg.commit_buffer
             stop_at = line - reach  # the centroid's station at the stop line
-            if gap.ok and (state == "hard" or stop_at <= decision_point or enter <= 0.0):
-                state = "commit"
+            if gap.ok and (state is JunctionDecision.HARD or stop_at <= decision_point or enter <= 0.0):
+                state = JunctionDecision.COMMIT
             elif gap.ok:
                 state = None  # free to go, not yet committed
-            elif enter <= 0.0 and state != "hard":
-                state = "commit"  # in the area (it started there): complete the crossing
-            elif state == "hard":
-                result = self._wall(area, station=area.start + self._hard_at, why="hard")  # keep waiting there
+            elif enter <= 0.0 and state is not JunctionDecision.HARD:
+                state = JunctionDecision.COMMIT  # in the area (it started there): complete the crossing
+            elif state is JunctionDecision.HARD:
+                result = self._wall(area, station=area.start + self._hard_at, why=JunctionDecision.HARD)  # keep waiting there
             elif stop_at >= speed * speed / (2.0 * cfg.commit_decel) and not self._run_into(area, stop_at):
-                state, result = "yield", self._wall(area, station=line, why="yield")
+                state, result = JunctionDecision.YIELD, self._wall(area, station=line, why=JunctionDecision.YIELD)
             else:
                 state, result = self._dangerous(area, gap, speed, line, reach)
         self._decision = (area.key, state) if state is not None else None
-        self._yielding = state in ("yield", "hard")
-        conflict = Conflict(enter=float(enter), exit=float(exit_), committed=state == "commit",
+        self._yielding = state in (JunctionDecision.YIELD, JunctionDecision.HARD)
+        conflict = Conflict(enter=float(enter), exit=float(exit_), committed=state is JunctionDecision.COMMIT,
                             stop=None if result is None else float(result[0]))
-        return JunctionState(wall=result, conflict=conflict, state=state or "go", gap=gap)
+        return JunctionState(wall=result, conflict=conflict, state=state or JunctionDecision.GO, gap=gap)
 
-    def _dangerous(self, area, gap, speed: float, line: float, reach: float):
-        """See :meth:`_decide`, the dangerous case; returns (state, wall or None)."""
+    def _dangerous(self, area, gap, speed: float, line: float,
+                   reach: float) -> tuple[JunctionDecision, tuple[float, ObstacleTrack] | None]:
+        """See :meth:`_decide`, the dangerous case; returns (decision, wall or None)."""
         cfg, p = self.config, self.params
         half = 0.5 * self.env.vehicle.LENGTH
         hard = min(cfg.hard_decel, -p.accel_min)
         cycle = 1.0 / getattr(getattr(self.env, "scenario", None), "policy_frequency", 10.0)
         d_hard = speed * speed / (2.0 * hard) + speed * cycle  # the centroid's stopping distance, one cycle late
         if line - reach >= d_hard and not self._run_into(area, line - reach):
-            return "yield", self._wall(area, station=line, why="hard")  # (1)
+            return JunctionDecision.YIELD, self._wall(area, station=line, why=JunctionDecision.HARD)  # (1)
         if not gap.exit_free:  # a stopped car after the exit: the ego stops in the area anyway, stop soonest
             self._hard_at = d_hard + reach - area.start
-            return "hard", self._wall(area, station=d_hard + reach, why="hard")
+            return JunctionDecision.HARD, self._wall(area, station=d_hard + reach, why=JunctionDecision.HARD)
         fast = self._profile(area, speed, p.accel_max, area.end + half + 1.0)
         comfortable = self._profile(area, speed, cfg.yield_accel, area.end + half + 1.0)
 
@@ -218,13 +229,13 @@ class JunctionRule:
             return rear_past <= b.t_in - cfg.dangerous_margin or front_at >= b.t_out + cfg.dangerous_margin
 
         if all(clears(b) for b in gap.blockers):
-            return "commit", None  # (2)
+            return JunctionDecision.COMMIT, None  # (2)
         first = area.start + min(b.ego_from for b in gap.blockers)
         wall = first - cfg.hard_buffer  # the front stops before the first blocking vehicle's path
         if d_hard <= wall - reach and not self._run_into(area, wall - reach):
             self._hard_at = wall - area.start
-            return "hard", self._wall(area, station=wall, why="hard")  # (3)
-        return "commit", None  # (4)
+            return JunctionDecision.HARD, self._wall(area, station=wall, why=JunctionDecision.HARD)  # (3)
+        return JunctionDecision.COMMIT, None  # (4)
 
     def _run_into(self, area: _Area, station: float, wait: float = 5.0, dt: float = 0.1) -> bool:
         """Whether a recorded vehicle (``predict_map``: it does not react) runs into the ego at
@@ -247,13 +258,13 @@ class JunctionRule:
                 return True
         return False
 
-    def _wall(self, area, station: float, why: str) -> tuple[float, ObstacleTrack]:
+    def _wall(self, area, station: float, why: JunctionDecision) -> tuple[float, ObstacleTrack]:
         """(centroid stop station, wall obstacle) with the wall across the lane at ``station``
-        (a distance along the ego's route; "hard" walls may stand inside the connector)."""
+        (a distance along the ego's route; HARD walls may stand inside the connector)."""
         env, net = self.env, self.env.road.network
         half = 0.5 * env.vehicle.LENGTH
         reach = half + 1.0
-        if why == "hard" and station <= reach:
+        if why is JunctionDecision.HARD and station <= reach:
             station = reach  # never behind the ego's front: the lower level brakes fully instead
         index, s_at = self._locate_along(area.spans, station + area.offset)
         lane = net.lane(index)

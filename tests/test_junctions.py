@@ -8,6 +8,7 @@ import pytest
 import hmpc_env  # noqa: F401
 from hmpc_env.adapter import PlannerAdapter
 from hmpc_env.cli import _make_env
+from hmpc_env.junction import JunctionDecision
 from hmpc_env.runner import run_episode
 from hmpc_env.shared_control import PlannerController
 from hmpc_env.vehicles import ConstantSpeedVehicle
@@ -49,15 +50,15 @@ def test_a_slow_oncoming_car_near_the_junction_makes_the_ego_wait():
     # line, at the turn's envelope of about 2.7 m/s, clear after 11.4 s)
     env, base, adapter = _left_turn(oncoming_speed=1.0, oncoming_gap=8.0, ego_gap=6.0, ego_speed=0.0)
     js = adapter.junction()
-    assert js.state == "yield" and js.wall is not None and not js.conflict.committed
+    assert js.state is JunctionDecision.YIELD and js.wall is not None and not js.conflict.committed
     assert [b.ident for b in js.gap.blockers] == [id(base.oncoming)]
     assert 10.0 < js.gap.t_exit < 13.0
     inp = adapter.planning_input()
     assert inp.road.conflict == js.conflict and inp.road.stop_station == js.wall[0]
     assert inp.obstacles[0].ident == -1
     # held at the line, it waits until the car has crawled through the ego's turn
-    js = _step_until(env, adapter, lambda j: j.state != "yield", action=np.zeros(2), steps=300)
-    assert js.state == "commit" and base.time > 15.0, base.time
+    js = _step_until(env, adapter, lambda j: j.state is not JunctionDecision.YIELD, action=np.zeros(2), steps=300)
+    assert js.state is JunctionDecision.COMMIT and base.time > 15.0, base.time
     lon, _ = base.oncoming.lane.local_coordinates(base.oncoming.position)
     assert base.oncoming.lane_index[:2] == ("JNin", "JSout") and lon > 14.5 + HALF - 2.7 * 2.0, lon
 
@@ -65,20 +66,22 @@ def test_a_slow_oncoming_car_near_the_junction_makes_the_ego_wait():
 def test_the_same_car_far_away_or_gone_leaves_the_gap_open():
     env, base, adapter = _left_turn(oncoming_speed=1.0, oncoming_gap=55.0, ego_gap=6.0, ego_speed=0.0)
     js = adapter.junction()
-    assert js.wall is None and js.state == "commit" and js.conflict.committed  # at the line: it goes
+    assert js.wall is None and js.state is JunctionDecision.COMMIT and js.conflict.committed  # at the line: it goes
+    js = _left_turn(oncoming_speed=1.0, oncoming_gap=55.0, ego_gap=25.0, ego_speed=0.0)[2].junction()
+    assert js.wall is None and js.state is JunctionDecision.GO and not js.conflict.committed  # free, not yet committed
     env, base, adapter = _left_turn(oncoming_speed=1.0, oncoming_gap=10.0, ego_gap=6.0, ego_speed=0.0)
     base.road.vehicles.remove(base.oncoming)
-    assert adapter.junction().state == "commit"
+    assert adapter.junction().state is JunctionDecision.COMMIT
 
 
 def test_a_stopped_car_in_the_area_blocks_it_a_stopped_one_before_it_does_not():
     env, base, adapter = _left_turn(oncoming_speed=0.0, oncoming_gap=10.0, ego_gap=6.0, ego_speed=0.0)
-    assert adapter.junction().state == "commit"  # waiting at its own entry: never arrives
+    assert adapter.junction().state is JunctionDecision.COMMIT  # waiting at its own entry: never arrives
     env, base, adapter = _left_turn(oncoming_speed=0.0, oncoming_gap=10.0, ego_gap=6.0, ego_speed=0.0)
     base.road.vehicles.remove(base.oncoming)
     stopped = base._add_vehicle(ConstantSpeedVehicle, ("JNin", "JSout", 0), 9.0, 0.0)  # across the ego's turn
     js = adapter.junction()
-    assert js.state == "yield" and [b.ident for b in js.gap.blockers] == [id(stopped)]
+    assert js.state is JunctionDecision.YIELD and [b.ident for b in js.gap.blockers] == [id(stopped)]
     assert js.gap.blockers[0].t_in == 0.0 and js.gap.blockers[0].t_out == np.inf
 
 
@@ -94,7 +97,7 @@ def test_several_crossing_cars_on_the_grid_are_all_checked():
                                route=[("ASin", "ANout", 0)])  # from the ego's own entry
     adapter.reset()
     js = adapter.junction()
-    assert js.state == "yield"
+    assert js.state is JunctionDecision.YIELD
     assert {b.ident for b in js.gap.blockers} == {id(through), id(turning)}
     base.road.vehicles.remove(through)
     adapter.reset()
@@ -109,14 +112,14 @@ def test_a_traffic_car_without_a_route_counts_on_each_way_it_may_take():
     env, base, adapter = _grid()
     car = base._add_vehicle(ConstantSpeedVehicle, ("AWfar", "AWin", 0), 15.0, 8.0)  # no route: random at the end
     js = adapter.junction()
-    assert js.state == "yield" and [b.ident for b in js.gap.blockers] == [id(car)]
+    assert js.state is JunctionDecision.YIELD and [b.ident for b in js.gap.blockers] == [id(car)]
 
 
 def test_a_stopped_car_just_after_the_exit_keeps_the_ego_out():
     env, base, adapter = _grid()
     base._add_stationary(("AEout", "BWin", 0), 3.0)  # the ego would stop with its rear in the junction
     js = adapter.junction()
-    assert js.state == "yield" and not js.gap.exit_free and not js.gap.blockers
+    assert js.state is JunctionDecision.YIELD and not js.gap.exit_free and not js.gap.blockers
     # too fast to stop before the line: it stops as soon as it can, not going on into the car
     env, base, adapter = _grid()
     base.vehicle.speed = 12.0
@@ -126,7 +129,7 @@ def test_a_stopped_car_just_after_the_exit_keeps_the_ego_out():
     adapter.reset()
     js = adapter.junction()
     assert 8.0 < js.conflict.enter < 12.0, js.conflict
-    assert js.state == "hard" and js.wall is not None and not js.conflict.committed
+    assert js.state is JunctionDecision.HARD and js.wall is not None and not js.conflict.committed
 
 
 # ---- the commit rule ----------------------------------------------------------------------
@@ -142,7 +145,7 @@ def test_once_committed_the_conflict_stays_committed_until_the_rear_has_left():
             base._add_vehicle(ConstantSpeedVehicle, ("JNfar", "JNin", 0), 45.0, 12.0,
                               route=[("JNin", "JSout", 0), ("JSout", "JSend", 0)])
             spawned = True
-            assert adapter.junction().state == "commit"
+            assert adapter.junction().state is JunctionDecision.COMMIT
         if c is None and spawned:
             break
         _, _, term, trunc, _ = env.step(base._human_action)
@@ -158,18 +161,18 @@ def test_the_dangerous_case_stops_hard_before_the_line_or_short_of_the_crossing_
     # 12 m/s, 20 m before the junction: the line is out of reach at 2 m/s^2, not at 7
     env, base, adapter = _left_turn(oncoming_speed=3.0, oncoming_gap=5.0, ego_gap=20.0, ego_speed=12.0)
     js = adapter.junction()
-    assert js.state == "yield" and js.wall is not None
+    assert js.state is JunctionDecision.YIELD and js.wall is not None
     assert js.wall[0] == pytest.approx(20.0 - 1.0 - HALF - 1.0)
     # 12 m/s, 12 m before: not even at 7 m/s^2, but the ego's front stops before the oncoming lane
     env, base, adapter = _left_turn(oncoming_speed=3.0, oncoming_gap=5.0, ego_gap=12.0, ego_speed=12.0)
     js = adapter.junction()
-    assert js.state == "hard" and js.wall is not None and not js.conflict.committed
+    assert js.state is JunctionDecision.HARD and js.wall is not None and not js.conflict.committed
     stop, wall = js.wall
     block = js.gap.blockers[0]
     assert stop + HALF < js.conflict.enter + HALF + block.ego_from  # front short of the oncoming path
     assert stop > 12.0 ** 2 / (2 * 7.0)  # reachable at full braking
     # ... and it keeps waiting there at rest, then goes once the car has passed
-    js = _step_until(env, adapter, lambda j: j.state == "commit", action=np.array([-7.0, 0.0]), steps=200)
+    js = _step_until(env, adapter, lambda j: j.state is JunctionDecision.COMMIT, action=np.array([-7.0, 0.0]), steps=200)
     assert base.oncoming.lane_index[:2] != ("JNfar", "JNin")
 
 
@@ -180,7 +183,7 @@ def test_the_dangerous_case_goes_when_the_ego_passes_first():
     env, base, adapter = _left_turn(oncoming_speed=5.0, oncoming_gap=30.0, ego_gap=4.0, ego_speed=10.0)
     js = adapter.junction()
     assert js.gap.blockers and js.gap.blockers[0].t_in < js.gap.t_exit  # not an acceptable gap
-    assert js.state == "commit" and js.wall is None and js.conflict.committed
+    assert js.state is JunctionDecision.COMMIT and js.wall is None and js.conflict.committed
 
 
 # ---- conflict stations and episodes ---------------------------------------------------------
@@ -209,12 +212,12 @@ def test_no_conflict_without_a_junction_in_view():
 
 def test_a_new_episode_forgets_the_last_decision():
     env, base, adapter = _left_turn(oncoming_speed=1.0, oncoming_gap=55.0, ego_gap=6.0, ego_speed=0.0)
-    assert adapter.junction().state == "commit"
+    assert adapter.junction().state is JunctionDecision.COMMIT
     env.unwrapped.configure({"oncoming_gap": 8.0})
     env.reset(seed=0)  # no step in between: env.time is 0 in both
-    assert adapter.junction().state == "yield"
+    assert adapter.junction().state is JunctionDecision.YIELD
     adapter.reset()
-    assert adapter.junction().state == "yield"
+    assert adapter.junction().state is JunctionDecision.YIELD
 
 
 # ---- closed loop: the real planner ----------------------------------------------------------
