@@ -117,6 +117,8 @@ def test_out_of_range_geometry_numbers_name_the_geometry(tmp_path):
 
 def test_a_tiny_heading_loads_quickly(tmp_path):
     import time
+
+    import hmpc_env.road.network  # noqa: F401  (to_network's highway-env: its first import, ~1 s, is not the map's time)
     t = time.perf_counter()
     load_xodr(write(tmp_path, document(road("3", 100, geometry("<line/>", 100, hdg=1e-300))))).to_network()
     assert time.perf_counter() - t < 1.0
