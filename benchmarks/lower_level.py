@@ -25,7 +25,7 @@
    cost difference (so speed is not bought with a wrong answer).
 
 Every backend replays with the iteration budget too (``MPCCConfig.budget = "iterations"``; the
-planner runs with 18-20 ms of wall clock), so each does its full work and the fallback chain only
+planner runs with 16-18 ms of wall clock), so each does its full work and the fallback chain only
 serves when a solve really fails.  Build times are reported
 apart.  The first solve of each replay (a cold start: no previous solution) is counted.
 """
@@ -65,7 +65,7 @@ from planners.types import EgoState, HumanInput, ObstacleTrack, Plan, PlanLevel,
 BACKENDS = ("rti", "sqp", "ipopt")
 BASELINE = "plain nlpsol+ipopt"
 BUDGET_MS = 1000.0
-# the recorded episode runs with the iteration budget (no wall-clock check): on a loaded machine the 20 ms
+# the recorded episode runs with the iteration budget (no wall-clock check): on a loaded machine the 18 ms
 # budget skips solves, the fallbacks drive another trajectory, and the recorded inputs would depend on the load
 RECORD_OVERRIDES = {"planner": {"lower": {"budget": "iterations"}}}
 

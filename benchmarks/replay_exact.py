@@ -4,7 +4,7 @@ exact and the largest ego state difference.
 
 The planner's wall-clock budget is its one source of non-determinism, so planner drives are
 recorded with ``planner.lower.budget`` = ``--budget`` (default ``iterations``, the deterministic
-mode; ``wall`` with ``--budget-ms``, the scenario's 20 ms by default).
+mode; ``wall`` with ``--budget-ms``, the planner's 18 ms by default).
 Run: ``SDL_VIDEODRIVER=dummy python benchmarks/replay_exact.py [--scenario multi-lane]
 [--seconds 30] [--controller hmpc] [--budget iterations|wall] [--budget-ms MS] [--json PATH]``.
 """
