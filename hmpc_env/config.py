@@ -38,7 +38,7 @@ from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
-from planners.types import BoundsError, VehicleParams
+from planners.types import VEHICLE_PRESETS, BoundsError, VehicleParams, vehicle_preset
 from scenarios import scenario_names, scenario_path
 
 
@@ -53,6 +53,13 @@ def option(default, doc: str, *, min=None, max=None, choices=None):
 def section(cls, doc: str):
     """A nested config (a dataclass) as a key of the scenario."""
     return field(default_factory=cls, metadata={"doc": doc})
+
+
+def fields_of(cls, doc: str):
+    """Some fields of a dataclass ``cls`` as a section of optional keys, each with ``cls``'s type,
+    range and meaning; its value is the mapping of the keys given (a later layer's keys on top of
+    an earlier one's, null drops a key)."""
+    return field(default_factory=dict, metadata={"doc": doc, "fields_of": cls})
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,11 @@ class ScenarioConfig:
     duration: float = option(20.0, "episode length before truncation [s]", min=0.1, max=3600.0)
     ego_speed: float = option(5.0, "ego speed at reset [m/s]", min=0.0, max=16.67)
     randomize: bool = option(True, "randomise the scenario per seed within the documented ranges")
+    vehicle: str = option("paper", "the ego vehicle, the one the env simulates and the planner plans for at both "
+                          "levels: a preset of planners.types.VEHICLE_PRESETS (paper: Sec. 4.1.3's)",
+                          choices=tuple(VEHICLE_PRESETS))
+    vehicle_overrides: dict[str, float] = fields_of(VehicleParams, "fields of the ego vehicle on top of its preset "
+                                                    "(planners.types.VehicleParams)")
     arrive_margin: float = option(5.0, "distance before the route's end that counts as arrival [m]", min=0.0, max=100.0)
     observed_vehicles: int = option(5, "nearby vehicles in the observation", min=0, max=50)
     action: str = option("physical", "the action space: physical (acceleration [m/s^2], steering angle [rad]) or "
@@ -156,12 +168,24 @@ class ScenarioConfig:
         from hmpc_env.humans import check_human  # drivers register at run time
 
         check_human(self.human)
+        self._check_ego(self.ego_vehicle)
 
     def ego_vehicle(self) -> VehicleParams | None:
-        """The ego's parameters as far as the keys fix them: the paper's for the scripted and
-        map envs; None where the env fixes them only once built (CommonRoad's preset takes its
-        speed bound from the scenario file)."""
-        return VehicleParams()
+        """The ego vehicle, the one the env simulates (``HMPCEnv.params``) and the planner plans
+        for at both levels (:func:`hmpc_env.policy.planner_config_for`): the ``vehicle`` preset
+        with ``vehicle_overrides`` on top; None where the env fixes it only once built
+        (CommonRoad's speed bound comes from the scenario file)."""
+        return vehicle_preset(self.vehicle, **self.vehicle_overrides)
+
+    def _check_ego(self, ego) -> None:
+        """``ego()``'s vehicle as VehicleParams and the planner check it (a wheelbase within the
+        length, a stop from full speed within the horizon, ...), at load, not when the env is built."""
+        try:
+            vehicle = ego()
+            if vehicle is not None:
+                dataclasses.replace(self.planner.lower, vehicle=vehicle)
+        except ValueError as err:
+            raise ConfigError(f"the ego vehicle (keys 'vehicle', 'vehicle_overrides'): {err}") from None
 
 
 # ---- the pydantic models derived from the dataclasses ---------------------------------------------
@@ -185,6 +209,8 @@ def _annotation(hint, meta: dict):
     """The pydantic type of a dataclass field: nested configs become their models, numbers
     reject booleans and NaN and carry the field's range, choices become a Literal."""
     origin = get_origin(hint)
+    if meta.get("fields_of") is not None:
+        return _partial_model(meta["fields_of"])
     if dataclasses.is_dataclass(hint):
         return model_for(hint)
     if origin is Literal or hint is type(None):
@@ -277,12 +303,31 @@ def model_for(cls):
                           Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, "")))
     if cls in SHORTCUTS:
         path, target = SHORTCUTS[cls]
-        for f in dataclasses.fields(target):
-            fields[f.name] = (_annotation(get_type_hints(target)[f.name], dict(f.metadata)) | None,
-                              Field(default=None, description=f"shortcut for {'.'.join(path)}.{f.name}"))
-    config = ConfigDict(extra="forbid", ser_json_inf_nan="strings", title=cls.__name__)
-    model = create_model(f"{cls.__name__}Keys", __config__=config, **fields)
+        fields.update(_optional_fields(target, lambda name: f"shortcut for {'.'.join(path)}.{name}"))
+    model = create_model(f"{cls.__name__}Keys", __config__=_model_config(cls.__name__), **fields)
     _CLASS_OF[model] = cls
+    return model
+
+
+def _model_config(title: str) -> ConfigDict:
+    return ConfigDict(extra="forbid", ser_json_inf_nan="strings", title=title)
+
+
+def _optional_fields(cls, describe) -> dict:
+    """``cls``'s fields as optional keys (default None) with their types and ranges; ``describe(name)``
+    is each one's meaning."""
+    hints = get_type_hints(cls)
+    return {f.name: (_annotation(hints[f.name], dict(f.metadata)) | None, Field(default=None, description=describe(f.name)))
+            for f in dataclasses.fields(cls) if f.init}
+
+
+@functools.cache
+def _partial_model(cls):
+    """The model of a :func:`fields_of` section: any of ``cls``'s fields, none required."""
+    docs = field_docs(cls)
+    fields = _optional_fields(cls, lambda name: f"{docs.get(name, '')}; unset: the preset's".lstrip("; "))
+    model = create_model(f"{cls.__name__}Fields", __config__=_model_config(cls.__name__), **fields)
+    _CLASS_OF[model] = cls  # a value out of range gets cls's own reason where it has one (_own_check)
     return model
 
 
@@ -420,11 +465,14 @@ def _move_shortcuts(cls, values: dict) -> dict:
 def _build(base, values: dict, path: tuple, source: str, labels: dict | None):
     cls = type(base)
     values = _move_shortcuts(cls, values)
+    partial = {f.name for f in dataclasses.fields(cls) if f.metadata.get("fields_of") is not None}
     changes = {}
     for key, value in values.items():
         current = getattr(base, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             value = _build(current, value, path + (key,), source, labels)
+        elif key in partial and isinstance(value, dict):  # fields_of: the keys given on top, null drops one
+            value = {k: v for k, v in {**current, **value}.items() if v is not None}
         changes[key] = value
     try:
         return dataclasses.replace(base, **changes)
@@ -575,7 +623,7 @@ def key_rows(cls, instance=None) -> list[dict]:
             if (prop.get("description") or "").startswith("shortcut for"):
                 continue
             key = prefix + name
-            value = getattr(obj, name, None) if obj is not None else None
+            value = obj.get(name) if isinstance(obj, dict) else getattr(obj, name, None)
             ref = prop.get("$ref")
             if ref:
                 walk(defs[ref.split("/")[-1]], key + ".", value)

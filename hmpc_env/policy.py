@@ -21,8 +21,9 @@ if TYPE_CHECKING:
 
 def planner_config_for(env, mode: str | None = None, config: PlannerConfig | None = None) -> PlannerConfig:
     """The planner config for an hmpc env: the scenario's ``planner:`` section unless ``config``
-    is given, ``mode`` on top, the env's ego vehicle for both levels (one vehicle), and the
-    command period of the env's policy frequency."""
+    is given, ``mode`` on top, the env's ego vehicle for both levels (one vehicle: ``env.params``,
+    the one the env simulates, from the scenario's ``vehicle`` and ``vehicle_overrides`` keys),
+    and the command period of the env's policy frequency."""
     base = env.unwrapped
     return scenario_planner_config(base.scenario, getattr(base, "params", None), mode, config)
 

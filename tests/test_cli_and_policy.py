@@ -115,3 +115,20 @@ def test_the_early_solver_builds_are_the_ones_the_planner_uses():
     used = list(policy.planner.mpcc._solvers.values())
     assert early and all(any(e is u for u in used) for e in early)
     assert start_solver_builds(load_scenario("commonroad"), "hmpc") == []  # its ego is known only once built
+
+
+def test_the_scenario_vehicle_is_the_planners_at_both_levels():
+    """`vehicle` / `vehicle_overrides` reach the planner's two levels and the early builds, the same
+    vehicle the env simulates (once `planner.lower.vehicle.speed_max=10` planned with 16.67 silently)."""
+    from hmpc_env.config import load_scenario
+    from hmpc_env.policy import planner_config_for, scenario_planner_config
+    from planners.types import vehicle_preset
+
+    keys = {"vehicle": "bmw_320i", "vehicle_overrides": {"speed_max": 10.0}}
+    env = gym.make("HMPCLeftTurn-v0", config=keys)
+    ego = vehicle_preset("bmw_320i", speed_max=10.0)
+    config = planner_config_for(env)
+    assert env.unwrapped.params == config.upper.vehicle == config.lower.vehicle == ego
+    scenario = load_scenario("left-turn", overrides=keys)  # what hmpc eval's early builds take (start_solver_builds)
+    early = scenario_planner_config(scenario, scenario.ego_vehicle(), "hmpc")
+    assert early.lower.shape(config.upper.fit_order) == config.lower.shape(config.upper.fit_order)

@@ -171,6 +171,26 @@ def test_a_recording_predicts_nothing_past_its_end_and_the_goal_lies_on_the_rout
     env.close()
 
 
+def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
+    """CommonRoad's ego is its `vehicle` preset (bmw_320i) with the scenario's speed bound, lat_max,
+    the KS acceleration bound and `vehicle_overrides`: one vehicle for the env and both levels."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.envs.commonroad_env import ks_accel_max
+    from hmpc_env.policy import planner_config_for
+
+    env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})
+    env.reset(seed=0)
+    base = env.unwrapped
+    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=3.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
+    config = planner_config_for(env)
+    assert base.params == base.vehicle.params == config.upper.vehicle == config.lower.vehicle == ego
+    base.configure({"vehicle": "paper", "vehicle_overrides": {"steer_rate_max": None}})
+    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=3.0)
+    env.close()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", [
     "FRA_Anglet-1_1_T-1.xml",  # a hard stop at the junction would get it rear-ended by a recorded follower

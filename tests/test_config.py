@@ -22,6 +22,7 @@ from hmpc_env.config import (
 )
 from hmpc_env.policy import policy_for
 from planners.hierarchical import PlannerConfig
+from planners.types import vehicle_preset
 from scenarios import scenario_names
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -55,6 +56,12 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
                                          r"must be in \[0, 1\)")),
     ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) is the lower level's horizon"),
     ("planner.lower.vehicle.accel_min=1", r"planner\.lower\.vehicle\.accel_min must be in \[-20, 0\)"),
+    ("vehicle_overrides.accel_min=1", (r"--set vehicle_overrides\.accel_min=1: vehicle_overrides\.accel_min must be in "
+                                      r"\[-20, 0\) m/s\^2 \(the ego must be able to brake\)")),
+    ("vehicle_overrides.l_f=4", r"--set vehicle_overrides\.l_f=4: the ego vehicle .*wheelbase l_f \+ l_r \(5\.4 m\)"),
+    ("vehicle_overrides.speed_max=40", r"the ego vehicle .*must span at least a stop from full speed"),
+    ("vehicle_overrides.bogus=1", r"unknown key 'bogus' in vehicle_overrides; known keys: l_f, l_r"),
+    ("vehicle=bmw", r"key 'vehicle' must be 'paper' or 'bmw_320i'"),
     ("adapter.yield_margin=-2", r"--set adapter\.yield_margin=-2: key 'adapter\.yield_margin' = -2 is below its minimum 0$"),
     ("adapter.yield_margn=2", r"unknown key 'yield_margn' in adapter; did you mean 'yield_margin'"),
     ("reward.collision=lots", r"key 'reward\.collision' must be a valid number"),
@@ -68,9 +75,9 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("adapter.spacing=0", r"--set adapter\.spacing=0: key 'adapter\.spacing' = 0 must be above 0$"),
     ("planner.upper.alpha_route=-1", r"key 'planner\.upper\.alpha_route' = -1 is below its minimum 0$"),
     ("planner.lower.solver.qp_warm_start=3", r"key 'planner\.lower\.solver\.qp_warm_start' = 3 is above its maximum 2"),
-    ("planner.lower.vehicle.steer_max=2", r"key 'planner\.lower\.vehicle\.steer_max' = 2 must be below 1\.5708$"),
+    ("vehicle_overrides.steer_max=2", r"key 'vehicle_overrides\.steer_max' = 2 must be below 1\.5708$"),
     ("planner.lower.envelope.lat_fraction=1.5", r"key 'planner\.lower\.envelope\.lat_fraction' = 1\.5 is above its maximum 1$"),
-    ("planner.lower.vehicle.speed_max=.inf", r"key 'planner\.lower\.vehicle\.speed_max' = inf must be finite$"),
+    ("vehicle_overrides.speed_max=.inf", r"key 'vehicle_overrides\.speed_max' = inf must be finite$"),
     ("planner.lower.horizon.dts=[0.1,-0.1]", r"key 'planner\.lower\.horizon\.dts' entry 1 = -0\.1 must be above 0"),
     ("planner.beta41=-1", r"--set planner\.beta41=-1: planner\.beta41 must be a finite number >= 0"),
     # a key whose class checks it too keeps that check's reason
@@ -80,6 +87,21 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
 def test_set_errors_name_the_item_and_the_key(item, message):
     with pytest.raises(ConfigError, match=message):
         _set("left-turn", "duration=10", item)
+
+
+def test_the_scenario_vehicle_is_the_one_ego_vehicle():
+    cfg = _set("left-turn", "vehicle=bmw_320i", "vehicle_overrides.speed_max=10")
+    assert cfg.ego_vehicle() == vehicle_preset("bmw_320i", speed_max=10.0)
+    assert load_scenario("left-turn").ego_vehicle() == vehicle_preset("paper")
+    # a later layer's fields go on top of an earlier one's; null gives the field back to the preset
+    later = apply(cfg, {"vehicle_overrides": {"accel_max": 2.0}}, "config override")
+    assert later.vehicle_overrides == {"speed_max": 10.0, "accel_max": 2.0}
+    assert apply(later, {"vehicle_overrides": {"speed_max": None}}, "x").vehicle_overrides == {"accel_max": 2.0}
+    # CommonRoad keeps its preset and its own keys for the speed and lateral bounds
+    assert load_scenario("commonroad").vehicle == "bmw_320i"
+    with pytest.raises(ConfigError, match=r"--set vehicle_overrides\.speed_max=10: key 'vehicle_overrides\.speed_max' "
+                                          r"cannot be set in a CommonRoad scenario: the ego's speed_max is key 'speed_bound'"):
+        _set("commonroad", "vehicle_overrides.speed_max=10")
 
 
 def test_set_errors_blame_the_item_not_the_file():
@@ -168,6 +190,7 @@ def test_every_number_key_has_a_range():
     assert rows["planner.upper.q_min"]["range"] == "[1, inf)"
     assert rows["planner.lower.boundary_margin"]["range"] == "[0, 1)"
     assert rows["planner.lower.vehicle.accel_min"]["range"] == "[-20, 0)"
+    assert rows["vehicle_overrides.accel_min"]["range"] == "[-20, 0)"
     assert rows["planner.lower.horizon.dts"]["range"] == "(0, inf)"
 
 

@@ -85,6 +85,28 @@ def test_unknown_and_bad_keys_are_named(tmp_path):
         gym.make("HMPCOvertake-v0", scenario=str(bad))  # a custom file is named by its path
 
 
+def test_the_scenario_vehicle_is_the_simulated_ego():
+    """The scenario's `vehicle` and `vehicle_overrides` are the ego the env simulates: its body, its
+    bounds in the action space and in the dynamics, and they follow a later override or config."""
+    from hmpc_env.config import load_scenario
+    from planners.types import vehicle_preset
+
+    env = gym.make("HMPCOvertake-v0", config={"vehicle": "bmw_320i", "vehicle_overrides": {"speed_max": 6.0},
+                                              "ego_speed": 5.0})
+    base = env.unwrapped
+    ego = vehicle_preset("bmw_320i", speed_max=6.0)
+    _, info = env.reset(seed=0)
+    assert base.params == ego and base.vehicle.params == ego and (base.vehicle.LENGTH, base.vehicle.WIDTH) == (4.508, 1.61)
+    assert np.allclose(env.action_space.high, [2.5, 1.066])
+    for _ in range(20):  # full throttle, straight: held at the override's speed bound, not the preset's 16.67
+        _, _, terminated, truncated, info = env.step([2.5, 0.0])
+    assert 5.9 < info["speed_mps"] <= 6.0 + 1e-9 and not terminated
+    base.configure({"vehicle_overrides": {"accel_max": 2.0}})
+    assert base.params == vehicle_preset("bmw_320i", speed_max=6.0, accel_max=2.0)
+    base.scenario = load_scenario("overtake")  # a config set as a whole (sweeps): its vehicle, the paper's
+    assert base.params == vehicle_preset("paper")
+
+
 def test_overrides_apply_and_reset_options():
     env = gym.make("HMPCLeftTurn-v0", config={"ego_speed": 3.0})
     obs, info = env.reset(seed=0)

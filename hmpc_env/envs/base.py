@@ -64,7 +64,7 @@ class HMPCEnv(AbstractEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None, scenario: str | None = None):
         self.scenario = load_scenario(scenario or self.SCENARIO, self.Config)  # errors name the file's path
-        self.params = self.scenario.ego_vehicle() or VehicleParams()  # CommonRoad's: at configure
+        self._ego: tuple = (None, None)  # (scenario, its ego vehicle): params
         self._built: BuiltRoad | None = None
         self._built_key = None
         self.tracker: RouteTracker | None = None
@@ -77,6 +77,23 @@ class HMPCEnv(AbstractEnv):
         super().__init__(config=config, render_mode=render_mode)
 
     # ---- configuration -------------------------------------------------------------------
+    @property
+    def params(self) -> VehicleParams:
+        """The ego vehicle: the one the simulation drives (its ``EgoVehicle``, the action space)
+        and the planner plans for at both levels (:func:`hmpc_env.policy.planner_config_for`),
+        always that of the present ``scenario`` (:meth:`ego_of`), so the two never disagree."""
+        if self._ego[0] is not self.scenario:
+            self._ego = (self.scenario, self.ego_of(self.scenario))
+        return self._ego[1]
+
+    def ego_of(self, scenario) -> VehicleParams:
+        """The ego vehicle of a scenario config of this env: its ``vehicle`` preset with
+        ``vehicle_overrides`` (``ScenarioConfig.ego_vehicle``)."""
+        ego = scenario.ego_vehicle()
+        if ego is None:
+            raise NotImplementedError(f"{type(self).__name__}: its scenario fixes no ego vehicle: override ego_of")
+        return ego
+
     @classmethod
     def default_config(cls) -> dict:
         cfg = super().default_config()

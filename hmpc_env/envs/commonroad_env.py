@@ -48,9 +48,7 @@ class CommonRoadEnv(HMPCEnv):
         if self.problem.unusable:
             raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
         init = self.problem.problem.initial_state
-        bound = c.speed_bound or self.auto_speed_bound()
-        overrides = {"accel_max": ks_accel_max(bound)} if c.vehicle == "bmw_320i" else {}
-        self.params = vehicle_preset(c.vehicle, speed_max=bound, lat_max=c.lat_max, **overrides)
+        bound = self.ego_of(c).speed_max
         freq = max(int(round(1.0 / self.problem.dt)), 1)
         horizon = sum(c.planner.lower.horizon.dts)
         lookahead = max(c.adapter.lookahead, bound * horizon + 30.0)
@@ -63,6 +61,15 @@ class CommonRoadEnv(HMPCEnv):
             adapter=dataclasses.replace(c.adapter, lookahead=lookahead))
         self.config["policy_frequency"] = self.scenario.policy_frequency
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
+
+    def ego_of(self, scenario) -> VehicleParams:
+        """The ``vehicle`` preset with the scenario's speed bound (0: :meth:`auto_speed_bound`),
+        its ``lat_max``, for the BMW 320i the KS model's acceleration bound (:func:`ks_accel_max`),
+        and ``vehicle_overrides`` on top."""
+        bound = scenario.speed_bound or self.auto_speed_bound()
+        ks = {"accel_max": ks_accel_max(bound)} if scenario.vehicle == "bmw_320i" else {}
+        return vehicle_preset(scenario.vehicle, **{"speed_max": bound, "lat_max": scenario.lat_max, **ks,
+                                                   **scenario.vehicle_overrides})
 
     def auto_speed_bound(self) -> float:
         """The paper's 16.67 m/s, raised to 1.2 times the start speed and 1.1 times the goal's

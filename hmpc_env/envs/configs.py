@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from hmpc_env.config import ConfigError, ScenarioConfig, option
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
 from hmpc_env.road.opendrive.links import TURNS
-from planners.types import VEHICLE_PRESETS, VehicleParams
+from planners.types import VEHICLE_PRESETS, VehicleParams, vehicle_preset
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,8 @@ class CommonRoadConfig(ScenarioConfig):
     scenario_file: str = option("", "CommonRoad scenario file (.xml) to drive; '' = the synthetic sample shipped "
                                 "with hmpc (hmpc_env/commonroad/sample.py)")
     planning_problem: int = option(0, "id of the planning problem to drive (0: the file's first)", min=0)
-    vehicle: str = option("bmw_320i", "the ego's parameters (planners.types.VEHICLE_PRESETS)",
+    vehicle: str = option("bmw_320i", "the ego vehicle (planners.types.VEHICLE_PRESETS): the BMW 320i of the "
+                          "solution's KS model; its speed_max is speed_bound and its lat_max lat_max",
                           choices=tuple(VEHICLE_PRESETS))
     speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
                                 "times the start speed and 1.1 times the goal's least speed where those are above it",
@@ -106,5 +107,13 @@ class CommonRoadConfig(ScenarioConfig):
     default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
                                         min=0.0, max=50.0)
 
+    def __post_init__(self):
+        super().__post_init__()
+        for name, key in (("speed_max", "speed_bound"), ("lat_max", "lat_max")):
+            if name in self.vehicle_overrides:
+                raise ConfigError(f"key 'vehicle_overrides.{name}' cannot be set in a CommonRoad scenario: the "
+                                  f"ego's {name} is key '{key}'")
+        self._check_ego(lambda: vehicle_preset(self.vehicle, lat_max=self.lat_max, **self.vehicle_overrides))
+
     def ego_vehicle(self) -> VehicleParams | None:
-        return None  # the preset's speed bound depends on the scenario file (CommonRoadEnv.configure)
+        return None  # the speed bound depends on the scenario file (CommonRoadEnv.ego_of)
