@@ -38,7 +38,7 @@ from hmpc_env.adapter_config import AdapterConfig
 from hmpc_env.errors import ConfigError  # defined apart so that hmpc_env.envs need not import config
 from planners.hierarchical import PlannerConfig
 from planners.lower.mpcc import MPCCWeights
-from planners.types import VEHICLE_PRESETS, BoundsError, VehicleParams, vehicle_preset
+from planners.types import DERIVED, VEHICLE_PRESETS, BoundsError, VehicleParams, vehicle_preset
 from scenarios import scenario_names, scenario_path
 
 
@@ -297,7 +297,7 @@ def model_for(cls):
     default = cls()
     fields = {}
     for f in dataclasses.fields(cls):
-        if not f.init:
+        if not f.init or DERIVED in f.metadata:  # a derived field is no key (_describe_error says what is)
             continue
         fields[f.name] = (_annotation(hints[f.name], dict(f.metadata)),
                           Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, "")))
@@ -318,7 +318,7 @@ def _optional_fields(cls, describe) -> dict:
     is each one's meaning."""
     hints = get_type_hints(cls)
     return {f.name: (_annotation(hints[f.name], dict(f.metadata)) | None, Field(default=None, description=describe(f.name)))
-            for f in dataclasses.fields(cls) if f.init}
+            for f in dataclasses.fields(cls) if f.init and DERIVED not in f.metadata}
 
 
 @functools.cache
@@ -352,6 +352,13 @@ def _shortcut_names(model) -> set[str]:
     return {k for k, f in model.model_fields.items() if (f.description or "").startswith("shortcut for")}
 
 
+def _derived(model, name: str) -> str | None:
+    """What a derived field (planners.types.derived) of ``model``'s dataclass says to set instead."""
+    cls = _CLASS_OF.get(model)
+    found = [f for f in dataclasses.fields(cls) if f.name == name] if cls is not None else []
+    return found[0].metadata.get(DERIVED) if found else None
+
+
 def _model_at(model, loc: tuple):
     for part in loc:
         f = model.model_fields.get(part) if isinstance(part, str) else None
@@ -371,6 +378,9 @@ def _describe_error(err: dict, model, prefix: tuple, source: str, labels: dict |
     kind, value = err["type"], err.get("input")
     if kind == "extra_forbidden":
         parent = _model_at(model, keys[:-1])
+        why = _derived(parent, str(keys[-1]))
+        if why:
+            return f"{where}: key '{dotted}' cannot be set: {why}"
         known = _keys_of(parent) if parent is not None else []
         close = difflib.get_close_matches(str(keys[-1]), list(parent.model_fields) if parent is not None else [], n=3)
         inside = f" in {'.'.join(path[:-1])}" if len(path) > 1 else ""

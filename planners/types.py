@@ -28,6 +28,26 @@ def bounded(default: T, *, min: float | None = None, max: float | None = None,
     return field(default=default, metadata=meta)
 
 
+BOUNDS = ("min", "max", "gt", "lt")  # a field's range in its metadata (bounded)
+DERIVED = "derived"  # a field's metadata: what sets it, and what to set instead (derived)
+
+
+def derived(why: str, **kwargs: Any) -> Any:
+    """A field its user sets from something else, not a key of its own: the config layer
+    (hmpc_env.config) has no key for it and rejects one with ``why``, which says what to set
+    instead; code may still set it. ``kwargs``: ``default`` or ``default_factory``, and a range
+    as :func:`bounded`'s."""
+    bounds = {k: kwargs.pop(k) for k in BOUNDS if k in kwargs}
+    return field(**kwargs, metadata={**bounds, DERIVED: why})
+
+
+def ego_vehicle_field() -> Any:
+    """A planner level's vehicle: the ego, one for both levels (PlannerConfig checks it), given by
+    the planner's user; in hmpc_env the env's ego, never a planner key."""
+    return derived("it is the env's ego vehicle, one for both levels: set the scenario's `vehicle` key "
+                   "(a preset) and `vehicle_overrides` (its fields)", default_factory=VehicleParams)
+
+
 class BoundsError(ValueError):
     """A value outside the range its field declares with :func:`bounded` (:func:`check_bounds`)."""
 
@@ -38,7 +58,7 @@ def check_bounds(obj: Any) -> None:
     a tuple entry by entry; numpy scalars count as numbers). A class's own checks with a reason
     run before it."""
     for f in fields(obj):
-        meta, value = f.metadata, getattr(obj, f.name)
+        meta, value = {k: f.metadata[k] for k in BOUNDS if k in f.metadata}, getattr(obj, f.name)
         if not meta or (value is None and f.default is None):
             continue
         for v in (value if isinstance(value, tuple) else (value,)):

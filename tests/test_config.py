@@ -22,7 +22,9 @@ from hmpc_env.config import (
 )
 from hmpc_env.policy import policy_for
 from planners.hierarchical import PlannerConfig
+from planners.lower.mpcc import MPCCConfig
 from planners.types import vehicle_preset
+from planners.upper.planner import UpperConfig
 from scenarios import scenario_names
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -54,8 +56,6 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
     ("planner.lower.solver.backend=3", r"key 'planner\.lower\.solver\.backend' must be 'sqp', 'rti' or 'ipopt'"),
     ("planner.lower.boundary_margin=-1", (r"--set planner\.lower\.boundary_margin=-1: planner\.lower\.boundary_margin "
                                          r"must be in \[0, 1\)")),
-    ("planner.upper.horizon=1", r"planner\.upper\.horizon \(1\.0 s\) is the lower level's horizon"),
-    ("planner.lower.vehicle.accel_min=1", r"planner\.lower\.vehicle\.accel_min must be in \[-20, 0\)"),
     ("vehicle_overrides.accel_min=1", (r"--set vehicle_overrides\.accel_min=1: vehicle_overrides\.accel_min must be in "
                                       r"\[-20, 0\) m/s\^2 \(the ego must be able to brake\)")),
     ("vehicle_overrides.l_f=4", r"--set vehicle_overrides\.l_f=4: the ego vehicle .*wheelbase l_f \+ l_r \(5\.4 m\)"),
@@ -87,6 +87,34 @@ def test_yaml_1_1_numbers_and_nested_sections_are_coerced():
 def test_set_errors_name_the_item_and_the_key(item, message):
     with pytest.raises(ConfigError, match=message):
         _set("left-turn", "duration=10", item)
+
+
+VEHICLE_KEY = r"it is the env's ego vehicle, one for both levels: set the scenario's `vehicle` key"
+
+
+@pytest.mark.parametrize("item, message", [
+    ("planner.lower.vehicle.speed_max=10", (r"^--set planner\.lower\.vehicle\.speed_max=10: key 'planner\.lower\.vehicle' "
+                                           rf"cannot be set: {VEHICLE_KEY}")),
+    ("planner.upper.vehicle.l_f=1", rf"key 'planner\.upper\.vehicle' cannot be set: {VEHICLE_KEY}"),
+    ("planner.lower.vehicle=3", rf"key 'planner\.lower\.vehicle' cannot be set: {VEHICLE_KEY}"),
+    ("planner.upper.horizon=4", (r"^--set planner\.upper\.horizon=4: key 'planner\.upper\.horizon' cannot be set: it is "
+                                r"the lower level's horizon, .*: set planner\.lower\.horizon\.dts$")),
+])
+def test_keys_the_env_or_the_planner_sets_say_which_key_to_set(item, message, tmp_path):
+    """One vehicle, one horizon (issue 10): the planner's vehicles are the env's ego and the upper
+    level's horizon the lower level's, so they are no keys, and setting one names the key to set."""
+    with pytest.raises(ConfigError, match=message):
+        _set("left-turn", item)
+    custom = tmp_path / "custom.yaml"
+    custom.write_text("env: HMPCLeftTurn-v0\nplanner:\n  lower:\n    vehicle:\n      speed_max: 10\n")
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(custom))}: key 'planner\.lower\.vehicle' cannot be set"):
+        load_scenario(str(custom))
+    keys = {r["key"] for r in key_rows(type(load_scenario("left-turn")))}
+    assert not {k for k in keys if k.startswith(("planner.upper.vehicle", "planner.lower.vehicle"))}
+    assert "planner.upper.horizon" not in keys and {"vehicle", "vehicle_overrides.speed_max"} <= keys
+    # code that builds a PlannerConfig without an env still sets them
+    assert PlannerConfig(upper=UpperConfig(vehicle=vehicle_preset("bmw_320i")),
+                         lower=MPCCConfig(vehicle=vehicle_preset("bmw_320i"))).lower.vehicle.width == 1.61
 
 
 def test_the_scenario_vehicle_is_the_one_ego_vehicle():
@@ -189,7 +217,6 @@ def test_every_number_key_has_a_range():
     rows = {r["key"]: r for r in key_rows(type(load_scenario("left-turn")))}
     assert rows["planner.upper.q_min"]["range"] == "[1, inf)"
     assert rows["planner.lower.boundary_margin"]["range"] == "[0, 1)"
-    assert rows["planner.lower.vehicle.accel_min"]["range"] == "[-20, 0)"
     assert rows["vehicle_overrides.accel_min"]["range"] == "[-20, 0)"
     assert rows["planner.lower.horizon.dts"]["range"] == "(0, inf)"
 

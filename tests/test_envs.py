@@ -105,6 +105,8 @@ def test_the_scenario_vehicle_is_the_simulated_ego():
     assert base.params == vehicle_preset("bmw_320i", speed_max=6.0, accel_max=2.0)
     base.scenario = load_scenario("overtake")  # a config set as a whole (sweeps): its vehicle, the paper's
     assert base.params == vehicle_preset("paper")
+    with pytest.raises(ConfigError, match=r"config override: key 'planner\.lower\.vehicle' cannot be set: .*`vehicle` key"):
+        gym.make("HMPCOvertake-v0", config={"planner": {"lower": {"vehicle": {"speed_max": 10}}}})
 
 
 def test_overrides_apply_and_reset_options():

@@ -48,6 +48,7 @@ from planners.types import (
     VehicleParams,
     bounded,
     check_bounds,
+    ego_vehicle_field,
 )
 
 
@@ -87,7 +88,7 @@ class MPCCWeights:
 class MPCCConfig:
     """Everything the lower level reads; each reading of the paper is a field citing its source."""
 
-    vehicle: VehicleParams = field(default_factory=VehicleParams)  # Sec. 4.1.3
+    vehicle: VehicleParams = ego_vehicle_field()  # Sec. 4.1.3
     horizon: Horizon = field(default_factory=Horizon)  # Sec. 4.1.1: 10 x 0.1 s + 20 x 0.2 s
     weights: MPCCWeights = field(default_factory=MPCCWeights)  # Table 2
     # Eq. (17a) prints e^{+beta5 k} on J_h, eq. (12) e^{-beta5 k}; we read eq. (12) (docs/design.md).

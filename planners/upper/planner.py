@@ -21,7 +21,9 @@ from planners.types import (
     VehicleParams,
     bounded,
     check_bounds,
+    derived,
     ego_curvature,
+    ego_vehicle_field,
 )
 from planners.upper.astar import SearchResult, astar
 from planners.upper.cost import SpiralCosts, spiral_costs
@@ -50,7 +52,8 @@ class UpperConfig:
     q_max: int = bounded(10, min=1)
     q_speed_step: float = bounded(3.0, gt=0.0, lt=math.inf)  # [m/s] per extra row (our rule; the paper gives none)
     # lower level's horizon, Sec. 4.1.1 [s]; a PlannerConfig sets it from lower.horizon
-    horizon: float = bounded(5.0, gt=0.0, lt=math.inf)
+    horizon: float = derived("it is the lower level's horizon, which a PlannerConfig copies: set "
+                             "planner.lower.horizon.dts", default=5.0, gt=0.0, lt=math.inf)
     min_length: float = bounded(30.0, gt=0.0, lt=math.inf)  # shortest lattice [m]
     length_margin: float = bounded(5.0, min=0.0)  # [m]
     ds_min: float = bounded(5.0, gt=0.0, lt=math.inf)  # bounds on Delta s_c [m]
@@ -73,7 +76,7 @@ class UpperConfig:
     b_min: float = bounded(0.05, gt=0.0, lt=math.inf)  # smallest |B_l|, |B_r| [m] (Sec. 3.1.3 assumes B_l > 0 > B_r)
     nodes_per_spiral: int = bounded(0, min=0)  # nodes per chosen spiral for the fit; 0: reuse the w points
     spiral: SpiralOptions = field(default_factory=SpiralOptions)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    vehicle: VehicleParams = ego_vehicle_field()
 
     def __post_init__(self) -> None:
         check_bounds(self)  # the ranges bounded() declares; below, what a range cannot say
