@@ -178,8 +178,8 @@ class ScenarioConfig:
         return vehicle_preset(self.vehicle, **self.vehicle_overrides)
 
     def _check_ego(self, ego) -> None:
-        """``ego()``'s vehicle as VehicleParams and the planner check it (a wheelbase within the
-        length, a stop from full speed within the horizon, ...), at load, not when the env is built."""
+        """Build ``ego()``'s vehicle and let the planner's lower level check it (a wheelbase within
+        the length, a stop from full speed within the horizon, ...): at load, not when the env is built."""
         try:
             vehicle = ego()
             if vehicle is not None:
