@@ -281,11 +281,15 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
-def _jsonable(value):
+def config_keys(value):
+    """A config dataclass as plain data of its keys: what a scenario file or ``--set`` can say,
+    so that loading it back gives the same config (derived fields, which something else sets, are
+    left out: a recording's config replayed as overrides would be rejected for them)."""
     if dataclasses.is_dataclass(value):
-        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: config_keys(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.init and DERIVED not in f.metadata}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [config_keys(v) for v in value]
     return value
 
 
@@ -300,7 +304,7 @@ def model_for(cls):
         if not f.init or DERIVED in f.metadata:  # a derived field is no key (_describe_error says what is)
             continue
         fields[f.name] = (_annotation(hints[f.name], dict(f.metadata)),
-                          Field(default=_jsonable(getattr(default, f.name)), description=docs.get(f.name, "")))
+                          Field(default=config_keys(getattr(default, f.name)), description=docs.get(f.name, "")))
     if cls in SHORTCUTS:
         path, target = SHORTCUTS[cls]
         fields.update(_optional_fields(target, lambda name: f"shortcut for {'.'.join(path)}.{name}"))
@@ -640,7 +644,7 @@ def key_rows(cls, instance=None) -> list[dict]:
                 continue
             rows.append({"key": key, "type": _schema_type(prop, defs), "default": _fmt(prop.get("default")),
                          "range": _schema_range(prop), "meaning": prop.get("description", ""),
-                         "value": _fmt(_jsonable(value)) if obj is not None else _fmt(prop.get("default"))})
+                         "value": _fmt(config_keys(value)) if obj is not None else _fmt(prop.get("default"))})
 
     walk(schema, "", instance)
     return rows

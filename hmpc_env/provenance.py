@@ -2,8 +2,6 @@
 resolved scenario config. One function for ``hmpc eval --json`` and every sweep row."""
 from __future__ import annotations
 
-import dataclasses
-
 from hmpc_env.report import finite
 
 
@@ -17,8 +15,11 @@ def package_version() -> str:
 
 
 def config_dict(config) -> dict:
-    """A resolved scenario config (frozen dataclasses) as plain JSON data (inf / nan as null)."""
-    return finite(dataclasses.asdict(config))
+    """A resolved scenario config (frozen dataclasses) as plain JSON data of its keys (inf / nan
+    as null): loaded as overrides it gives the same config."""
+    from hmpc_env.config import config_keys
+
+    return finite(config_keys(config))
 
 
 def provenance(config, overrides: dict, seed: int) -> dict:

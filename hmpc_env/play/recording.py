@@ -101,7 +101,7 @@ def recording_of(env, episode: Episode, recorder: Recorder, tape: list[np.ndarra
                  command: str = "", scenario: str = "") -> Recording:
     """The recording of an episode run with ``recorder`` as the controller and a
     :class:`hmpc_env.humans.interactive.TapedHuman` as the env's driver."""
-    from hmpc_env.config import _jsonable
+    from hmpc_env.config import config_keys
     from hmpc_env.provenance import package_version as version
 
     base = env.unwrapped
@@ -127,7 +127,7 @@ def recording_of(env, episode: Episode, recorder: Recorder, tape: list[np.ndarra
             "env": base.spec.id if base.spec is not None else base.scenario.env,
             "scenario": scenario or base.SCENARIO, "seed": episode.seed,
             "controller": recorder.name, "driver": driver, "policy_frequency": base.scenario.policy_frequency,
-            "config": _jsonable(base.scenario), "metrics": episode.metrics}
+            "config": config_keys(base.scenario), "metrics": episode.metrics}
     return Recording(meta, arrays)
 
 
