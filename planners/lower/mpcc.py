@@ -517,11 +517,14 @@ class MPCC:
                               brake_plan)
         ms = 1e3 * (time.perf_counter() - t_f)
         self._ms_fallback = max(0.9 * self._ms_fallback + 0.1 * ms, ms if brake_plan is None else 0.0)
-        if last is not None and last.guess is not None and last.res.status == "User_Requested_Stop":
+        # a real-time iteration with no time left for its rescue is an SQP solve cut short too
+        cut = last is not None and (last.res.status == "User_Requested_Stop" or self.trace[-1][1] in ("rti", "rti2"))
+        if cut and last is not None and last.guess is not None:
             # a solve the deadline cut short goes on next cycle from its iterate and duals (a
             # real-time iteration's idea; its slack says nothing yet): restarted from the fallback plan,
             # a rescue that needs more than one cycle's time never converged, and the shifted plan
-            # served until the car crawled
+            # served until the car crawled (left-turn, drift human, seed 7103, traffic 6: each restart's
+            # first step went as far astray as the last, 76 fallbacks in 350 cycles; going on: 33)
             self._warm = _WarmStart(shape, *last.guess)
         else:
             # the next cycle starts from the fallback plan (primal only): a cold start would drive
