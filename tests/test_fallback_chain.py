@@ -14,7 +14,7 @@ from planners.lower.model import yaw_rate
 from planners.lower.mpcc import MPCC
 from planners.lower.paths import arc_path, straight_path
 from planners.lower.problem import N_WEIGHTS
-from planners.lower.solvers import SolveResult
+from planners.lower.solvers import DEADLINE_STOP, SolveResult
 from planners.types import Conflict, EgoState, Horizon, HumanInput, ObstacleTrack, PlanLevel, VehicleParams
 from tests.mpcc_checks import assert_plan_feasible
 
@@ -181,10 +181,11 @@ def test_a_solve_stops_at_its_deadline_and_goes_on_next_cycle(planner: MPCC, mon
     planner.reset()
     plan = planner.solve(ego, path, (), HumanInput())
     full = [res for one, res in results if not one]
-    assert full and all(res.iterations == 1 and res.status == "User_Requested_Stop" for res in full)
-    assert plan.status is not PlanLevel.SHARED or plan.iterations == len(results)
-    if not plan.status.solved:  # a fallback served: the cut solve's iterate and duals warm-start the next cycle
-        assert planner._warm is not None and planner._warm.lam_x is not None
+    assert full and all(res.iterations == 1 and res.status == DEADLINE_STOP for res in full)
+    # one iteration from a cold start leaves slack: a fallback serves, and the cut solve's iterate
+    # and duals, not the fallback plan, warm-start the next cycle
+    assert not plan.status.solved
+    assert planner._warm is not None and planner._warm.lam_x is not None
 
 
 def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:

@@ -35,7 +35,7 @@ from planners.lower.problem import (
     track_axes,
     windows_cover,
 )
-from planners.lower.solvers import NLPSolver, SolveResult, SolverOptions
+from planners.lower.solvers import DEADLINE_STOP, NLPSolver, SolveResult, SolverOptions
 from planners.poly import piece_index
 from planners.types import (
     EgoState,
@@ -232,6 +232,13 @@ class _Attempt:
     why: str  # why it was rejected ("" when ok)
     guess: _Guess | None  # (z, u, lam_x, lam_g) of the last iterate: a warm start for the next level
     violation: float = 0.0  # a real-time iteration's: how far its replay left (14)/(16)/(17e) (fallback.safety_violation)
+    one: bool = False  # a single real-time iteration
+
+    @property
+    def cut_short(self) -> bool:
+        """An SQP solve that stopped before it could converge: a single real-time iteration, or a
+        solve its deadline ended; its iterate and duals are where the next cycle goes on."""
+        return self.one or self.res.status == DEADLINE_STOP
 
 
 # The solvers of this process by (shape, options). A solver keeps no state between solves (the warm
@@ -517,11 +524,10 @@ class MPCC:
                               brake_plan)
         ms = 1e3 * (time.perf_counter() - t_f)
         self._ms_fallback = max(0.9 * self._ms_fallback + 0.1 * ms, ms if brake_plan is None else 0.0)
-        # a real-time iteration with no time left for its rescue is an SQP solve cut short too
-        cut = last is not None and (last.res.status == "User_Requested_Stop" or self.trace[-1][1] in ("rti", "rti2"))
-        if cut and last is not None and last.guess is not None:
-            # a solve the deadline cut short goes on next cycle from its iterate and duals (a
-            # real-time iteration's idea; its slack says nothing yet): restarted from the fallback plan,
+        if last is not None and last.guess is not None and last.cut_short:
+            # a solve the deadline cut short, or a real-time iteration with no time left for its rescue,
+            # goes on next cycle from its iterate and duals (a real-time iteration's idea; its slack
+            # says nothing yet): restarted from the fallback plan,
             # a rescue that needs more than one cycle's time never converged, and the shifted plan
             # served until the car crawled (left-turn, drift human, seed 7103, traffic 6: each restart's
             # first step went as far astray as the last, 76 fallbacks in 350 cycles; going on: 33)
@@ -594,7 +600,7 @@ class MPCC:
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
                 why = "slack" if slack > cfg.slack_tol else ("unsafe replay" if one else "not converged")
-                return _Attempt(res, iters, zs, False, slack, why, nxt, violation)
+                return _Attempt(res, iters, zs, False, slack, why, nxt, violation, one)
             if (covered and inside) or one:  # a real-time iteration's replay passed plan_is_safe on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)
             why = "window" if not covered else "envelope"

@@ -28,7 +28,8 @@ from planners.lower.problem import OCP, gauss_newton_hessian
 from planners.types import bounded
 
 BACKENDS = ("sqp", "rti", "ipopt")
-STOPPED = ("Maximum_Iterations_Exceeded", "User_Requested_Stop")  # an SQP solve cut short by its cap or its deadline
+DEADLINE_STOP = "User_Requested_Stop"  # the status of an SQP solve its Deadline ended
+STOPPED = ("Maximum_Iterations_Exceeded", DEADLINE_STOP)  # an SQP solve cut short by its cap or its deadline
 SQP_FUNCTIONS = ("nlp_fg", "nlp_jac_fg", "nlp_grad")
 IPOPT_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
