@@ -177,7 +177,7 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     import gymnasium as gym
 
     import hmpc_env  # noqa: F401
-    from hmpc_env.envs.commonroad_env import ks_accel_max
+    from hmpc_env.envs.configs import ks_accel_max
     from hmpc_env.policy import planner_config_for
 
     env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})

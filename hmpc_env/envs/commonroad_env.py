@@ -18,17 +18,9 @@ from hmpc_env.envs.configs import CommonRoadConfig
 from hmpc_env.frames import map_to_sim
 from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.vehicles import EgoVehicle
-from planners.types import VehicleParams, vehicle_preset
+from planners.types import VehicleParams
 
 PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
-
-
-def ks_accel_max(speed_bound: float, a_max: float = 11.5, v_switch: float = 7.319, share: float = 0.9) -> float:
-    """The BMW 320i's acceleration bound for the MPCC's constant (4b): the KS model's engine
-    limit a_max v_switch / v (commonroad-vehicle-models, vehicle 2), which the checker tests,
-    at the speed bound, with ``share`` of it to spare; at most a_max. The preset's 2.5 m/s^2
-    (that limit at 33.7 m/s) left the ego unable to reach goals the recorded driver reached."""
-    return float(min(a_max, share * a_max * v_switch / max(speed_bound, v_switch)))
 
 
 class CommonRoadEnv(HMPCEnv):
@@ -63,13 +55,8 @@ class CommonRoadEnv(HMPCEnv):
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
 
     def ego_of(self, scenario) -> VehicleParams:
-        """The ``vehicle`` preset with the scenario's speed bound (0: :meth:`auto_speed_bound`),
-        its ``lat_max``, for the BMW 320i the KS model's acceleration bound (:func:`ks_accel_max`),
-        and ``vehicle_overrides`` on top."""
-        bound = scenario.speed_bound or self.auto_speed_bound()
-        ks = {"accel_max": ks_accel_max(bound)} if scenario.vehicle == "bmw_320i" else {}
-        return vehicle_preset(scenario.vehicle, **{"speed_max": bound, "lat_max": scenario.lat_max, **ks,
-                                                   **scenario.vehicle_overrides})
+        """The scenario's ego (``CommonRoadConfig.ego_at``) at its speed bound (0: :meth:`auto_speed_bound`)."""
+        return scenario.ego_at(scenario.speed_bound or self.auto_speed_bound())
 
     def auto_speed_bound(self) -> float:
         """The paper's 16.67 m/s, raised to 1.2 times the start speed and 1.1 times the goal's

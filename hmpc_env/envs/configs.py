@@ -113,7 +113,26 @@ class CommonRoadConfig(ScenarioConfig):
             if name in self.vehicle_overrides:
                 raise ConfigError(f"key 'vehicle_overrides.{name}' cannot be set in a CommonRoad scenario: the "
                                   f"ego's {name} is key '{key}'")
-        self._check_ego(lambda: vehicle_preset(self.vehicle, lat_max=self.lat_max, **self.vehicle_overrides))
+        self._check_ego(lambda: self.ego_at(None))
 
     def ego_vehicle(self) -> VehicleParams | None:
         return None  # the speed bound depends on the scenario file (CommonRoadEnv.ego_of)
+
+    def ego_at(self, speed_bound: float | None) -> VehicleParams:
+        """The ``vehicle`` preset with ``lat_max``, the speed bound (None: the preset's) and for the
+        BMW 320i the KS model's acceleration bound at it (:func:`ks_accel_max`), ``vehicle_overrides``
+        on top."""
+        bound: dict[str, float] = {}
+        if speed_bound is not None:
+            bound["speed_max"] = speed_bound
+            if self.vehicle == "bmw_320i":
+                bound["accel_max"] = ks_accel_max(speed_bound)
+        return vehicle_preset(self.vehicle, **{"lat_max": self.lat_max, **bound, **self.vehicle_overrides})
+
+
+def ks_accel_max(speed_bound: float, a_max: float = 11.5, v_switch: float = 7.319, share: float = 0.9) -> float:
+    """The BMW 320i's acceleration bound for the MPCC's constant (4b): the KS model's engine
+    limit a_max v_switch / v (commonroad-vehicle-models, vehicle 2), which the checker tests,
+    at the speed bound, with ``share`` of it to spare; at most a_max. The preset's 2.5 m/s^2
+    (that limit at 33.7 m/s) left the ego unable to reach goals the recorded driver reached."""
+    return float(min(a_max, share * a_max * v_switch / max(speed_bound, v_switch)))
