@@ -17,6 +17,7 @@ run. Any failure is a :class:`ConfigError` that names its source (the file's pat
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import functools
@@ -55,11 +56,12 @@ def section(cls, doc: str):
     return field(default_factory=cls, metadata={"doc": doc})
 
 
-def fields_of(cls, doc: str):
+def fields_of(cls, doc: str, set_by: dict[str, str] | None = None):
     """Some fields of a dataclass ``cls`` as a section of optional keys, each with ``cls``'s type,
     range and meaning; its value is the mapping of the keys given (a later layer's keys on top of
-    an earlier one's, null drops a key)."""
-    return field(default_factory=dict, metadata={"doc": doc, "fields_of": cls})
+    an earlier one's, null drops a key). ``set_by``: fields that are not keys here, each with what
+    sets it instead (the error when one is given)."""
+    return field(default_factory=dict, metadata={"doc": doc, "fields_of": cls, "set_by": set_by or {}})
 
 
 @dataclass(frozen=True)
@@ -168,7 +170,7 @@ class ScenarioConfig:
         from hmpc_env.humans import check_human  # drivers register at run time
 
         check_human(self.human)
-        self._check_ego(self.ego_vehicle)
+        self._check_ego(self.load_ego)
 
     def ego_vehicle(self) -> VehicleParams | None:
         """The ego vehicle, the one the env simulates (``HMPCEnv.params``) and the planner plans
@@ -176,6 +178,13 @@ class ScenarioConfig:
         with ``vehicle_overrides`` on top; None where the env fixes it only once built
         (CommonRoad's speed bound comes from the scenario file)."""
         return vehicle_preset(self.vehicle, **self.vehicle_overrides)
+
+    def load_ego(self) -> VehicleParams:
+        """The ego vehicle the checks at load use: :meth:`ego_vehicle`, or where that is known only
+        once the env is built, the closest known before."""
+        ego = self.ego_vehicle()
+        assert ego is not None, f"{type(self).__name__} must define load_ego"
+        return ego
 
     def _check_ego(self, ego) -> None:
         """Build ``ego()``'s vehicle and let the planner's lower level check it (a wheelbase within
@@ -210,7 +219,7 @@ def _annotation(hint, meta: dict):
     reject booleans and NaN and carry the field's range, choices become a Literal."""
     origin = get_origin(hint)
     if meta.get("fields_of") is not None:
-        return _partial_model(meta["fields_of"])
+        return _partial_model(meta["fields_of"], tuple(sorted(meta["set_by"].items())))
     if dataclasses.is_dataclass(hint):
         return model_for(hint)
     if origin is Literal or hint is type(None):
@@ -326,16 +335,21 @@ def _optional_fields(cls, describe) -> dict:
 
 
 @functools.cache
-def _partial_model(cls):
-    """The model of a :func:`fields_of` section: any of ``cls``'s fields, none required."""
+def _partial_model(cls, set_by: tuple[tuple[str, str], ...] = ()):
+    """The model of a :func:`fields_of` section: any of ``cls``'s fields but ``set_by``'s, none required."""
     docs = field_docs(cls)
     fields = _optional_fields(cls, lambda name: f"{docs.get(name, '')}; unset: the preset's".lstrip("; "))
-    model = create_model(f"{cls.__name__}Fields", __config__=_model_config(cls.__name__), **fields)
+    for name, _ in set_by:
+        fields.pop(name)
+    name = f"{cls.__name__}Fields" + "".join(f"_no_{n}" for n, _ in set_by)
+    model = create_model(name, __config__=_model_config(cls.__name__), **fields)
     _CLASS_OF[model] = cls  # a value out of range gets cls's own reason where it has one (_own_check)
+    _SET_BY[model] = dict(set_by)
     return model
 
 
 _CLASS_OF: dict[type, type] = {}  # model_for's model -> its dataclass
+_SET_BY: dict[type, dict[str, str]] = {}  # a fields_of model -> the fields it leaves to other keys
 
 
 # ---- errors ---------------------------------------------------------------------------------------
@@ -357,7 +371,10 @@ def _shortcut_names(model) -> set[str]:
 
 
 def _derived(model, name: str) -> str | None:
-    """What a derived field (planners.types.derived) of ``model``'s dataclass says to set instead."""
+    """What a derived field (planners.types.derived) of ``model``'s dataclass, or a field a
+    :func:`fields_of` section leaves to another key, says to set instead."""
+    if name in _SET_BY.get(model, {}):
+        return _SET_BY[model][name]
     cls = _CLASS_OF.get(model)
     found = [f for f in dataclasses.fields(cls) if f.name == name] if cls is not None else []
     return found[0].metadata.get(DERIVED) if found else None
@@ -481,18 +498,56 @@ def _build(base, values: dict, path: tuple, source: str, labels: dict | None):
     values = _move_shortcuts(cls, values)
     partial = {f.name for f in dataclasses.fields(cls) if f.metadata.get("fields_of") is not None}
     changes = {}
-    for key, value in values.items():
+    # a scenario's planner section is built with the scenario's ego, after the keys that give it: its
+    # checks depend on the ego (a slower car stops within a shorter horizon)
+    ego_first = hasattr(cls, "load_ego")
+    for key, value in sorted(values.items(), key=lambda kv: ego_first and kv[0] == "planner"):
         current = getattr(base, key)
+        if ego_first and key == "planner":
+            value = _with_vehicle(value, _ego_of(base, changes, path, source, labels))
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             value = _build(current, value, path + (key,), source, labels)
         elif key in partial and isinstance(value, dict):  # fields_of: the keys given on top, null drops one
             value = {k: v for k, v in {**current, **value}.items() if v is not None}
         changes[key] = value
+    if ego_first and "planner" not in values and changes:  # the ego may have changed: the planner takes it
+        ego = _ego_of(base, changes, path, source, labels)
+        try:
+            changes["planner"] = dataclasses.replace(base.planner, upper=dataclasses.replace(base.planner.upper, vehicle=ego),
+                                                     lower=dataclasses.replace(base.planner.lower, vehicle=ego))
+        except ValueError as err:  # the ego's stop no longer fits the planner's horizon
+            raise _ego_error(_post_init_message(err, type(base.planner.lower), path + ("planner", "lower")), path,
+                             source, labels) from None
     try:
         return dataclasses.replace(base, **changes)
     except (ValueError, TypeError, ArithmeticError) as err:
         msg = _post_init_message(err, cls, path)
         raise ConfigError(f"{_blame(path, source, labels, str(err))}: {msg}") from None
+
+
+def _ego_of(base, changes: dict, path: tuple, source: str, labels: dict | None) -> VehicleParams:
+    """The ego of scenario config ``base`` with ``changes`` on top, before they are checked (an
+    unchecked copy: its planner section may still be the one the ego invalidates)."""
+    probe = copy.copy(base)
+    for key, value in changes.items():
+        object.__setattr__(probe, key, value)
+    try:
+        return probe.load_ego()
+    except ValueError as err:
+        raise _ego_error(str(err), path, source, labels) from None
+
+
+def _ego_error(why: str, path: tuple, source: str, labels: dict | None) -> ConfigError:
+    msg = f"the ego vehicle (keys 'vehicle', 'vehicle_overrides'): {why}"
+    return ConfigError(f"{_blame(path, source, labels, msg)}: {msg}")
+
+
+def _with_vehicle(planner_values: dict, vehicle: VehicleParams) -> dict:
+    """Planner section values with the ego as both levels' (derived) vehicle."""
+    out = dict(planner_values)
+    for level in ("upper", "lower"):
+        out[level] = {**(out.get(level) or {}), "vehicle": vehicle}
+    return out
 
 
 def apply(base, values: dict | None, source: str, labels: dict | None = None, path: tuple = ()):

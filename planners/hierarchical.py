@@ -74,10 +74,8 @@ class PlannerConfig:
             raise ValueError("PlannerConfig: upper.vehicle and lower.vehicle must be the same vehicle, got "
                              f"{self.upper.vehicle!r} and {self.lower.vehicle!r}")
         # one horizon: the lattice is sized for the lower level's, which a PlannerConfig copies in
+        # (always: a copy kept from before ``lower`` was replaced is no choice of the user's)
         horizon = float(sum(self.lower.horizon.dts))
-        if self.upper.horizon not in (horizon, UpperConfig.horizon):
-            raise ValueError(f"PlannerConfig.upper.horizon ({self.upper.horizon} s) is the lower level's horizon "
-                             f"({horizon:.2f} s); set lower.horizon.dts instead")
         if self.upper.horizon != horizon:
             object.__setattr__(self, "upper", dataclasses.replace(self.upper, horizon=horizon))
 

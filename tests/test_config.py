@@ -128,8 +128,30 @@ def test_the_scenario_vehicle_is_the_one_ego_vehicle():
     # CommonRoad keeps its preset and its own keys for the speed and lateral bounds
     assert load_scenario("commonroad").vehicle == "bmw_320i"
     with pytest.raises(ConfigError, match=r"--set vehicle_overrides\.speed_max=10: key 'vehicle_overrides\.speed_max' "
-                                          r"cannot be set in a CommonRoad scenario: the ego's speed_max is key 'speed_bound'"):
+                                          r"cannot be set: in a CommonRoad scenario the ego's speed bound is key 'speed_bound'"):
         _set("commonroad", "vehicle_overrides.speed_max=10")
+    with pytest.raises(ConfigError, match=r"key 'vehicle_overrides\.lat_max' cannot be set: .* is key 'lat_max'"):
+        _set("commonroad", "vehicle_overrides.lat_max=2")
+    keys = {r["key"] for r in key_rows(type(load_scenario("commonroad")))}  # hmpc list --keys commonroad
+    assert {"speed_bound", "lat_max", "vehicle_overrides.width"} <= keys
+    assert not {"vehicle_overrides.speed_max", "vehicle_overrides.lat_max"} & keys
+
+
+def test_the_planner_section_is_checked_with_the_scenario_ego():
+    """A stop from full speed must fit in the horizon (eq. (17), Sec. 4.1.1): of the scenario's ego,
+    not of the planner's default vehicle, and whichever key (vehicle or horizon) comes first."""
+    two_s = "planner.lower.horizon.dts=[" + ",".join(["0.1"] * 10 + ["0.2"] * 5) + "]"
+    with pytest.raises(ConfigError, match=r"must span at least a stop from full speed at brake_decel \(3\.3 s\), got 2\.00 s"):
+        _set("left-turn", two_s)
+    for items in ((two_s, "vehicle_overrides.speed_max=8"), ("vehicle_overrides.speed_max=8", two_s)):
+        cfg = _set("left-turn", *items)
+        assert cfg.planner.lower.vehicle == cfg.planner.upper.vehicle == cfg.ego_vehicle()
+        assert cfg.planner.upper.horizon == pytest.approx(2.0)
+    # a faster ego with the longer horizon it needs, given in one layer
+    assert _set("left-turn", "vehicle_overrides.speed_max=25", "planner.lower.horizon.dts=[" + ",".join(["0.2"] * 30)
+                + "]").planner.lower.vehicle.speed_max == 25.0
+    with pytest.raises(ConfigError, match=r"the ego vehicle .*stop from full speed at brake_decel \(6\.0 s\), got 5\.00 s"):
+        _set("left-turn", "vehicle_overrides.speed_max=30")
 
 
 def test_set_errors_blame_the_item_not_the_file():

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hmpc_env.config import ConfigError, ScenarioConfig, option
+from hmpc_env.config import ConfigError, ScenarioConfig, fields_of, option
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
 from hmpc_env.road.opendrive.links import TURNS
 from planners.types import VEHICLE_PRESETS, VehicleParams, vehicle_preset
@@ -106,14 +106,13 @@ class CommonRoadConfig(ScenarioConfig):
                             "then run into a slow ego", min=0.1, max=10.0)
     default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
                                         min=0.0, max=50.0)
+    vehicle_overrides: dict[str, float] = fields_of(
+        VehicleParams, "fields of the ego vehicle on top of its preset (planners.types.VehicleParams)",
+        set_by={"speed_max": "in a CommonRoad scenario the ego's speed bound is key 'speed_bound'",
+                "lat_max": "in a CommonRoad scenario the ego's lateral acceleration bound is key 'lat_max'"})
 
-    def __post_init__(self):
-        super().__post_init__()
-        for name, key in (("speed_max", "speed_bound"), ("lat_max", "lat_max")):
-            if name in self.vehicle_overrides:
-                raise ConfigError(f"key 'vehicle_overrides.{name}' cannot be set in a CommonRoad scenario: the "
-                                  f"ego's {name} is key '{key}'")
-        self._check_ego(lambda: self.ego_at(None))
+    def load_ego(self) -> VehicleParams:
+        return self.ego_at(None)  # the preset's speed bound: the file's may be higher, checked at build
 
     def ego_vehicle(self) -> VehicleParams | None:
         return None  # the speed bound depends on the scenario file (CommonRoadEnv.ego_of)
