@@ -75,4 +75,4 @@ def start_solver_builds(scenario: Any, mode: str) -> list[Any]:
     if vehicle is None:
         return []
     config = scenario_planner_config(scenario, vehicle, mode)
-    return MPCC(config.lower).start_builds(config.upper.fit_order)
+    return MPCC(config.lower).start_builds(config.upper.fit_order, defer_small=True)  # as HierarchicalPlanner

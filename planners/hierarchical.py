@@ -135,9 +135,10 @@ class HierarchicalPlanner:
     def __init__(self, config: PlannerConfig | None = None):
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
-        self.mpcc.start_builds(self.config.upper.fit_order)
+        self.mpcc.start_builds(self.config.upper.fit_order, defer_small=True)
         self._warm_upper()  # while the solvers compile (on a cold cache)
-        self.mpcc.prepare(self.config.upper.fit_order)  # build / load the solvers now, not in the first cycle
+        # build / load the solvers now, not in the first cycle (a first run: the largest bucket's only)
+        self.mpcc.prepare(self.config.upper.fit_order, defer_small=True)
         self._set_weights()
         self.warm_up()
 

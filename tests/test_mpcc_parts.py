@@ -258,6 +258,26 @@ def test_single_piece_path_and_time_decay() -> None:
     assert_plan_feasible(plan, path, (), VEH, DTS)
 
 
+def test_a_first_run_builds_the_largest_bucket_and_plans_on_it(tmp_path: Path) -> None:
+    """Cold start (issue 10): on an empty cache a wall-budget planner builds only the largest
+    bucket's library now; fewer obstacles plan on it (its extra slots inactive) and the smaller
+    buckets' libraries are left to the detached build for the next run. The iteration budget
+    (deterministic plans) builds its own bucket on first use."""
+    dts = (0.25,) * 20  # a shape no other test builds: this process holds no solver of it
+    options = SolverOptions(cache_dir=str(tmp_path))
+    planner = MPCC(MPCCConfig(n_obstacles=2, horizon=Horizon(dts=dts), solver=options))
+    built = planner.prepare(3, defer_small=True)
+    assert [s.ocp.shape.n_obstacles for s in built] == [2] and built[0].compiled
+    assert not planner.solver(3, 1).ready
+    assert [p.name for p in tmp_path.glob("*.building")]  # the deferred one builds after this process
+    path = straight_path(100.0, 2.5, -2.5, 8.0)
+    plan = planner.solve(EgoState(v=6.0), path, (), HumanInput())
+    assert plan.ok and planner._ready_solver(3, 0) is built[0]
+    exact = MPCC(MPCCConfig(n_obstacles=2, horizon=Horizon(dts=dts), solver=options, budget="iterations"))
+    assert exact.solve(EgoState(v=6.0), path, (), HumanInput()).ok
+    assert exact.solver(3, 1).ready and exact._ready_solver(3, 0).ocp.shape.n_obstacles == 1
+
+
 def test_prepare_builds_every_bucket() -> None:
     planner = MPCC(MPCCConfig(budget="iterations", n_obstacles=2))
     solvers = planner.prepare(3)

@@ -10,7 +10,8 @@ first build of a process prints one line to stderr saying what it builds, where,
 it took.  With ``quick_flags`` (the solvers use ``-O0``) a library not yet cached is first
 built with those flags (about three times faster to compile, cycles ~10-20 % slower) and the
 optimised one (``flags``) is built by a detached, niced process for the next run, once this
-process has exited.
+process has exited.  With ``defer`` a library not cached yet is left to that detached process
+alone (the caller runs on another library meanwhile: ``MPCC.start_builds(defer_small=True)``).
 
 Several processes may start at once: each build holds an exclusive file lock and publishes the
 library by an atomic rename, so a reader sees either no file or a complete one.  Without a C
@@ -209,14 +210,17 @@ def start_library(
     directory: str | os.PathLike[str] | None = None,
     compiler: str | None = None,
     quick_flags: Sequence[str] | None = None,
-) -> Future[Path | None]:
+    defer: bool = False,
+) -> Future[Path | None] | None:
     """A Future of the path of a shared library exporting ``functions``, or of None (no
     compiler, or the build failed: the caller runs CasADi's virtual machine).
 
     The C source is generated here, in the calling thread (CasADi is not called from the build
     threads); its hash, with the compiler and flags, names the library, so a changed
     formulation can never load a stale binary.  A cached library resolves at once; otherwise
-    the build runs on the pool.  ``quick_flags``: see the module docstring."""
+    the build runs on the pool.  ``quick_flags``: see the module docstring.  ``defer``: a
+    library not cached yet is not built in this process but by the detached one, for the next
+    run, and None (not a Future) is returned."""
     cc = compiler or find_compiler()
     if cc is None:
         _no_compiler()
@@ -247,6 +251,10 @@ def start_library(
         if not target.exists():
             _start_upgrade(cc, flags, source, target)
         return _done(target if target.exists() else quick)
+    if defer:
+        shutil.rmtree(tmp, ignore_errors=True)
+        _start_upgrade(cc, flags, source, target)
+        return None
     build, build_flags = (quick, tuple(quick_flags or ())) if quick is not None else (target, tuple(flags))
 
     def job() -> Path | None:
@@ -276,5 +284,6 @@ def compiled_library(
     compiler: str | None = None,
 ) -> Path | None:
     """Path of a shared library exporting ``functions`` (built on first use, waiting for it), or None."""
-    path: Path | None = start_library(name, functions, flags, directory, compiler).result()
-    return path
+    future = start_library(name, functions, flags, directory, compiler)
+    assert future is not None  # not deferred
+    return future.result()

@@ -270,31 +270,52 @@ class MPCC:
         self._warm = None
         self._last = None
 
-    def solver(self, order: int = 3, n_present: int | None = None) -> NLPSolver:
+    def solver(self, order: int = 3, n_present: int | None = None, defer: bool = False) -> NLPSolver:
         """The solver for reference paths of polynomial ``order`` and n_present obstacles
-        (default: the configured number of slots); built on first use."""
+        (default: the configured number of slots); built on first use (``defer``: see
+        :class:`NLPSolver`)."""
         shape = self.config.shape(order, None if n_present is None else self.config.slots(n_present))
         if shape not in self._solvers:
             key = (shape, self.config.solver)
             solver = _SOLVERS.get(key)
             if solver is None:
-                solver = _SOLVERS[key] = NLPSolver(build_problem(shape), self.config.solver)
+                solver = _SOLVERS[key] = NLPSolver(build_problem(shape), self.config.solver, defer)
             self._solvers[shape] = solver
         return self._solvers[shape]
 
-    def start_builds(self, order: int = 3) -> list[NLPSolver]:
-        """Every obstacle bucket's solver for paths of polynomial ``order``, their libraries
-        building (largest first: it takes longest) without waiting for them."""
-        sizes = sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)}, reverse=True)
-        return [self.solver(order, n) for n in sizes]
+    def _buckets(self) -> list[int]:
+        """The obstacle slots of every bucket's solver, largest first."""
+        return sorted({self.config.slots(n) for n in range(self.config.n_obstacles + 1)}, reverse=True)
 
-    def prepare(self, order: int = 3) -> list[NLPSolver]:
+    def start_builds(self, order: int = 3, defer_small: bool = False) -> list[NLPSolver]:
+        """Every obstacle bucket's solver for paths of polynomial ``order``, their libraries
+        building (largest first: it takes longest) without waiting for them. ``defer_small``: on
+        a cold cache only the largest builds now, the others for the next run (a first run then
+        starts planning after one build, its cycles on the largest, which holds any number of
+        obstacles: 5-15 % slower than their own bucket's); not with ``budget="iterations"``,
+        whose plans must not depend on what the cache held."""
+        defer = defer_small and self.config.budget == "wall"
+        return [self.solver(order, n, defer and i > 0) for i, n in enumerate(self._buckets())]
+
+    def _ready_solver(self, order: int, n_present: int) -> NLPSolver:
+        """The solver of n_present obstacles' bucket or, while its library is deferred, the
+        smallest larger bucket's that is there (its extra slots inactive); with
+        ``budget="iterations"`` always its own (built now if need be: the plan must not depend on
+        what the cache held)."""
+        wanted = self.solver(order, n_present)
+        if not wanted.ready and self.config.budget == "wall":
+            larger = [self.solver(order, n) for n in reversed(self._buckets()) if n > wanted.ocp.shape.n_obstacles]
+            wanted = next((s for s in larger if s.ready), wanted)
+        return wanted.wait()
+
+    def prepare(self, order: int = 3, defer_small: bool = False) -> list[NLPSolver]:
         """Build (and on a fresh machine compile) every obstacle bucket's solver for paths of
-        polynomial ``order`` now, and run each once on a straight road: no later ``solve`` pays
-        for building, loading the library or a first call's allocations (tens of ms)."""
+        polynomial ``order`` now (``defer_small``: see :meth:`start_builds`), and run each once
+        on a straight road: no later ``solve`` pays for building, loading the library or a
+        first call's allocations (tens of ms)."""
         from planners.lower.paths import straight_path
 
-        solvers = self.start_builds(order)  # their libraries build in parallel
+        solvers = [s for s in self.start_builds(order, defer_small) if s.ready]  # building in parallel
         for s in solvers:
             s.wait()  # before any solve: the SQP time estimate must not count a build
         solvers.sort(key=lambda s: s.ocp.shape.n_obstacles)
@@ -419,7 +440,7 @@ class MPCC:
         # the ego rear-ended); it still counts for the upper level's J_dynamic
         chosen = self._select_obstacles([o for o in obstacles if not o.follower])
         t_build = time.perf_counter()
-        solver = self.solver(max(order, 1), len(chosen)).wait()  # built on first use: not part of the budget
+        solver = self._ready_solver(max(order, 1), len(chosen))  # built on first use: not part of the budget
         # a cold cycle or one after a fallback (a streak) gets the recovery budget
         streak = self._warm is None or (self._last is not None and not self._last.status.solved)
         if streak:

@@ -139,13 +139,16 @@ class NLPSolver:
 
     With ``codegen`` the constructor only starts the library's build (:func:`codegen.start_library`,
     on a thread pool): construct several solvers, then :meth:`wait` for them, and their libraries
-    compile in parallel. :meth:`solve` and :attr:`compiled` wait when still building."""
+    compile in parallel. :meth:`solve` and :attr:`compiled` wait when still building. ``defer``:
+    a library not cached yet is left to the detached build for the next run; such a solver is not
+    :attr:`ready`, and :meth:`wait` builds it here after all."""
 
-    def __init__(self, ocp: OCP, options: SolverOptions) -> None:
+    def __init__(self, ocp: OCP, options: SolverOptions, defer: bool = False) -> None:
         self.ocp = ocp
         self.options = options
         self._compiled = False
         self._pending = None
+        self._deferred: tuple[Any, ...] | None = None
         nlp = {"x": ocp.w, "p": ocp.p, "f": ocp.f, "g": ocp.g}
         self._deadline = Deadline(ocp.nw, len(ocp.lbg)) if options.backend != "ipopt" else None
         self._opts = self._nlpsol_options()
@@ -158,13 +161,26 @@ class NLPSolver:
             funcs = [oracle] + [solver.get_function(n) for n in names]
             if self._plugin == "sqpmethod":
                 funcs.append(gauss_newton_hessian(ocp))
-            self._pending = (start_library(f"mpcc_{self._plugin}", funcs, options.compile_flags, options.cache_dir,
-                                           quick_flags=options.quick_flags), nlp, solver)
+            build = (f"mpcc_{self._plugin}", funcs, options.compile_flags, options.cache_dir)
+            future = start_library(*build, quick_flags=options.quick_flags, defer=defer)
+            if future is None:
+                self._deferred = (build, nlp, solver)
+            else:
+                self._pending = (future, nlp, solver)
         else:
             self._finish(nlp, solver)
 
+    @property
+    def ready(self) -> bool:
+        """Its library is loaded or building (False: deferred, see the class doc)."""
+        return self._deferred is None
+
     def wait(self) -> NLPSolver:
         """Load the compiled library once its build is done (or keep the virtual machine's)."""
+        if self._deferred is not None:
+            build, nlp, solver = self._deferred
+            self._deferred = None
+            self._pending = (start_library(*build, quick_flags=self.options.quick_flags), nlp, solver)
         if self._pending is not None:
             future, nlp, solver = self._pending
             self._pending = None
