@@ -14,6 +14,7 @@ a compiler they run in CasADi's virtual machine (one warning says so).  :meth:`N
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -161,8 +162,9 @@ class NLPSolver:
             funcs = [oracle] + [solver.get_function(n) for n in names]
             if self._plugin == "sqpmethod":
                 funcs.append(gauss_newton_hessian(ocp))
-            build = (f"mpcc_{self._plugin}", funcs, options.compile_flags, options.cache_dir)
-            future = start_library(*build, quick_flags=options.quick_flags, defer=defer)
+            build = functools.partial(start_library, f"mpcc_{self._plugin}", funcs, options.compile_flags,
+                                      options.cache_dir, quick_flags=options.quick_flags)
+            future = build(defer=defer)
             if future is None:
                 self._deferred = (build, nlp, solver)
             else:
@@ -180,7 +182,9 @@ class NLPSolver:
         if self._deferred is not None:
             build, nlp, solver = self._deferred
             self._deferred = None
-            self._pending = (start_library(*build, quick_flags=self.options.quick_flags), nlp, solver)
+            future = build()
+            assert future is not None  # not deferred
+            self._pending = (future, nlp, solver)
         if self._pending is not None:
             future, nlp, solver = self._pending
             self._pending = None
