@@ -259,3 +259,31 @@ def test_heading_stays_continuous_when_lanes_disagree_by_a_full_turn():
     assert a.lane_ids == b.lane_ids and -1 in b.lane_ids
     s = np.linspace(-5.0, 90.0, 300)
     np.testing.assert_allclose(b.evaluate(s)[:3], a.evaluate(s)[:3], atol=1e-6)
+
+
+def test_boundary_fit_bounds_every_sample_and_follows_a_sloping_edge():
+    """B_l, B_r of eq. (14) as continuous piecewise-linear fits (fit.conservative_linear): on
+    random edges with steps every segment stays inside the samples; where the path crosses a
+    lane (a smooth slope of the edge) the fit is within 0.15 m of it, not a piece's change of
+    the edge inside (0.1-0.7 m, which moved with the breaks from cycle to cycle)."""
+    from planners.upper.fit import conservative_linear, fit_breaks, fit_operator
+
+    breaks = np.array(fit_breaks(-10.0, 95.0, 24, 2.5))
+    s = fit_operator(breaks, 3, 6)[0]
+    piece = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, len(breaks) - 2)
+
+    def at_samples(c):
+        return c[:, piece, 0] + c[:, piece, 1] * (s - breaks[piece])
+
+    rng = np.random.default_rng(3)
+    for k in range(200):
+        left = 4.0 + np.cumsum(rng.normal(0.0, 0.15, len(s)))
+        right = -1.0 - np.abs(np.cumsum(rng.normal(0.0, 0.15, len(s))))
+        if k % 2:
+            left[rng.integers(len(s)):] -= rng.uniform(0.5, 2.0)  # a mark turns solid
+            right[rng.integers(len(s)):] += rng.uniform(0.2, 0.8)
+        fl, fr = at_samples(conservative_linear(s, left, right, breaks, 3))
+        assert np.all(fl <= left + 1e-9) and np.all(fr >= right - 1e-9)
+    crossing = 1.75 + 1.5 * np.tanh((s - 30.0) / 8.0)
+    fl, fr = at_samples(conservative_linear(s, crossing, -crossing, breaks, 3))
+    assert np.max(crossing - fl) < 0.15 and np.max(fr + crossing) < 0.15

@@ -99,21 +99,46 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
                         order: int) -> np.ndarray:
     """B_l, B_r as continuous piecewise-linear functions below / above the samples.
 
-    The value at break p is the min (B_l) or max (B_r) of the samples in the pieces on either
-    side of it; on every piece both end values bound all samples of that piece, so does the
-    segment between them. Returns (2, P, order + 1) coefficients in ascending powers.
+    Two fits, each bounding every piece's samples: *flat*, each break the tightest sample of the
+    pieces on either side of it (safe around a step, but up to the edge's change over a piece
+    inside a sloping edge: 0.1-0.2 m where the path crosses a lane, an error that moved with the
+    breaks from cycle to cycle and made the previous plan infeasible in (14)); and *chord*, the
+    samples' interpolation at the breaks, each break moved in by the most that a segment touching
+    it passes a sample (within the chord error of a smooth edge, too far in at a step; each
+    sample first takes the tighter of its neighbours, so a step between two samples is bounded
+    by its low side). Each break takes the looser of the two; a piece whose segment then passes
+    a sample takes the flat fit at both its ends (moving a break in only loosens nothing).
+    Returns (2, P, order + 1) coefficients in ascending powers.
     """
     n_p = len(breaks) - 1
     first = np.searchsorted(s, breaks[:-1], side="left")  # s ascending: each piece's first sample
     has = first < np.append(first[1:], len(s))
     if not has.all():
         raise ValueError("conservative_linear: every piece needs at least one sample")
-    lo = np.minimum.reduceat(b_left, first)
-    hi = np.maximum.reduceat(b_right, first)
-    v = np.empty((2, n_p + 1))
-    v[0, 1:-1] = np.minimum(lo[:-1], lo[1:])  # a break takes the tighter of its two pieces
-    v[1, 1:-1] = np.maximum(hi[:-1], hi[1:])
-    v[:, 0], v[:, -1] = (lo[0], hi[0]), (lo[-1], hi[-1])
+    inward = np.array([[1.0], [-1.0]])  # B_l's segments must stay below its samples, B_r's above
+    b = inward * np.stack([b_left, b_right])  # as lower bounds: the segments stay at or below b
+    b = np.minimum(b, np.minimum(np.c_[b[:, :1], b[:, :-1]], np.c_[b[:, 1:], b[:, -1:]]))
+    lo = np.minimum.reduceat(b, first, axis=1)  # per piece
+    flat = np.minimum(np.c_[lo[:, :1], lo], np.c_[lo, lo[:, -1:]])  # per break
+    piece = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, n_p - 1)
+    t = (s - breaks[piece]) / (breaks[piece + 1] - breaks[piece])
+
+    def excess(v: np.ndarray) -> np.ndarray:  # per piece: how far its segment passes a sample (>= 0)
+        over: np.ndarray = np.maximum.reduceat((1.0 - t) * v[:, piece] + t * v[:, piece + 1] - b, first, axis=1)
+        over[over < 0.0] = 0.0
+        return over
+
+    def ends(per_piece: np.ndarray) -> np.ndarray:  # per break: the larger of its two pieces' (>= 0) values
+        pad = np.zeros_like(per_piece[:, :1])
+        per_break: np.ndarray = np.maximum(np.c_[pad, per_piece], np.c_[per_piece, pad])
+        return per_break
+
+    chord = np.stack([np.interp(breaks, s, row) for row in b])
+    chord -= ends(excess(chord))
+    v = np.maximum(flat, chord)
+    bad = ends((excess(v) > 0.0).astype(float)) > 0.0
+    v[bad] = flat[bad]
+    v *= inward
     out = np.zeros((2, n_p, order + 1))
     out[:, :, 0] = v[:, :-1]
     out[:, :, 1] = np.diff(v, axis=1) / np.diff(breaks)
