@@ -181,7 +181,7 @@ class PlannerAdapter:
             st = np.column_stack([x, y, h, states[:, 3]])
             st[~np.isfinite(st).all(axis=1)] = [FAR, 0.0, 0.0, 0.0]  # absent there (a recording's end): parked as a free slot
             tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH), states=st,
-                                        follower=is_follower(x[0], y[0], h[0], ego, v),
+                                        follower=is_follower(x, y, h, ego, v),
                                         exact=getattr(v, "predict_map", None) is not None))
         if relevance and len(tracks) > cfg.max_obstacles:  # followers last: they bound no plan (planners.lower.mpcc)
             nominal = self.ego_nominal(times)
@@ -261,9 +261,29 @@ class PlannerAdapter:
         return out
 
 
-def is_follower(x: float, y: float, heading: float, ego, other) -> bool:
-    """Whether ``other`` (at ``x, y, heading`` in the ego frame, now) follows the ego: wholly
-    behind it, within the ego's width plus its own, heading within 45 deg of the ego's."""
-    behind = x + 0.5 * float(other.LENGTH) < -0.5 * float(ego.LENGTH)
-    return bool(behind and abs(y) < 0.5 * (float(ego.WIDTH) + float(other.WIDTH)) and np.cos(heading) > 0.7)
+def is_follower(x: np.ndarray, y: np.ndarray, heading: np.ndarray, ego, other) -> bool:
+    """Whether ``other`` (its predicted track ``x, y, heading`` in the ego frame of now) follows
+    the ego: wholly behind it now, and either beside the ego's axis within the ego's width plus
+    its own heading within 45 deg of the ego's, or on its way through the ego's present position
+    (as near) heading there within 45 deg of the ego's. In a turn a follower on the ego's lane
+    is off the ego's axis and turned against it: DEU_Lohmar's was 1.9 m aside 11 m behind, then
+    8 m aside and 45 deg turned, bounded the plans, and the braking fallback got the ego rear-ended."""
+    half = 0.5 * (float(ego.WIDTH) + float(other.WIDTH))
+    if not x[0] + 0.5 * float(other.LENGTH) < -0.5 * float(ego.LENGTH):
+        return False
+    if abs(y[0]) < half and np.cos(heading[0]) > 0.7:
+        return True
+    ok = np.isfinite(x) & np.isfinite(y)  # NaN where absent (a recording's end)
+    k, dist = _nearest_on_path(x[ok], y[ok])
+    return bool(dist < half and np.cos(heading[ok][k]) > 0.7)
 
+
+def _nearest_on_path(x: np.ndarray, y: np.ndarray) -> tuple[int, float]:
+    """(segment, distance) of the polyline through (x, y) nearest to the origin ((0, inf) without a segment)."""
+    if len(x) < 2:
+        return 0, float("inf")
+    p, d = np.column_stack([x[:-1], y[:-1]]), np.column_stack([np.diff(x), np.diff(y)])
+    t = np.clip(-np.einsum("ij,ij->i", p, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
+    dist = np.hypot(*(p + t[:, None] * d).T)
+    k = int(np.argmin(dist))
+    return k, float(dist[k])

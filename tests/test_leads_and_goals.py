@@ -108,3 +108,20 @@ def test_a_follower_bounds_no_plan(planner: MPCC) -> None:
     planner.reset()
     plan = planner.solve(EgoState(v=8.0), path, (car(-8.0, v=15.0, exact=True),), HumanInput())
     assert not plan.status.solved or plan.z[:, 2].max() > 12.0  # braking, or fleeing at speed
+
+
+def test_a_follower_in_a_turn_is_off_the_ego_axis_but_on_its_way():
+    """A car 10 m behind on the ego's lane through a turn (radius 20 m) is 3 m aside and
+    turned 0.55 rad in the ego's frame; its track runs through the ego's position, so it
+    follows. The same car on a track 4 m further aside does not."""
+    from types import SimpleNamespace
+
+    from hmpc_env.adapter import is_follower
+
+    body = SimpleNamespace(LENGTH=4.5, WIDTH=1.8)
+    r, ang = 20.0, np.linspace(-0.55, 0.2, 16)  # along a circle through the ego's origin, centre (0, r)
+    x, y, h = r * np.sin(ang), r * (1.0 - np.cos(ang)), ang
+    assert y[0] > 0.5 * (body.WIDTH * 2) and np.cos(h[0]) > 0.7
+    assert is_follower(x, y, h, body, body)
+    assert not is_follower(x, y + 4.0, h, body, body)
+    assert not is_follower(x + 30.0, y, h, body, body)  # ahead

@@ -170,6 +170,24 @@ class Problem:
                                                                        not self.has_goal_position() else length(ids)))
         return list(best)
 
+    def route_ahead(self, ids: list[int]) -> float:
+        """A lower bound of the distance from the start to the end of route ``ids`` along it:
+        the lanelets left along a successor, from the start's station on, and the last one (a
+        lanelet left by a lane change counts nothing)."""
+        ln = self.scenario.lanelet_network
+        p = np.asarray(self.problem.initial_state.position, float)
+        total = 0.0
+        for k, lid in enumerate(ids):
+            lan = ln.find_lanelet_by_id(lid)
+            if k + 1 < len(ids) and ids[k + 1] not in lan.successor:
+                continue
+            start = 0.0
+            if k == 0:
+                v = np.asarray(lan.center_vertices, float)
+                start = float(lan.distance[int(np.argmin(np.hypot(*(v - p).T)))])
+            total += float(lan.distance[-1]) - start
+        return total
+
     def successors_beyond(self, lanelet_id: int, length: float) -> list[int]:
         """Lanelets after ``lanelet_id`` along successors for ``length`` metres, at each split the
         one that turns least (the way on past a goal)."""

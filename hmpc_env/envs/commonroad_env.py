@@ -73,17 +73,21 @@ class CommonRoadEnv(HMPCEnv):
     def _build_road(self) -> BuiltRoad:
         # a goal region ahead: the route goes on past it along the goal lanelet's successors, and
         # the map's end is carried on (to_network's extend), so that the planner reaches the goal
-        # at speed and in its lane instead of stopping at the route's or the map's end
+        # at speed and in its lane instead of stopping at the route's or the map's end; so is a
+        # map's end the ego cannot reach before the goal's last step at its speed bound (a
+        # time-only goal: ESP_Ceuta's ego braked for an end 80 m ahead with 3.3 s to drive, and
+        # its recorded follower ran into it)
         goal = self.problem.has_goal_position()
         reach = self.params.speed_max * sum(self.scenario.planner.lower.horizon.dts)
-        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max, reach if goal else 0.0)
         ids = self.problem.route()
+        extend = goal or self.problem.route_ahead(ids) > self.params.speed_max * self.scenario.duration
+        net = self.problem.network(self.scenario.default_speed_limit or self.params.speed_max, reach if extend else 0.0)
         if goal and ids:
             ids = ids + self.problem.successors_beyond(ids[-1], reach)
         route: list[tuple] = []
         self.route_targets = {}
         lanes = [net.commonroad_lanes[lid] for lid in ids if lid in net.commonroad_lanes]
-        if goal and ids and ids[-1] in net.commonroad_extensions:
+        if extend and ids and ids[-1] in net.commonroad_extensions:
             lanes.append(net.commonroad_extensions[ids[-1]])
         for f, t, i in lanes:
             if not route or route[-1][:2] != (f, t):
