@@ -205,3 +205,27 @@ def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:
     assert not plan_is_safe(z, path, none, np.zeros(0, bool), VEH, 0.02)
     z[5:, 1] = np.nan
     assert safety_violation(z, path, none, np.zeros(0, bool), VEH) == math.inf
+
+
+@pytest.mark.parametrize("present_tol, served", [(0.1, PlanLevel.SHARED), (0.0, PlanLevel.BRAKE)])
+def test_a_plan_no_worse_than_the_present_state_is_accepted(present_tol, served):
+    """Stopped by a braking plan just inside a parked car's ellipse (16), the ego's own state
+    needs slack: a plan that needs no more than that is accepted (present_tol), or every cycle
+    fell to the braking plan until the episode ended (overtake, stress seed 7103: 464 of 500)."""
+    from planners.lower.fallback import present_violation
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.problem import obstacle_params
+
+    cfg = MPCCConfig(budget="iterations", present_tol=present_tol)
+    path = straight_path(100.0, 1.75, -5.25, 8.0)
+    car = ObstacleTrack(1, 4.7, 1.8, np.tile([4.6, -1.54, 0.0, 0.0], (31, 1)))  # 0.1 m ahead, half in the lane
+    data, active = obstacle_params(cfg.shape(3, 1), [car], cfg.ellipse_a_min, cfg.ellipse_b_min,
+                                   cfg.ellipse_growth, cfg.ellipse_rate)
+    now = present_violation(np.zeros(6), path, data, active, cfg.vehicle, True, cfg.n_circles)
+    assert 0.05 < now < 0.1
+    planner = MPCC(cfg)
+    for _ in range(3):
+        plan = planner.solve(EgoState(v=0.0), path, (car,), HumanInput())
+        assert plan.status is served
+        assert plan.max_slack <= now + cfg.slack_tol  # never deeper in than it is
+        assert np.max(plan.z[:, 0]) < 0.05  # and stays where it is

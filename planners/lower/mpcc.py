@@ -20,7 +20,14 @@ from typing import Literal
 import numpy as np
 
 from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
-from planners.lower.fallback import Replay, braking_plan, plan_is_safe, safety_violation, shift_trajectory
+from planners.lower.fallback import (
+    Replay,
+    braking_plan,
+    plan_is_safe,
+    present_violation,
+    safety_violation,
+    shift_trajectory,
+)
 from planners.lower.model import NX
 from planners.lower.problem import (
     NU,
@@ -114,6 +121,10 @@ class MPCCConfig:
     slack_l2: float = bounded(1e2, gt=0.0)  # L2 penalty on the same slack
     slack_tol: float = bounded(0.02, gt=0.0, max=0.2)  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
     safety_tol: float = bounded(0.02, gt=0.0, max=0.2)  # tolerance of the numpy check of a shifted fallback plan
+    # slack and check tolerances grow by what the present state itself leaves (14)/(16), up to this
+    # [m, ellipse radii]: a plan no worse than where the ego is passes (0: never; with slack_tol at
+    # most 0.2, as for slack_tol alone)
+    present_tol: float = bounded(0.1, min=0.0, max=0.18)
     brake_decel: float = bounded(5.0, min=2.0, max=20.0)  # deceleration of the braking fallback [m/s^2]
     cycle_dt: float | None = bounded(None, gt=0.0)  # time between solves for the warm-start shift; None: dts[0]
     max_window_resolves: int = bounded(2, min=0)  # re-solves when a node left its reference window
@@ -260,6 +271,7 @@ class MPCC:
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
+        self._present = (0.0, 0.0)  # this cycle's present_violation (slack, check), for _verdict
         self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -464,6 +476,13 @@ class MPCC:
         if cfg.fallback_safe_stop:
             levels.append(PlanLevel.SAFE_STOP)
         warm = self._guess(shape, z0, path)
+        # what the ego's present state already needs in (14) / (16) (stopped by a braking plan just
+        # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
+        # present_tol, or no plan ever passed again and the braking fallback served until the
+        # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
+        self._present = tuple(min(cfg.present_tol, present_violation(
+            z0, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles, margin)) for margin in
+            (cfg.boundary_margin, 0.0))
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
@@ -581,11 +600,12 @@ class MPCC:
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
+        slack_ok = slack <= cfg.slack_tol + self._present[0]
         if not one:
-            return res.success and slack <= cfg.slack_tol, slack, z, 0.0
+            return res.success and slack_ok, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
         violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
-        return res.success and violation <= cfg.safety_tol and slack <= cfg.slack_tol, slack, z, violation
+        return res.success and violation <= cfg.safety_tol + self._present[1] and slack_ok, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
@@ -629,7 +649,7 @@ class MPCC:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         assert zs is not None  # the loop returned on None
-        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
+        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol + self._present[1],
                                                        cfg.body_corners, cfg.n_circles):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
             # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
@@ -660,8 +680,9 @@ class MPCC:
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                if obs_data is not None and active is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol,
-                                                         cfg.body_corners, cfg.n_circles):
+                tol = cfg.safety_tol + self._present[1]
+                if obs_data is not None and active is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle,
+                                                                                tol, cfg.body_corners, cfg.n_circles):
                     status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass
