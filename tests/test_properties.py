@@ -89,4 +89,5 @@ def test_solved_plans_keep_rollover_and_boundaries(inp):
     lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
     assert lat.max() <= vehicle.lat_max + tol, (lat.max(), plan.status)
     margin = boundary_margin(z[1:], res.path, vehicle, lower.body_corners)
-    assert margin.min() >= -tol, (margin.min(), plan.status)
+    now = float(boundary_margin(z[:1], res.path, vehicle, lower.body_corners)[0])  # a plan is no worse than its start
+    assert margin.min() >= min(now, 0.0) - tol, (margin.min(), now, plan.status)

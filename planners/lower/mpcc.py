@@ -177,9 +177,10 @@ class MPCCConfig:
         if self.slack_l1 < 1e2:
             raise ValueError(f"MPCCConfig.slack_l1 must be >= 100 (a small L1 penalty buys constraint violations "
                              f"instead of braking), got {self.slack_l1!r}")
-        if self.slack_tol > 0.2 or self.safety_tol > 0.2:
-            raise ValueError(f"MPCCConfig.slack_tol and safety_tol must be <= 0.2 (larger accepts plans that cross "
-                             f"a boundary or an ellipse), got {self.slack_tol!r}, {self.safety_tol!r}")
+        if max(self.slack_tol, self.safety_tol) + self.present_tol > 0.2:
+            raise ValueError(f"MPCCConfig.slack_tol and safety_tol, each with present_tol, must be <= 0.2 (larger "
+                             f"accepts plans that cross a boundary or an ellipse), got {self.slack_tol!r}, "
+                             f"{self.safety_tol!r} and {self.present_tol!r}")
         if self.brake_decel < 2.0 or self.brake_decel > -self.vehicle.accel_min:
             raise ValueError(f"MPCCConfig.brake_decel must be in [2, {-self.vehicle.accel_min}] m/s^2, got {self.brake_decel!r}")
         if self.n_obstacles < 1:
