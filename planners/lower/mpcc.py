@@ -125,6 +125,9 @@ class MPCCConfig:
     # [m, ellipse radii]: a plan no worse than where the ego is passes (0: never; with slack_tol at
     # most 0.2, as for slack_tol alone)
     present_tol: float = bounded(0.1, min=0.0, max=0.18)
+    # (17e) is planned this fraction inside lat_max: the simulated car, between the nodes and off the
+    # model, went up to 1.8 % past a plan at the bound (stress seed 7100: 0.611 m/s^2 against 0.6)
+    lat_margin: float = bounded(0.02, min=0.0, max=0.2)
     brake_decel: float = bounded(5.0, min=2.0, max=20.0)  # deceleration of the braking fallback [m/s^2]
     cycle_dt: float | None = bounded(None, gt=0.0)  # time between solves for the warm-start shift; None: dts[0]
     max_window_resolves: int = bounded(2, min=0)  # re-solves when a node left its reference window
@@ -382,7 +385,8 @@ class MPCC:
         key = (ocp.shape, tuple(bool(a) for a in active))
         inf = self.config.solver.qp_inf
         if key not in self._bound_memo:
-            self._bound_memo[key] = ocp.variable_bounds(np.zeros(NX), inf) + ocp.constraint_bounds(active, inf)
+            self._bound_memo[key] = ocp.variable_bounds(np.zeros(NX), inf) + ocp.constraint_bounds(
+                active, inf, 1.0 - self.config.lat_margin)
         lbw, ubw, lbg, ubg = self._bound_memo[key]
         lbw, ubw = lbw.copy(), ubw.copy()
         lbw[:NX] = ubw[:NX] = z0
@@ -481,9 +485,10 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
-        self._present = tuple(min(cfg.present_tol, present_violation(
+        slack_now, check_now = (min(cfg.present_tol, present_violation(
             z0, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles, margin)) for margin in
             (cfg.boundary_margin, 0.0))
+        self._present = (slack_now, check_now)
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None

@@ -314,11 +314,14 @@ class OCP:
         m = self.shape.m
         return np.concatenate([np.hstack([z[:m], u]).ravel(), z[m]])
 
-    def constraint_bounds(self, active: np.ndarray, inf: float) -> tuple[np.ndarray, np.ndarray]:
-        """lbg/ubg with inactive obstacle slots switched off."""
+    def constraint_bounds(self, active: np.ndarray, inf: float, lat_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """lbg/ubg with inactive obstacle slots switched off and (17e)'s bound lat_max scaled by ``lat_scale``."""
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
         nc = self.shape.n_circles
         per = NX + self.n_con
+        rollover = np.arange(self.shape.m) * per + NX  # each stage's first constraint after the gaps
+        lbg[rollover] *= lat_scale
+        ubg[rollover] *= lat_scale
         for k in range(self.shape.m):
             base = k * per + NX + 3
             for i, on in enumerate(active):
