@@ -1,6 +1,6 @@
 """Cold start: time from a fresh process to its first planning cycle, with an empty solver cache.
 
-    python benchmarks/cold_start.py [--runs N] [--scenario left-turn] [--json PATH]
+    python benchmarks/cold_start.py [--runs N] [--scenario left-turn] [--set KEY=VALUE ...] [--json PATH]
 
 Each run starts ``python`` in a subprocess with ``HMPC_CACHE_DIR`` an empty temporary folder,
 builds the scenario's env and the planner (which compiles the solvers' generated C: the quick
@@ -28,7 +28,8 @@ CHILD = """
 import time
 t0 = time.perf_counter()
 from hmpc_env.scenario_args import env_and_controller  # as hmpc eval: the builds start before highway-env imports
-env, controller = env_and_controller({scenario!r}, {{}}, "hmpc")
+from hmpc_env.scenario_args import parse_sets
+env, controller = env_and_controller({scenario!r}, parse_sets({sets!r}), "hmpc")
 obs, info = env.reset(seed=0)
 controller.reset(env)
 controller.act(obs, info)
@@ -36,11 +37,11 @@ print("first cycle after", time.perf_counter() - t0, flush=True)
 """
 
 
-def first_cycle(scenario: str, cache: str) -> dict:
+def first_cycle(scenario: str, cache: str, sets: list[str]) -> dict:
     """Seconds from starting a child to its first planning cycle, and the build line it printed."""
     env = {**os.environ, "HMPC_CACHE_DIR": cache, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-c", CHILD.format(scenario=scenario)], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", CHILD.format(scenario=scenario, sets=sets)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     assert proc.stdout is not None
     line = proc.stdout.readline()
@@ -65,15 +66,17 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--scenario", default="left-turn")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario key, as hmpc eval's (e.g. planner.lower.solver.backend=ipopt)")
     ap.add_argument("--json", default="out/benchmarks/cold_start.json")
     args = ap.parse_args(argv)
     runs = []
     for _ in range(args.runs):
         cache = tempfile.mkdtemp(prefix="hmpc-cold-")
         try:
-            cold = first_cycle(args.scenario, cache)
+            cold = first_cycle(args.scenario, cache, args.sets)
             waited = wait_background(cache)
-            warm = first_cycle(args.scenario, cache)
+            warm = first_cycle(args.scenario, cache, args.sets)
         finally:
             shutil.rmtree(cache, ignore_errors=True)
         runs.append({"cold": cold, "background_builds_s": waited, "warm": warm})
