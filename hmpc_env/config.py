@@ -497,7 +497,7 @@ def _build(base, values: dict, path: tuple, source: str, labels: dict | None):
     cls = type(base)
     values = _move_shortcuts(cls, values)
     partial = {f.name for f in dataclasses.fields(cls) if f.metadata.get("fields_of") is not None}
-    changes = {}
+    changes: dict[str, Any] = {}
     # a scenario's planner section is built with the scenario's ego, after the keys that give it: its
     # checks depend on the ego (a slower car stops within a shorter horizon)
     ego_first = hasattr(cls, "load_ego")
