@@ -179,6 +179,11 @@ class ScenarioConfig:
         (CommonRoad's speed bound comes from the scenario file)."""
         return vehicle_preset(self.vehicle, **self.vehicle_overrides)
 
+    def planner_for(self, ego: VehicleParams) -> PlannerConfig:
+        """The planner section for ``ego`` (:meth:`ego_vehicle`): as given, where the ego needs no
+        change of it."""
+        return self.planner
+
     def load_ego(self) -> VehicleParams:
         """The ego vehicle the checks at load use: :meth:`ego_vehicle`, or where that is known only
         once the env is built, the closest known before."""

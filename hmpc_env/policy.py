@@ -69,10 +69,10 @@ def start_solver_builds(scenario: Any, mode: str) -> list[Any]:
     them without waiting: hold them until the planner is built, which then finds them in the
     process's solver cache (:data:`planners.lower.mpcc._SOLVERS`). ``hmpc eval`` calls this
     before it imports the simulator, so on a cold cache the compiler runs while highway-env
-    imports. Where the ego is known only once the env is built (``ScenarioConfig.ego_vehicle``
-    is None: CommonRoad), nothing starts."""
+    imports (CommonRoad reads its scenario file here for the ego's speed bound). Where no ego is
+    known (``ScenarioConfig.ego_vehicle`` is None: an unusable planning problem), nothing starts."""
     vehicle = scenario.ego_vehicle()
     if vehicle is None:
         return []
-    config = scenario_planner_config(scenario, vehicle, mode)
+    config = scenario_planner_config(scenario, vehicle, mode, scenario.planner_for(vehicle))
     return MPCC(config.lower).start_builds(config.upper.fit_order, defer_small=True)  # as HierarchicalPlanner

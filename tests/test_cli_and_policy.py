@@ -103,18 +103,19 @@ def test_a_wall_budget_test_keeps_the_scenarios_budget():
     assert policy.planner_config_for(gym.make("HMPCSharedControl-v0")).lower.budget == "wall"
 
 
-def test_the_early_solver_builds_are_the_ones_the_planner_uses():
+@pytest.mark.parametrize("scenario", ["left-turn", "commonroad"])
+def test_the_early_solver_builds_are_the_ones_the_planner_uses(scenario):
     """hmpc eval starts the builds from the scenario alone (start_solver_builds): a guess of a
-    different vehicle or shape would compile for nothing and leave the planner's own to build."""
+    different vehicle or shape would compile for nothing and leave the planner's own to build.
+    CommonRoad's ego (its speed bound from the file, the braking it needs) is read there too."""
     from hmpc_env.config import load_scenario
     from hmpc_env.policy import start_solver_builds
     from hmpc_env.scenario_args import make_env
 
-    early = start_solver_builds(load_scenario("left-turn"), "hmpc")
-    policy = policy_for(make_env("left-turn", {}, render=False), mode="hmpc")
+    early = start_solver_builds(load_scenario(scenario), "hmpc")
+    policy = policy_for(make_env(scenario, {}, render=False), mode="hmpc")
     used = list(policy.planner.mpcc._solvers.values())
     assert early and all(any(e is u for u in used) for e in early)
-    assert start_solver_builds(load_scenario("commonroad"), "hmpc") == []  # its ego is known only once built
 
 
 def test_the_scenario_vehicle_is_the_planners_at_both_levels():

@@ -19,6 +19,7 @@ import numpy as np
 from hmpc_env.commonroad.errors import CommonRoadError
 from hmpc_env.commonroad.network import to_network
 
+PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
 KS_BODY = (4.508, 1.61)  # the solutions' vehicle, CommonRoad's BMW 320i: length, width [m]
 # the tag a scenario is reported under, the first of its CommonRoad tags that names one
 TAGS = (("highway", "highway"), ("interstate", "highway"), ("intersection", "intersection"),
@@ -126,6 +127,13 @@ class Problem:
                 lo.append(int(ts.start))
                 hi.append(int(ts.end))
         return (min(lo), max(hi)) if lo else (0, 0)
+
+    def auto_speed_bound(self) -> float:
+        """The paper's 16.67 m/s (Sec. 4.1.3), raised to 1.2 times the start speed and 1.1 times the
+        goal's least speed where those are above it (highway starts are at 17-28 m/s), at most 45."""
+        v0 = float(self.problem.initial_state.velocity)
+        goal = self.goal_speed()
+        return float(min(max(PAPER_SPEED, 1.2 * v0, 1.1 * goal[0] if goal else 0.0), 45.0))
 
     def goal_speed(self) -> tuple[float, float] | None:
         for st in self.problem.goal.state_list:

@@ -20,8 +20,6 @@ from hmpc_env.road.builders import BuiltRoad
 from hmpc_env.vehicles import EgoVehicle
 from planners.types import VehicleParams
 
-PAPER_SPEED = 16.67  # the paper's speed bound, Sec. 4.1.3 [m/s]
-
 
 class CommonRoadEnv(HMPCEnv):
     """A CommonRoad scenario (``scenario_file``). Nothing is randomised: the recording is the
@@ -33,37 +31,21 @@ class CommonRoadEnv(HMPCEnv):
     def configure(self, config: dict | None) -> None:
         super().configure(config)
         c = self.scenario
-        from hmpc_env.commonroad.sample import SAMPLE
-        from hmpc_env.commonroad.scenario import load
-
-        self.problem = load(c.scenario_file or SAMPLE, c.planning_problem)  # CommonRoadError (a ConfigError) on bad files
+        self.problem = c.problem()  # CommonRoadError (a ConfigError) on bad files
         if self.problem.unusable:
             raise ConfigError(f"{self.SCENARIO}: {self.problem.path.name}: {self.problem.unusable}")
         init = self.problem.problem.initial_state
-        bound = self.ego_of(c).speed_max
+        ego = self.ego_of(c)
         freq = max(int(round(1.0 / self.problem.dt)), 1)
         horizon = sum(c.planner.lower.horizon.dts)
-        lookahead = max(c.adapter.lookahead, bound * horizon + 30.0)
-        # the horizon must hold a braking stop from the bound (MPCCConfig's check): brake harder
-        lower = dataclasses.replace(c.planner.lower, brake_decel=max(c.planner.lower.brake_decel, 1.02 * bound / horizon))
+        lookahead = max(c.adapter.lookahead, ego.speed_max * horizon + 30.0)
         self.scenario = dataclasses.replace(
             c, policy_frequency=freq, simulation_frequency=2 * freq, ego_speed=float(init.velocity),
-            planner=dataclasses.replace(c.planner, lower=lower),
+            planner=c.planner_for(ego),
             duration=(self.problem.goal_steps()[1] - int(init.time_step)) * self.problem.dt,
             adapter=dataclasses.replace(c.adapter, lookahead=lookahead))
         self.config["policy_frequency"] = self.scenario.policy_frequency
         self.config["simulation_frequency"] = self.scenario.simulation_frequency
-
-    def ego_of(self, scenario) -> VehicleParams:
-        """The scenario's ego (``CommonRoadConfig.ego_at``) at its speed bound (0: :meth:`auto_speed_bound`)."""
-        return scenario.ego_at(scenario.speed_bound or self.auto_speed_bound())
-
-    def auto_speed_bound(self) -> float:
-        """The paper's 16.67 m/s, raised to 1.2 times the start speed and 1.1 times the goal's
-        least speed where those are above it (highway starts are at 17-28 m/s), at most 45."""
-        v0 = float(self.problem.problem.initial_state.velocity)
-        goal = self.problem.goal_speed()
-        return float(min(max(PAPER_SPEED, 1.2 * v0, 1.1 * goal[0] if goal else 0.0), 45.0))
 
     def _road_key(self):
         c = self.scenario

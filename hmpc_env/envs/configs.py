@@ -5,11 +5,13 @@ simulator (``hmpc eval`` starts its solver builds first, :func:`hmpc_env.policy.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from hmpc_env.config import ConfigError, ScenarioConfig, fields_of, option
 from hmpc_env.road.opendrive.lanes import LANE_CHANGE_RULES
 from hmpc_env.road.opendrive.links import TURNS
+from planners.hierarchical import PlannerConfig
 from planners.types import VEHICLE_PRESETS, VehicleParams, vehicle_preset
 
 
@@ -114,8 +116,26 @@ class CommonRoadConfig(ScenarioConfig):
     def load_ego(self) -> VehicleParams:
         return self.ego_at(None)  # the preset's speed bound: the file's may be higher, checked at build
 
+    def problem(self):
+        """The scenario file's planning problem (hmpc_env.commonroad.scenario.load: parsed once per
+        process, so ``hmpc eval`` reads it to start the solver builds and the env reads it again
+        from the cache)."""
+        from hmpc_env.commonroad.sample import SAMPLE
+        from hmpc_env.commonroad.scenario import load
+
+        return load(self.scenario_file or SAMPLE, self.planning_problem)
+
     def ego_vehicle(self) -> VehicleParams | None:
-        return None  # the speed bound depends on the scenario file (CommonRoadEnv.ego_of)
+        """The ego at its speed bound (0: the file's, ``Problem.auto_speed_bound``); None for a file
+        without a usable planning problem (the env says why)."""
+        problem = self.problem()
+        return None if problem.unusable else self.ego_at(self.speed_bound or problem.auto_speed_bound())
+
+    def planner_for(self, ego: VehicleParams) -> PlannerConfig:
+        # the horizon must hold a braking stop from the speed bound (MPCCConfig's check): brake harder
+        lower = self.planner.lower
+        decel = max(lower.brake_decel, 1.02 * ego.speed_max / sum(lower.horizon.dts))
+        return dataclasses.replace(self.planner, lower=dataclasses.replace(lower, brake_decel=decel))
 
     def ego_at(self, speed_bound: float | None) -> VehicleParams:
         """The ``vehicle`` preset with ``lat_max``, the speed bound (None: the preset's) and for the
