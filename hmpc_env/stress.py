@@ -38,7 +38,8 @@ def real_time() -> dict:
     from planners.lower.mpcc import MPCCConfig
 
     return {"planner": {"budget_ms": PlannerConfig.budget_ms,
-                        "lower": {"budget": "wall", "budget_ms": MPCCConfig.budget_ms}}}
+                        "lower": {"budget": "wall", "budget_ms": MPCCConfig.budget_ms,
+                                  "slot_buckets": MPCCConfig.slot_buckets}}}
 
 
 # ---- drawing the settings ------------------------------------------------------------------

@@ -9,12 +9,15 @@ traffic: 0
 # by their iteration caps, not by wall time, so that the same file gives the same solution on any
 # machine and under any load (the cycle times are reported all the same; with a 250 ms wall budget
 # USA_US101-4 passed or failed from run to run). Real-time use:
-# --set planner.lower.budget=wall planner.budget_ms=18 planner.lower.budget_ms=16.
+# --set planner.lower.budget=wall planner.budget_ms=18 planner.lower.budget_ms=16 planner.lower.slot_buckets=true.
 planner:
   budget_ms: 250
   lower:
     budget_ms: 230
     budget: iterations
+    # one solver, its 4 slots for any number of obstacles: a first run builds one library, not three
+    # (the iteration budget cannot plan on another bucket's while its own builds)
+    slot_buckets: false
 # recorded scenes hold up to 57 moving vehicles: pass the MPCC's 4 slots the vehicles whose
 # recordings come nearest to the ego's way soonest, not merely the nearest now
 adapter:
