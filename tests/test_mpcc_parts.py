@@ -269,7 +269,8 @@ def test_a_first_run_builds_the_largest_bucket_and_plans_on_it(tmp_path: Path) -
     built = planner.prepare(3, defer_small=True)
     assert [s.ocp.shape.n_obstacles for s in built] == [2] and built[0].compiled
     assert not planner.solver(3, 1).ready
-    assert [p.name for p in tmp_path.glob("*.building")]  # the deferred one builds after this process
+    # the detached -O1 builds, after this process: the largest's upgrade and the deferred one's
+    assert len(list(tmp_path.glob("*.building"))) == 2
     path = straight_path(100.0, 2.5, -2.5, 8.0)
     plan = planner.solve(EgoState(v=6.0), path, (), HumanInput())
     assert plan.ok and planner._ready_solver(3, 0) is built[0]

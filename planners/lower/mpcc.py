@@ -275,7 +275,9 @@ class MPCC:
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
-        self._present = (0.0, 0.0)  # this cycle's present_violation (slack, check), for _verdict
+        # this cycle's accepted slack and numpy-check violation: slack_tol and safety_tol, each widened
+        # by what the present state itself leaves (14)/(16) (present_tol)
+        self._slack_tol, self._safety_tol = self.config.slack_tol, self.config.safety_tol
         self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -485,10 +487,11 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
-        slack_now, check_now = (min(cfg.present_tol, present_violation(
-            z0, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles, margin)) for margin in
-            (cfg.boundary_margin, 0.0))
-        self._present = (slack_now, check_now)
+        def now(margin: float) -> float:
+            return min(cfg.present_tol, present_violation(z0, path, obs_data, active, cfg.vehicle, cfg.body_corners,
+                                                          cfg.n_circles, margin)) if cfg.present_tol > 0.0 else 0.0
+
+        self._slack_tol, self._safety_tol = cfg.slack_tol + now(cfg.boundary_margin), cfg.safety_tol + now(0.0)
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
@@ -606,12 +609,12 @@ class MPCC:
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
-        slack_ok = slack <= cfg.slack_tol + self._present[0]
+        slack_ok = slack <= self._slack_tol
         if not one:
             return res.success and slack_ok, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
         violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
-        return res.success and violation <= cfg.safety_tol + self._present[1] and slack_ok, slack, z, violation
+        return res.success and violation <= self._safety_tol and slack_ok, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
@@ -646,7 +649,7 @@ class MPCC:
             covered = windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None)
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
-                why = "slack" if slack > cfg.slack_tol else ("unsafe replay" if one else "not converged")
+                why = "slack" if slack > self._slack_tol else ("unsafe replay" if one else "not converged")
                 return _Attempt(res, iters, zs, False, slack, why, nxt, violation, one)
             if (covered and inside) or one:  # a real-time iteration's replay passed plan_is_safe on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)
@@ -655,7 +658,7 @@ class MPCC:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         assert zs is not None  # the loop returned on None
-        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, cfg.safety_tol + self._present[1],
+        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, self._safety_tol,
                                                        cfg.body_corners, cfg.n_circles):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
             # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
@@ -686,9 +689,8 @@ class MPCC:
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                tol = cfg.safety_tol + self._present[1]
-                if obs_data is not None and active is not None and plan_is_safe(zs, path, obs_data, active, cfg.vehicle,
-                                                                                tol, cfg.body_corners, cfg.n_circles):
+                if obs_data is not None and active is not None and plan_is_safe(
+                        zs, path, obs_data, active, cfg.vehicle, self._safety_tol, cfg.body_corners, cfg.n_circles):
                     status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass

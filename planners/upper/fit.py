@@ -101,13 +101,13 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
 
     Two fits, each bounding every piece's samples: *flat*, each break the tightest sample of the
     pieces on either side of it (safe around a step, but up to the edge's change over a piece
-    inside a sloping edge: 0.1-0.2 m where the path crosses a lane, an error that moved with the
-    breaks from cycle to cycle and made the previous plan infeasible in (14)); and *chord*, the
+    inside a sloping edge: up to 0.7 m where the path crosses a lane, an error that moved with the
+    breaks from cycle to cycle, by up to 0.2 m, and made the previous plan infeasible in (14)); and *chord*, the
     samples' interpolation at the breaks, each break moved in by the most that a segment touching
     it passes a sample (within the chord error of a smooth edge, too far in at a step; each
     sample first takes the tighter of its neighbours, so a step between two samples is bounded
     by its low side). Each break takes the looser of the two; a piece whose segment then passes
-    a sample takes the flat fit at both its ends (moving a break in only loosens nothing).
+    a sample takes the flat fit at both its ends (moving a break in cannot make a neighbour pass one).
     Returns (2, P, order + 1) coefficients in ascending powers.
     """
     n_p = len(breaks) - 1
@@ -136,7 +136,7 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
     chord = np.stack([np.interp(breaks, s, row) for row in b])
     chord -= ends(excess(chord))
     v = np.maximum(flat, chord)
-    bad = ends((excess(v) > 0.0).astype(float)) > 0.0
+    bad = ends((excess(v) > 1e-9).astype(float)) > 0.0  # beyond rounding: the chord's own ends pass its excess
     v[bad] = flat[bad]
     v *= inward
     out = np.zeros((2, n_p, order + 1))
