@@ -207,6 +207,60 @@ def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:
     assert safety_violation(z, path, none, np.zeros(0, bool), VEH) == math.inf
 
 
+def test_a_replay_may_miss_the_road_and_ellipses_late_in_the_horizon_only() -> None:
+    """MPCCConfig.replay_slope: an unconverged iterate's open-loop replay keeps (14)/(16) strictly
+    up to replay_firm_s and within a growing allowance beyond; (17e) gets none."""
+    from planners.lower.fallback import safety_violation
+    from planners.lower.mpcc import MPCCConfig
+
+    cfg = MPCCConfig()
+    allowance = MPCC(cfg)._replay_allowance
+    t = np.asarray(cfg.horizon.times)[1:]
+    assert np.all(allowance[t <= cfg.replay_firm_s] == 0.0) and allowance[-1] == pytest.approx(
+        cfg.replay_slope * (t[-1] - cfg.replay_firm_s))
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    m = len(DTS)
+    z = np.zeros((m + 1, 6))
+    z[:, 0] = np.linspace(0.0, 20.0, m + 1)
+    z[:, 2], z[:, 5] = 5.0, z[:, 0]
+    none, act = np.zeros((0, 1)), np.zeros(0, bool)
+    half = VEH.width / 2
+    late = t > cfg.replay_firm_s + 2.0
+    z[1:, 1] = np.where(late, LANE - half + 0.1, 0.0)  # the corners 0.1 m off the road, only 3 s ahead
+    assert safety_violation(z, path, none, act, VEH) == pytest.approx(0.1, abs=0.02)
+    assert safety_violation(z, path, none, act, VEH, allowance=allowance) == 0.0
+    z[1:, 1] = np.where(t <= cfg.replay_firm_s, LANE - half + 0.1, 0.0)  # the same, within the firm time
+    assert safety_violation(z, path, none, act, VEH, allowance=allowance) == pytest.approx(0.1, abs=0.02)
+    z[1:, 1] = 0.0
+    z[1:, 4] = np.where(late, 0.2, 0.0)  # steering 0.2 rad at 5 m/s, 3 s ahead: past (17e)
+    lat = float(np.max(np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], VEH)))) - VEH.lat_max
+    assert lat > 0.1 and safety_violation(z, path, none, act, VEH, allowance=allowance) == pytest.approx(lat)
+
+
+def test_a_solve_its_deadline_cut_is_judged_by_its_replay(monkeypatch) -> None:
+    """A warm SQP solve cut after its first step, its dynamics gaps above accept_pr, is an
+    unconverged iterate like a real-time iteration's: accepted when its replay keeps the
+    constraints (it had been rejected as not converged, and a fallback served)."""
+    from planners.lower.fallback import safety_violation
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.solvers import SolverOptions
+
+    planner = MPCC(MPCCConfig(budget_ms=1000.0, solver=SolverOptions(backend="sqp")))
+    planner.prepare()
+    path = arc_path(30.0, 20.0, 1.2, LANE, -LANE, v_ref=8.0)
+    ego = EgoState(v=7.0)
+    assert planner.solve(ego, path, (), HumanInput()).status is PlanLevel.SHARED
+    results: list = []
+    _deadline_now(planner, monkeypatch, results)
+    ego = EgoState(v=7.3, delta=0.02)  # a cycle later: the shifted plan is no longer a solution
+    plan = planner.solve(ego, path, (), HumanInput())
+    first = results[0][1]
+    assert first.status == DEADLINE_STOP and first.iterations == 1 and not first.success
+    assert plan.status is PlanLevel.SHARED
+    none = np.zeros((0, 1))
+    assert safety_violation(plan.z, path, none, np.zeros(0, bool), VEH) <= planner.config.safety_tol
+
+
 @pytest.mark.parametrize("present_tol, served", [(0.1, PlanLevel.SHARED), (0.0, PlanLevel.BRAKE)])
 def test_a_plan_no_worse_than_the_present_state_is_accepted(present_tol, served):
     """Stopped by a braking plan just inside a parked car's ellipse (16), the ego's own state

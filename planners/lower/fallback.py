@@ -75,17 +75,18 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
 
 def safety_violation(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
-    corners: bool = True, n_circles: int = 4,
+    corners: bool = True, n_circles: int = 4, allowance: np.ndarray | float = 0.0,
 ) -> float:
     """How far the plan leaves the boundaries (14) (with the body corners unless ``corners`` is
     False) [m], the ellipses (16) [radii] or rollover (17e) [m/s^2] on nodes 1..m, the largest of
-    the three (0: inside all; inf: not finite)."""
+    the three (0: inside all; inf: not finite); (14) and (16) at each node less its ``allowance``
+    (one per node 1..m, MPCCConfig.replay_slope)."""
     if not np.all(np.isfinite(z)):
         return math.inf
-    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle))
-    return max(0.0, -float(np.min(boundary_margin(z[1:], path, vehicle, corners))),
-               -float(np.min(collision_margin(z, obstacle_data, active, vehicle, n_circles), initial=np.inf)),
-               float(np.max(lat)) - vehicle.lat_max)
+    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle)) - vehicle.lat_max
+    worst = np.maximum(-boundary_margin(z[1:], path, vehicle, corners),
+                       -collision_margin(z, obstacle_data, active, vehicle, n_circles)) - allowance
+    return max(0.0, float(np.max(worst)), float(np.max(lat)))
 
 
 def present_violation(

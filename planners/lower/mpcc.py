@@ -42,7 +42,7 @@ from planners.lower.problem import (
     track_axes,
     windows_cover,
 )
-from planners.lower.solvers import DEADLINE_STOP, NLPSolver, SolveResult, SolverOptions
+from planners.lower.solvers import DEADLINE_STOP, STOPPED, NLPSolver, SolveResult, SolverOptions
 from planners.poly import piece_index
 from planners.types import (
     EgoState,
@@ -148,6 +148,16 @@ class MPCCConfig:
     # a real-time iteration whose replay left (14)/(16)/(17e) by at most this (fallback.safety_violation:
     # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
     rti_retry_violation: float = bounded(0.25, gt=0.0)
+    # The replay of an unconverged iterate (a real-time iteration, a solve its deadline cut) runs its
+    # inputs open loop, so its linearisation error grows along the horizon, most at speed: it keeps
+    # (14) and (16) within safety_tol up to replay_firm_s, and beyond it they may miss by replay_slope
+    # more per second [m, ellipse radii per s]; (17e) holds on the whole horizon. Every cycle replans
+    # long before then, and a shifted plan is still checked without it. (The CommonRoad sample at
+    # 11-12 m/s, stress seed 12200: with 0, 164 fallbacks in 2,290 cycles, their replays off the road
+    # by 0.5-1 m 2-4 s ahead only; with 0.1, 88, and the same 86 with (17e) given the slope too.)
+    # 0: the whole horizon within safety_tol.
+    replay_firm_s: float = bounded(1.0, min=0.5)
+    replay_slope: float = bounded(0.1, min=0.0, max=0.25)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
 
@@ -273,6 +283,9 @@ class MPCC:
         self._warm: _WarmStart | None = None
         self._last: Plan | None = None
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
+        # what a replay may leave (14)/(16) by at nodes 1..m (MPCCConfig.replay_slope)
+        t = np.asarray(self.config.horizon.times)[1:]
+        self._replay_allowance = self.config.replay_slope * np.maximum(t - self.config.replay_firm_s, 0.0)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
         # this cycle's accepted slack and numpy-check violation: slack_tol and safety_tol, each widened
@@ -602,19 +615,25 @@ class MPCC:
         """(accepted, max slack, states, the replay's violation) of one solver result.
 
         A converged SQP/ipopt result is accepted when its slack is below slack_tol.  A single
-        real-time iteration is not converged: its inputs are replayed through the model and the
-        resulting states must also pass the numpy check of (14), (16) and (17e)."""
+        real-time iteration, or a solve stopped short (its cap or deadline) and not within accept_pr,
+        is not converged: its inputs are replayed through the model and the resulting states must
+        also pass the numpy check of (14), (16) and (17e)."""
         cfg = self.config
         if not np.all(np.isfinite(res.w)):
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
         slack_ok = slack <= self._slack_tol
-        if not one:
+        # an SQP solve its cap or deadline stopped short of accept_pr is an unconverged iterate like a
+        # real-time iteration's, and judged the same way (a rescue the deadline cut after 2 iterations
+        # was rejected, though its replay kept (14)/(16)/(17e) as well as the one iteration it began from)
+        cut = not one and not res.success and res.status in STOPPED
+        if not (one or cut):
             return res.success and slack_ok, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
-        violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
-        return res.success and violation <= self._safety_tol and slack_ok, slack, z, violation
+        violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
+                                     self._replay_allowance)
+        return (res.success or cut) and violation <= self._safety_tol and slack_ok, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
