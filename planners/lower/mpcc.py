@@ -149,14 +149,14 @@ class MPCCConfig:
     # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
     rti_retry_violation: float = bounded(0.25, gt=0.0)
     # The replay of an unconverged iterate (a real-time iteration, a solve its deadline cut) runs its
-    # inputs open loop, so its linearisation error grows along the horizon, most at speed: it keeps
-    # (14) and (16) within safety_tol up to replay_firm_s, and beyond it they may miss by replay_slope
-    # more per second [m, ellipse radii per s]; (17e) holds on the whole horizon. Every cycle replans
-    # long before then, and a shifted plan is still checked without it. (The CommonRoad sample at
-    # 11-12 m/s, stress seed 12200: with 0, 164 fallbacks in 2,290 cycles, their replays off the road
-    # by 0.5-1 m 2-4 s ahead only; with 0.1, 88, and the same 86 with (17e) given the slope too.)
-    # 0: the whole horizon within safety_tol.
-    replay_firm_s: float = bounded(1.0, min=0.5)
+    # inputs open loop, so its linearisation error grows along the horizon, most at speed: every
+    # cycle replans long before the late nodes, and a shifted plan is still checked without the
+    # allowance. (The CommonRoad sample at 11-12 m/s, stress seed 12200: with replay_slope 0, 164
+    # fallbacks in 2,290 cycles, their replays off the road by 0.5-1 m 2-4 s ahead only; with 0.1, 88,
+    # and the same 86 with (17e) given the allowance too.)
+    replay_firm_s: float = bounded(1.0, min=0.5)  # the replay keeps (14)/(16) within safety_tol up to this time [s]
+    # beyond replay_firm_s a replay may miss (14)/(16) by this much more per second [m, ellipse radii
+    # per s]; (17e) holds on the whole horizon (0: the whole horizon within safety_tol)
     replay_slope: float = bounded(0.1, min=0.0, max=0.25)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)  # anticipation: speed envelope, stop, clearance
     solver: SolverOptions = field(default_factory=SolverOptions)
