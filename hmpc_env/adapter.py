@@ -142,7 +142,11 @@ class PlannerAdapter:
             targets = getattr(env, "route_targets", None) or {}
             to_route = None
             if any(li[:2] in targets for li in c["lane"]):
-                to_route = np.array([abs(targets.get(li[:2], li[2]) - li[2]) for li in c["lane"]])
+                # a lane's stretch off the route (an exit the route does not take) is farther from it
+                # than any lane of the ego's edge: counted as 0 there, USA_US101-23's ego followed its
+                # lane onto the off-ramp instead of the three lane changes left to its goal
+                to_route = np.array([abs(targets[li[:2]] - li[2]) if li[:2] in targets else len(edge)
+                                     for li in c["lane"]])
             meta = net.lane(index).meta
             views.append(LaneView(
                 key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
