@@ -197,6 +197,7 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     "DEU_Test-1_1_T-1.xml",  # past a parked car and back into the goal's lane before the goal's window
     "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
     "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader
+    "USA_US101-23_1_T-1.xml",  # three lane changes left, past its lane's off-ramp, into a 2 m goal
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario

@@ -61,3 +61,16 @@ def test_the_path_heads_for_the_lane_the_route_wants():
     assert inp.road.lanes[inp.road.ego_lane].lanes_to_route[0] == 2
     wanted = plan_reference(inp, UpperConfig())
     assert wanted.lane_ids[0] == -3 and wanted.lane_ids[-1] == -1
+
+
+def test_an_ego_off_the_routes_lane_begins_its_lane_changes_at_once():
+    # counted at the last row alone, the path kept the lane to row 1 and changed after it, a row
+    # ahead of the ego again in every cycle (USA_US101-23: 85 m in its lane, three lanes to go)
+    from planners.upper.planner import plan_upper
+
+    env = gym.make("HMPCMultiLane-v0", config={"traffic": 0, "ego_lane": 2})
+    env.reset(seed=0)
+    env.unwrapped.route_targets = {("start", "end"): 0}
+    up = plan_upper(PlannerAdapter(env).planning_input(), UpperConfig())
+    first = up.search.nodes[1]
+    assert up.lattice.lane[first] != up.lattice.lane[0]

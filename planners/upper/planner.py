@@ -153,9 +153,16 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     # only the last row counts: the path must be in the route's lane by then, and A* is free to
     # pick the smoothest lane changes on the way (an off-route cost per row forces the earliest);
     # with a goal region on the route (RoadView.goal) every endpoint past its start counts too
-    counted = lat.row[eb[:ns]] == lat.rows
+    counted = (lat.row[eb[:ns]] == lat.rows).astype(float)
     if road.goal is not None:
-        counted = counted | (lat.station[eb[:ns]] >= road.goal.start)
+        counted = np.maximum(counted, lat.station[eb[:ns]] >= road.goal.start)
+    # an ego off the route's lane counts every row before the last a share 1/Q: with the last row
+    # alone, the path that keeps the lane to row 1 and changes after it cost least in every cycle, so
+    # the change began a row ahead of the ego again each cycle (USA_US101-23's ego kept its lane 85 m,
+    # three lanes right of its goal's); an ego in the route's lane keeps a detour free (DEU_Test-1's
+    # pass of a parked car in the route's lane braked to a stop behind it with the share)
+    if lanes_to_route(road, np.array([road.ego_lane]), np.zeros(1))[0] > 0:
+        counted = np.maximum(counted, 1.0 / lat.rows)
     total = costs.total + cfg.alpha_route * counted * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
     t3 = time.perf_counter()
 
