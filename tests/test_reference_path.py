@@ -143,6 +143,16 @@ def test_boundaries_bound_the_driving_area():
     assert np.max(fit[3] - smp[:, 4]) < 0.02 and np.max(smp[:, 5] - fit[4]) < 0.02
 
 
+def test_the_straight_run_behind_an_ego_in_a_turn_keeps_the_edges_at_the_ego():
+    # a 3.2 m lane on an 8 m radius through the ego: the straight run behind it leaves the lane,
+    # and its edge had moved the fitted right edge at the ego to -0.15 m (as in USA_Peach-4's left turn)
+    view = multilane_view(lambda s: np.full_like(s, 1.0 / 8.0), n_lanes=1, width=3.2, length=20.0, behind=6.0)
+    path = plan_upper(PlanningInput(ego=EgoState(v=4.0), road=view)).path
+    bl, br = path.evaluate(np.array([-2.0, 0.0, 1.0]))[3:5]
+    np.testing.assert_allclose(bl, 1.6, atol=0.1)
+    np.testing.assert_allclose(br, -1.6, atol=0.1)
+
+
 def test_reference_speed_rule():
     assert reference_speed(3.0, np.array([12.0, 12.0]), stop=False) == 9.0
     assert reference_speed(8.0, np.array([12.0, 10.0]), stop=False) == 10.0

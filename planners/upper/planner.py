@@ -256,6 +256,12 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
     s = fit_operator(breaks, cfg.fit_order, cfg.fit_per_piece)[0]
     x, y, h = dense.resample(s)
     bl_true, br_true = boundaries(dense, s, x, y, geo, cfg.b_min)
+    # behind the ego the straight run is not where it drove: in a turn it runs off the lane, and its
+    # edge, the tightest sample of the fit's first piece, moved the edge at the ego inside its body
+    # (USA_Peach-4's left turn: B_r -0.76 m at s = 0 for a true -1.35, every plan rejected for
+    # slack and the ego braked to a stop in the junction); the rear holds the edges at the ego
+    back = s < 0.0
+    bl_true[back], br_true[back] = np.interp(0.0, s, bl_true), np.interp(0.0, s, br_true)
     coeffs, fitted = fit_piecewise(breaks, np.stack([x, y, h], axis=1), cfg.fit_order, cfg.fit_per_piece)
     coeffs = np.concatenate([coeffs, conservative_linear(s, bl_true, br_true, breaks, cfg.fit_order)])
     fit_error = float(np.max(np.hypot(fitted[:, 0] - x, fitted[:, 1] - y)))
