@@ -192,6 +192,20 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
 
 
 @pytest.mark.slow
+def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cross(shared_scenario):
+    # ZAM_Tjunction-1_18 (CommonRoad 2018b) is the map of ZAM_Tjunction-1_42 without its intersection
+    from hmpc_env.commonroad.network import inferred_junctions, junctions
+    from hmpc_env.commonroad.scenario import load
+
+    bare = load(shared_scenario("ZAM_Tjunction-1_18_T-1.xml")).scenario.lanelet_network
+    marked = load(shared_scenario("ZAM_Tjunction-1_42_T-1.xml")).scenario.lanelet_network
+    assert not bare.intersections and marked.intersections
+    inferred, given = inferred_junctions(bare), junctions(marked)
+    assert {lid: turn for lid, (_, turn) in inferred.items()} == {lid: turn for lid, (_, turn) in given.items()}
+    assert len({j for j, _ in inferred.values()}) == 1
+    assert inferred_junctions(load(shared_scenario("USA_US101-23_1_T-1.xml")).scenario.lanelet_network) == {}
+
+
 @pytest.mark.parametrize("name", [
     "FRA_Anglet-1_1_T-1.xml",  # a hard stop at the junction would get it rear-ended by a recorded follower
     "DEU_Test-1_1_T-1.xml",  # past a parked car and back into the goal's lane before the goal's window

@@ -11,7 +11,8 @@ the route lane's stations, and a neighbour is only one while the marks between t
 Per lanelet: the centre line and width from the left/right bounds (resampled by arc length),
 lane changes from the line markings (solid kinds forbid, Sec. 2.1.4), the speed limit from the
 traffic signs (``TrafficSignInterpreter``) carried along successors until another sign, and the
-junction and turn kind from the ``Intersection`` incomings.
+junction and turn kind from the ``Intersection`` incomings (inferred from forks that cross
+where a file has none).
 """
 from __future__ import annotations
 
@@ -140,6 +141,37 @@ def junctions(ln: LaneletNetwork) -> dict[int, tuple[str, str]]:
     return out
 
 
+def inferred_junctions(ln: LaneletNetwork, min_overlap: float = 0.5) -> dict[int, tuple[str, str]]:
+    """:func:`junctions` for a network without ``Intersection`` elements (CommonRoad 2018b files):
+    a lanelet leaving a fork (its predecessor has other successors) whose area overlaps another
+    such lanelet from another predecessor by ``min_overlap`` m^2 is a connector, the connectors
+    that overlap one another one junction; the turn kind is the heading change along it (more
+    than 30 deg to a side). ZAM_Tjunction-1_18's T-junction, the map of ZAM_Tjunction-1_42
+    without its intersection, had no conflict area: the ego turned left without a gap check and
+    stopped in an oncoming car's way."""
+    by_id = {lan.lanelet_id: lan for lan in ln.lanelets if drivable(lan)}
+    forks = [lid for lid, lan in by_id.items()
+             if any(len(getattr(by_id.get(p), "successor", ())) > 1 for p in lan.predecessor)]
+    shapes = {lid: by_id[lid].polygon.shapely_object for lid in forks}
+    nodes = _Nodes()
+    conflicting = set()
+    for i, a in enumerate(forks):
+        for b in forks[i + 1:]:
+            if set(by_id[a].predecessor) & set(by_id[b].predecessor):
+                continue  # one entry: its branches do not conflict
+            if shapes[a].intersection(shapes[b]).area >= min_overlap:
+                nodes.union(("end", (str(a), 0, 1)), ("end", (str(b), 0, 1)))
+                conflicting |= {a, b}
+    out: dict[int, tuple[str, str]] = {}
+    for lid in conflicting:
+        v = np.asarray(by_id[lid].center_vertices, float)
+        a, b = v[min(1, len(v) - 1)] - v[0], v[-1] - v[max(len(v) - 2, 0)]
+        turn = float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))
+        kind = "left" if turn > np.radians(30.0) else "right" if turn < -np.radians(30.0) else "straight"
+        out[lid] = (f"inferred-{nodes.find(('end', (str(lid), 0, 1)))[1][0]}", kind)
+    return out
+
+
 def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM",
                file: str | None = None, extend: float = 0.0) -> LaneNetwork:
     """The lanelet network as a finalized LaneNetwork; ``net.commonroad_lanes`` maps each lanelet
@@ -158,7 +190,7 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
     groups = rows(ln, keep)
     row_of = {lid: k for k, row in enumerate(groups) for lid in row}
     limits = speed_limits(ln, country)
-    turns = junctions(ln)
+    turns = junctions(ln) if ln.intersections else inferred_junctions(ln)
     nodes = _Nodes()
     key = [(f"L{row[0]}", 0, 1) for row in groups]
     links = [(a, b) for a in keep for b in by_id[a].successor if b in keep]
