@@ -89,16 +89,25 @@ def safety_violation(
     return max(0.0, float(np.max(worst)), float(np.max(lat)))
 
 
+def present_margins(
+    z0: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
+    corners: bool = True, n_circles: int = 4,
+) -> tuple[float, float]:
+    """The current state z0's margin to the boundaries (14) [m] and to the ellipses (16) at node 1
+    (the earliest prediction) [radii]; negative: z0 itself is outside."""
+    z = np.stack([z0, z0])
+    return (float(np.min(boundary_margin(z[1:], path, vehicle, corners))),
+            float(np.min(collision_margin(z, obstacle_data[:, :1], active, vehicle, n_circles), initial=np.inf)))
+
+
 def present_violation(
     z0: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
     corners: bool = True, n_circles: int = 4, margin: float = 0.0,
 ) -> float:
     """How far the current state z0 itself leaves the boundaries (14) kept ``margin`` inside, or
-    the ellipses (16) at node 1 (the earliest prediction): what no plan from z0 can undo at
-    once (0: inside all)."""
-    z = np.stack([z0, z0])
-    return max(0.0, margin - float(np.min(boundary_margin(z[1:], path, vehicle, corners))),
-               -float(np.min(collision_margin(z, obstacle_data[:, :1], active, vehicle, n_circles), initial=np.inf)))
+    the ellipses (16) at node 1: what no plan from z0 can undo at once (0: inside all)."""
+    bound, ellipse = present_margins(z0, path, obstacle_data, active, vehicle, corners, n_circles)
+    return max(0.0, margin - bound, -ellipse)
 
 
 def plan_is_safe(

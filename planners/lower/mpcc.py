@@ -24,7 +24,7 @@ from planners.lower.fallback import (
     Replay,
     braking_plan,
     plan_is_safe,
-    present_violation,
+    present_margins,
     safety_violation,
     shift_trajectory,
 )
@@ -500,9 +500,11 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
+        bound, ellipse = (present_margins(z0, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
+                          if cfg.present_tol > 0.0 else (math.inf, math.inf))  # one evaluation: 0.5-0.8 ms each
+
         def now(margin: float) -> float:
-            return min(cfg.present_tol, present_violation(z0, path, obs_data, active, cfg.vehicle, cfg.body_corners,
-                                                          cfg.n_circles, margin)) if cfg.present_tol > 0.0 else 0.0
+            return min(cfg.present_tol, max(0.0, margin - bound, -ellipse))
 
         self._slack_tol, self._safety_tol = cfg.slack_tol + now(cfg.boundary_margin), cfg.safety_tol + now(0.0)
         brake_guess = None
