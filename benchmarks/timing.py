@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 from pathlib import Path
+
+# benchmarks/commonroad.py is named like the commonroad package, which --scenarios commonroad imports
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))]
 
 import numpy as np
 
@@ -19,6 +24,7 @@ from hmpc_env.cli import _make_env
 from hmpc_env.controllers import make_controller
 from hmpc_env.plots import plot_cycle_times
 from hmpc_env.runner import run_episode
+from hmpc_env.stress import real_time
 
 SCENARIOS = ("overtake", "left-turn", "shared-control")
 
@@ -50,7 +56,8 @@ def main(argv=None) -> dict:
     by_human: dict = {}
     for name in args.scenarios:
         for human in humans:
-            env = _make_env(name, {"human": human} if human else {}, render=False)
+            # the real-time budget everywhere (CommonRoad's offline default is the iteration budget)
+            env = _make_env(name, {**real_time(), **({"human": human} if human else {})}, render=False)
             controller = make_controller("hmpc", env)
             eps = [run_episode(env, controller, args.seed + k) for k in range(args.seeds)]
             episodes[f"{name}/{human}" if human else name] = eps
