@@ -184,9 +184,14 @@ class PlannerAdapter:
             x, y, h = map_to_ego(states[:, 0], states[:, 1], states[:, 2], pose)
             st = np.column_stack([x, y, h, states[:, 3]])
             st[~np.isfinite(st).all(axis=1)] = [FAR, 0.0, 0.0, 0.0]  # absent there (a recording's end): parked as a free slot
+            recorded = getattr(v, "predict_map", None) is not None
+            # a simulated driver (IDM) keeps its distance to the vehicle in its own lane only: one behind
+            # in the lane the ego is moving into is an obstacle, not a follower (map-e6mini, stress seed
+            # 30005: the ego 1.55 m off its lane centre, the car behind in the next lane passed within
+            # the ego's width of it, counted as a follower, bounded no plan, and the ego drifted into it)
+            follows = recorded or getattr(v, "lane_index", None) == getattr(ego, "lane_index", None)
             tracks.append(ObstacleTrack(ident=id(v), length=float(v.LENGTH), width=float(v.WIDTH), states=st,
-                                        follower=is_follower(x, y, h, ego, v),
-                                        exact=getattr(v, "predict_map", None) is not None))
+                                        follower=follows and is_follower(x, y, h, ego, v), exact=recorded))
         if relevance and len(tracks) > cfg.max_obstacles:  # followers last: they bound no plan (planners.lower.mpcc)
             nominal = self.ego_nominal(times)
             score = [(tr.follower, float(np.nanmin(np.hypot(st[:, 0] - nominal[:, 0], st[:, 1] - nominal[:, 1])

@@ -125,3 +125,35 @@ def test_a_follower_in_a_turn_is_off_the_ego_axis_but_on_its_way():
     assert is_follower(x, y, h, body, body)
     assert not is_follower(x, y + 4.0, h, body, body)
     assert not is_follower(x + 30.0, y, h, body, body)  # ahead
+
+
+def test_a_simulated_car_behind_in_the_next_lane_is_an_obstacle_not_a_follower():
+    """The ego 1.4 m off its 3 m lane's centre, toward the next lane: an IDM car behind it there
+    passes within the ego's width of its position, yet keeps its distance only to what is in its
+    own lane, so it bounds the plans (map-e6mini, stress seed 30005: counted as a follower, the ego
+    drifted into it); the IDM car behind in the ego's own lane follows it."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from hmpc_env.vehicles import TrafficVehicle
+
+    env = gym.make("HMPCMultiLane-v0", config={"randomize": False, "traffic": 0, "lane_width": 3.0})
+    env.reset(seed=0)
+    base = env.unwrapped
+    ego = base.vehicle
+    net = base.road.network
+    index = ego.lane_index
+    lane = net.lane(index)
+    nxt = (index[0], index[1], index[2] + 1)
+    lon, _ = lane.local_coordinates(ego.position)
+    lon += 40.0
+    side = np.sign(lane.local_coordinates(net.lane(nxt).position(lon, 0.0))[1])
+    ego.position = lane.position(lon, 1.4 * side)
+    ego.speed = 4.8
+    beside = base._add_vehicle(TrafficVehicle, nxt, lon - 8.0, 8.5)
+    behind = base._add_vehicle(TrafficVehicle, index, lon - 9.0, 8.5)
+    assert net.get_closest_lane_index(ego.position, ego.heading) == index
+    tracks = {tr.ident: tr for tr in PlannerAdapter(env).obstacles()}
+    assert not tracks[id(beside)].follower
+    assert tracks[id(behind)].follower
