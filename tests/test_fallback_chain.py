@@ -214,7 +214,7 @@ def test_a_replay_may_miss_the_road_and_ellipses_late_in_the_horizon_only() -> N
     from planners.lower.mpcc import MPCCConfig
 
     cfg = MPCCConfig()
-    allowance = MPCC(cfg)._replay_allowance
+    allowance = MPCC(cfg)._replay_allowance()
     t = np.asarray(cfg.horizon.times)[1:]
     assert np.all(allowance[t <= cfg.replay_firm_s] == 0.0) and allowance[-1] == pytest.approx(
         cfg.replay_slope * (t[-1] - cfg.replay_firm_s))
@@ -266,7 +266,7 @@ def test_a_plan_no_worse_than_the_present_state_is_accepted(present_tol, served)
     """Stopped by a braking plan just inside a parked car's ellipse (16), the ego's own state
     needs slack: a plan that needs no more than that is accepted (present_tol), or every cycle
     fell to the braking plan until the episode ended (overtake, stress seed 7103: 464 of 500)."""
-    from planners.lower.fallback import present_violation
+    from planners.lower.fallback import present_margins
     from planners.lower.mpcc import MPCCConfig
     from planners.lower.problem import obstacle_params
 
@@ -275,7 +275,7 @@ def test_a_plan_no_worse_than_the_present_state_is_accepted(present_tol, served)
     car = ObstacleTrack(1, 4.7, 1.8, np.tile([4.6, -1.54, 0.0, 0.0], (31, 1)))  # 0.1 m ahead, half in the lane
     data, active = obstacle_params(cfg.shape(3, 1), [car], cfg.ellipse_a_min, cfg.ellipse_b_min,
                                    cfg.ellipse_growth, cfg.ellipse_rate)
-    now = present_violation(np.zeros(6), path, data, active, cfg.vehicle, True, cfg.n_circles)
+    now = max(0.0, -min(present_margins(np.zeros(6), path, data, active, cfg.vehicle, True, cfg.n_circles)))
     assert 0.05 < now < 0.1
     planner = MPCC(cfg)
     for _ in range(3):

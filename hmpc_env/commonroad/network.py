@@ -25,6 +25,7 @@ from highway_env.road.lane import LineType
 from hmpc_env.commonroad.errors import CommonRoadError
 from hmpc_env.road.lanes import LaneMeta, SampledLane, Steps
 from hmpc_env.road.network import LaneNetwork
+from hmpc_env.road.opendrive.links import classify_turn
 from hmpc_env.road.opendrive.network import _Nodes
 
 # lanelets a car does not drive in
@@ -145,8 +146,8 @@ def inferred_junctions(ln: LaneletNetwork, min_overlap: float = 0.5) -> dict[int
     """:func:`junctions` for a network without ``Intersection`` elements (CommonRoad 2018b files):
     a lanelet leaving a fork (its predecessor has other successors) whose area overlaps another
     such lanelet from another predecessor by ``min_overlap`` m^2 is a connector, the connectors
-    that overlap one another one junction; the turn kind is the heading change along it (more
-    than 30 deg to a side). ZAM_Tjunction-1_18's T-junction, the map of ZAM_Tjunction-1_42
+    that overlap one another one junction; the turn kind is the heading change along it
+    (:func:`hmpc_env.road.opendrive.links.classify_turn`). ZAM_Tjunction-1_18's T-junction, the map of ZAM_Tjunction-1_42
     without its intersection, had no conflict area: the ego turned left without a gap check and
     stopped in an oncoming car's way."""
     by_id = {lan.lanelet_id: lan for lan in ln.lanelets if drivable(lan)}
@@ -166,8 +167,7 @@ def inferred_junctions(ln: LaneletNetwork, min_overlap: float = 0.5) -> dict[int
     for lid in conflicting:
         v = np.asarray(by_id[lid].center_vertices, float)
         a, b = v[min(1, len(v) - 1)] - v[0], v[-1] - v[max(len(v) - 2, 0)]
-        turn = float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))
-        kind = "left" if turn > np.radians(30.0) else "right" if turn < -np.radians(30.0) else "straight"
+        kind = classify_turn(float(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)))
         out[lid] = (f"inferred-{nodes.find(('end', (str(lid), 0, 1)))[1][0]}", kind)
     return out
 

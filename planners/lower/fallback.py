@@ -100,16 +100,6 @@ def present_margins(
             float(np.min(collision_margin(z, obstacle_data[:, :1], active, vehicle, n_circles), initial=np.inf)))
 
 
-def present_violation(
-    z0: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
-    corners: bool = True, n_circles: int = 4, margin: float = 0.0,
-) -> float:
-    """How far the current state z0 itself leaves the boundaries (14) kept ``margin`` inside, or
-    the ellipses (16) at node 1: what no plan from z0 can undo at once (0: inside all)."""
-    bound, ellipse = present_margins(z0, path, obstacle_data, active, vehicle, corners, n_circles)
-    return max(0.0, margin - bound, -ellipse)
-
-
 def plan_is_safe(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
     corners: bool = True, n_circles: int = 4,

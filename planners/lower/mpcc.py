@@ -152,8 +152,8 @@ class MPCCConfig:
     # inputs open loop, so its linearisation error grows along the horizon, most at speed: every
     # cycle replans long before the late nodes, and a shifted plan is still checked without the
     # allowance. (The CommonRoad sample at 11-12 m/s, stress seed 12200: with replay_slope 0, 164
-    # fallbacks in 2,290 cycles, their replays off the road by 0.5-1 m 2-4 s ahead only; with 0.1, 88,
-    # and the same 86 with (17e) given the allowance too.)
+    # fallbacks in 2,206 cycles, their replays off the road by 0.5-1 m 2-4 s ahead only; with 0.1, 88
+    # in 2,150, and 86 with (17e) given the allowance too.)
     replay_firm_s: float = bounded(1.0, min=0.5)  # the replay keeps (14)/(16) within safety_tol up to this time [s]
     # beyond replay_firm_s a replay may miss (14)/(16) by this much more per second [m, ellipse radii
     # per s]; (17e) holds on the whole horizon (0: the whole horizon within safety_tol)
@@ -283,9 +283,6 @@ class MPCC:
         self._warm: _WarmStart | None = None
         self._last: Plan | None = None
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
-        # what a replay may leave (14)/(16) by at nodes 1..m (MPCCConfig.replay_slope)
-        t = np.asarray(self.config.horizon.times)[1:]
-        self._replay_allowance = self.config.replay_slope * np.maximum(t - self.config.replay_firm_s, 0.0)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
         # this cycle's accepted slack and numpy-check violation: slack_tol and safety_tol, each widened
@@ -611,6 +608,11 @@ class MPCC:
         per = ms / max(iterations, 1)
         self._ms_iter = max(0.8 * self._ms_iter + 0.2 * per, 0.5 * per)
 
+    def _replay_allowance(self) -> np.ndarray:
+        """What a replay may leave (14)/(16) by at nodes 1..m (MPCCConfig.replay_slope)."""
+        cfg = self.config
+        return cfg.replay_slope * np.maximum(np.asarray(cfg.horizon.times)[1:] - cfg.replay_firm_s, 0.0)
+
     def _verdict(
         self, ocp: OCP, res: SolveResult, z0: np.ndarray, path: ReferencePath, obs_data: np.ndarray, active: np.ndarray, one: bool
     ) -> tuple[bool, float, np.ndarray | None, float]:
@@ -634,7 +636,7 @@ class MPCC:
             return res.success and slack_ok, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
         violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
-                                     self._replay_allowance)
+                                     self._replay_allowance())
         return (res.success or cut) and violation <= self._safety_tol and slack_ok, slack, z, violation
 
     def _attempt(
