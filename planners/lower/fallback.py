@@ -66,10 +66,20 @@ def boundary_margin(z: np.ndarray, path: ReferencePath, vehicle: VehicleParams, 
 def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, n_circles: int = 4) -> np.ndarray:
     """Eq. (16) at nodes 1..m (:func:`planners.lower.collision_terms`): min over active
     obstacles and circles."""
+    return node_collision_margin(z[1:], obstacle_data, active, vehicle, n_circles)
+
+
+def node_collision_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
+                          n_circles: int = 4) -> np.ndarray:
+    """Eq. (16) for states (n, 6) against obstacle_data (slots, n, 5) node by node: min over the
+    active obstacles and the circles, every pair in one broadcast collision_terms call."""
+    idx = np.flatnonzero(active)
+    if idx.size == 0:
+        return np.full(len(nodes), np.inf)
     offsets, r = circle_layout(vehicle, n_circles)
-    out = np.full(len(z) - 1, np.inf)
-    for i in np.flatnonzero(active):
-        out = np.minimum(out, np.min(collision_terms(z[1:], obstacle_data[i].T, offsets, r), axis=0))
+    obstacles = np.asarray(obstacle_data)[idx].transpose(2, 0, 1)  # (5 fields, obstacles, n)
+    terms = collision_terms(nodes, obstacles, offsets[None, :, None, None], r)[0]  # (circles, obstacles, n)
+    out: np.ndarray = terms.min(axis=(0, 1))
     return out
 
 
@@ -212,7 +222,9 @@ def braking_plan(
         flat = z.reshape(nb * n, 6)
         bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
         if obstacle_data is not None and active is not None and np.any(active):
-            coll = np.array([np.min(collision_margin(z[b], obstacle_data, active, vehicle, n_circles)) for b in range(nb)])
+            nodes = z[:, 1:].reshape(nb * (n - 1), NX)  # every rollout's nodes 1..m against the same predictions
+            coll = node_collision_margin(nodes, np.tile(obstacle_data, (1, nb, 1)), active, vehicle,
+                                         n_circles).reshape(nb, n - 1).min(axis=1)
             bad = bad + 10.0 * np.maximum(0.0, -coll)
         bad = np.where(np.isfinite(bad), bad, np.inf)
     except Exception:  # noqa: BLE001 - the checks must not stop the brake

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
@@ -23,7 +23,6 @@ from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, 
 from planners.lower.fallback import (
     Replay,
     braking_plan,
-    plan_is_safe,
     present_margins,
     safety_violation,
     shift_trajectory,
@@ -236,6 +235,37 @@ _Guess = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
 _Data = tuple[list[float], np.ndarray, np.ndarray, tuple[float, float], np.ndarray]
 
 
+class _Tolerances:
+    """One cycle's accepted slack (slack_tol) and numpy-check violation (safety_tol), each widened
+    by what the present state z0 itself leaves (14)/(16), up to present_tol: a plan no worse than
+    where the ego is passes. z0's margins (0.5-1.4 ms of numpy) are evaluated only for a value
+    between a base tolerance and its widest, which few cycles see."""
+
+    def __init__(self, cfg: MPCCConfig, margins: Callable[[], tuple[float, float]] | None = None) -> None:
+        self._cfg, self._margins = cfg, margins
+        self._widened: tuple[float, float] | None = None if margins is not None and cfg.present_tol > 0 else (
+            cfg.slack_tol, cfg.safety_tol)
+
+    def _widen(self) -> tuple[float, float]:
+        if self._widened is None:
+            assert self._margins is not None  # None only with _widened set
+            cfg, (bound, ellipse) = self._cfg, self._margins()
+
+            def now(margin: float) -> float:
+                return min(cfg.present_tol, max(0.0, margin - bound, -ellipse))
+
+            self._widened = cfg.slack_tol + now(cfg.boundary_margin), cfg.safety_tol + now(0.0)
+        return self._widened
+
+    def slack_ok(self, slack: float) -> bool:
+        return slack <= self._cfg.slack_tol or (slack <= self._cfg.slack_tol + self._cfg.present_tol
+                                                and slack <= self._widen()[0])
+
+    def safe(self, violation: float) -> bool:
+        return violation <= self._cfg.safety_tol or (violation <= self._cfg.safety_tol + self._cfg.present_tol
+                                                     and violation <= self._widen()[1])
+
+
 @dataclass
 class _WarmStart:
     shape: ProblemShape
@@ -285,9 +315,7 @@ class MPCC:
         self._replay = Replay(self.config.horizon.dts, self.config.vehicle)
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
-        # this cycle's accepted slack and numpy-check violation: slack_tol and safety_tol, each widened
-        # by what the present state itself leaves (14)/(16) (present_tol)
-        self._slack_tol, self._safety_tol = self.config.slack_tol, self.config.safety_tol
+        self._tol = _Tolerances(self.config)  # this cycle's accepted slack and check violation
         self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -497,13 +525,8 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
-        bound, ellipse = (present_margins(z0, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)
-                          if cfg.present_tol > 0.0 else (math.inf, math.inf))  # one evaluation: 0.5-0.8 ms each
-
-        def now(margin: float) -> float:
-            return min(cfg.present_tol, max(0.0, margin - bound, -ellipse))
-
-        self._slack_tol, self._safety_tol = cfg.slack_tol + now(cfg.boundary_margin), cfg.safety_tol + now(0.0)
+        self._tol = _Tolerances(cfg, lambda: present_margins(z0, path, obs_data, active, cfg.vehicle,
+                                                             cfg.body_corners, cfg.n_circles))
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
@@ -627,7 +650,7 @@ class MPCC:
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
-        slack_ok = slack <= self._slack_tol
+        slack_ok = self._tol.slack_ok(slack)
         # an SQP solve its cap or deadline stopped short of accept_pr is an unconverged iterate like a
         # real-time iteration's, and judged the same way (a rescue the deadline cut after 2 iterations
         # was rejected, though its replay kept (14)/(16)/(17e) as well as the one iteration it began from)
@@ -637,7 +660,7 @@ class MPCC:
         z, _ = self._replay(z0, u[:, :2])
         violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
                                      self._replay_allowance())
-        return (res.success or cut) and violation <= self._safety_tol and slack_ok, slack, z, violation
+        return (res.success or cut) and self._tol.safe(violation) and slack_ok, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
@@ -672,17 +695,17 @@ class MPCC:
             covered = windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None)
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
-                why = "slack" if slack > self._slack_tol else ("unsafe replay" if one else "not converged")
+                why = "slack" if not self._tol.slack_ok(slack) else ("unsafe replay" if one else "not converged")
                 return _Attempt(res, iters, zs, False, slack, why, nxt, violation, one)
-            if (covered and inside) or one:  # a real-time iteration's replay passed plan_is_safe on the whole path
+            if (covered and inside) or one:  # a real-time iteration's replay passed the numpy check on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)
             why = "window" if not covered else "envelope"
             if time.perf_counter() + 1e-3 * self._expected_ms(2) > deadline:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         assert zs is not None  # the loop returned on None
-        if why == "window" and inside and plan_is_safe(zs, path, obs_data, active, cfg.vehicle, self._safety_tol,
-                                                       cfg.body_corners, cfg.n_circles):
+        if why == "window" and inside and self._tol.safe(safety_violation(zs, path, obs_data, active, cfg.vehicle,
+                                                                            cfg.body_corners, cfg.n_circles)):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
             # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
             return _Attempt(res, iters, zs, True, slack, "", nxt)
@@ -712,8 +735,8 @@ class MPCC:
             try:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
-                if obs_data is not None and active is not None and plan_is_safe(
-                        zs, path, obs_data, active, cfg.vehicle, self._safety_tol, cfg.body_corners, cfg.n_circles):
+                if obs_data is not None and active is not None and self._tol.safe(safety_violation(
+                        zs, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)):
                     status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass

@@ -91,9 +91,15 @@ def corner_terms(z: Any, rows: Rows, c: dict[str, Any], vehicle: VehicleParams) 
     kept for the sides this bounds the whole body."""
     lib = _lib(z)
     s = _state(z)[5]
+    lags = corner_lags(z, c, vehicle)
+    if lib is np:  # numpy: the four corners' reference points in one path evaluation (per-call cost dominates)
+        n = len(s)
+        both = rows(np.concatenate([s - e_l for _, _, e_l in lags]), (0, 1, 2, 3, 4))
+        at = [[row[i * n:(i + 1) * n] for row in both] for i in range(len(lags))]
+    else:
+        at = [rows(s - e_l, (0, 1, 2, 3, 4)) for _, _, e_l in lags]
     out = []
-    for (fwd, left), (px, py, e_l) in zip(BODY_CORNERS, corner_lags(z, c, vehicle), strict=True):
-        Xc, Yc, Phic, Bl, Br = rows(s - e_l, (0, 1, 2, 3, 4))
+    for (_, left), (px, py, _), (Xc, Yc, Phic, Bl, Br) in zip(BODY_CORNERS, lags, at, strict=True):
         e_c = -(px - Xc) * lib.sin(Phic) + (py - Yc) * lib.cos(Phic)
         out.append(Bl - e_c if left > 0 else e_c - Br)
     return out
@@ -111,7 +117,8 @@ def collision_terms(z: Any, obstacle: Any, offsets: np.ndarray, radius: float) -
     """Eq. (16) for one obstacle: for each ego circle,
     sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
     Minkowski sum with the ellipse approximated by the enlarged ellipse, as in [27]).
-    ``obstacle`` is (x, y, phi, a, b), scalars for one node or arrays over the nodes. The square
+    ``obstacle`` is (x, y, phi, a, b), scalars for one node or arrays over the nodes (numpy may
+    broadcast: fields (obstacles, n) with one offsets entry of shape (circles, 1, 1)). The square
     root keeps far obstacles' values small: QP solvers replace infinite bounds by a finite
     number (1e4 for hpipm here), which the squared form exceeds beyond ~200 m."""
     lib = _lib(z)
