@@ -14,8 +14,8 @@ from typing import Literal, get_args
 import numpy as np
 
 from planners.lower.envelope import Limits
-from planners.lower.fallback import braking_plan
-from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights
+from planners.lower.fallback import prepare_braking
+from planners.lower.mpcc import MPCC, MPCCConfig, MPCCWeights, lean_slow
 from planners.lower.solvers import SolverOptions
 from planners.types import (
     CycleTimings,
@@ -63,11 +63,20 @@ class PlannerConfig:
     # a cycle that spends its budget ends 1-3 ms past it (the fallback's numpy, a QP the deadline
     # cannot cut), so the cycles stay within 20 ms (issue 9's p99)
     budget_ms: float = bounded(18.0, min=5.0, max=1000.0)
+    # beyond the paper: a cycle the upper level would push past budget_ms (its running time estimate
+    # plus the lower level's floor, MPCC.floor_ms: the set-up, the first attempt and a fallback, which
+    # no deadline cuts) keeps the last reference path when it is still valid (reuse_max_offset), at
+    # most this many cycles in a row (0: never; the lower level re-solves against every obstacle and
+    # bound each cycle, so the path is a reference no older than this many periods). Only with
+    # lower.budget "wall": the iteration budget's plans do not depend on the machine.
+    late_reuse_max: int = bounded(2, min=0, max=10)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"PlannerConfig.mode must be one of {MODES}, got {self.mode!r}")
         check_bounds(self)  # the ranges bounded() declares (blend_lambda, filter_decay, budget_ms, ...)
+        if not isinstance(self.late_reuse_max, int):
+            raise ValueError(f"PlannerConfig.late_reuse_max must be an integer >= 0, got {self.late_reuse_max!r}")
         if not isinstance(self.replan_period, int):
             raise ValueError(f"PlannerConfig.replan_period must be an integer >= 1, got {self.replan_period!r}")
         if self.upper.vehicle != self.lower.vehicle:
@@ -135,6 +144,7 @@ class HierarchicalPlanner:
     def __init__(self, config: PlannerConfig | None = None):
         self.config = config or PlannerConfig()
         self.mpcc = MPCC(self.config.lower)
+        self._ms_upper = 0.0  # the upper level's wall time, running estimate (lean_slow) [ms]
         self.mpcc.start_builds(self.config.upper.fit_order, defer_small=True)
         self._warm_upper()  # while the solvers compile (on a cold cache)
         # build / load the solvers now, not in the first cycle (a first run: the largest bucket's only)
@@ -164,9 +174,8 @@ class HierarchicalPlanner:
         for obstacle in (False, True):
             self.reset()
             result = self.plan(straight_input(self.config.lower.horizon.times, obstacle=obstacle))
-        if result.path is not None:  # the braking fallback's rollout function, built for this path shape
-            lower = self.config.lower
-            braking_plan(np.zeros(6), result.path, np.asarray(lower.horizon.dts), lower.vehicle, lower.brake_decel)
+        if result.path is not None:  # the braking fallback's rollout functions, built for this path shape
+            prepare_braking(result.path, self.config.lower.horizon.dts, self.config.lower.vehicle)
         self.reset()
 
     def retune(self, config: PlannerConfig) -> bool:
@@ -186,6 +195,7 @@ class HierarchicalPlanner:
         self._path: ReferencePath | None = None
         self._pose: tuple[float, float, float] | None = None
         self._cycle = 0
+        self._kept = 0  # cycles in a row that kept the last reference path
 
     def _previous_here(self, inp: PlanningInput) -> tuple[ReferencePath, float]:
         """The last reference path in the current ego frame, re-based so the ego is at s = 0,
@@ -201,16 +211,22 @@ class HierarchicalPlanner:
     def _reference(self, inp: PlanningInput, stages: dict[str, float]) -> tuple[ReferencePath, bool]:
         """The reference path in the current ego frame (ego at s = 0), and whether it is new."""
         cfg = self.config
+        late = (cfg.lower.budget == "wall" and self._kept < cfg.late_reuse_max
+                and self._ms_upper + self.mpcc.floor_ms > cfg.budget_ms)
         reuse = (self._path is not None and self._pose is not None and inp.world_pose is not None
-                 and self._cycle % cfg.replan_period != 0 and self._path.status is PathStatus.OK)
+                 and (self._cycle % cfg.replan_period != 0 or late) and self._path.status is PathStatus.OK)
         if reuse:
             path, offset = self._previous_here(inp)
             horizon = sum(cfg.lower.horizon.dts) * max(inp.ego.v, 1.0)
             if offset <= cfg.reuse_max_offset and path.length >= horizon:  # still valid: keep it
+                self._kept += 1
                 return path, False
+        self._kept = 0
         upper: dict[str, float] = {}
         try:
+            t0 = time.perf_counter()
             path = plan_reference(inp, cfg.upper, self._path, timings=upper)
+            self._ms_upper = lean_slow(self._ms_upper, 1e3 * (time.perf_counter() - t0))
         except Exception as exc:
             if self._path is None:
                 raise
@@ -262,7 +278,7 @@ def _solver_part(config: PlannerConfig) -> PlannerConfig:
     """``config`` with the fields :meth:`HierarchicalPlanner.retune` may change set to their defaults."""
     lower = dataclasses.replace(config.lower, weights=MPCCWeights(), budget_ms=MPCCConfig.budget_ms, budget="wall")
     return dataclasses.replace(config, mode="hmpc", blend_lambda=PlannerConfig.blend_lambda, filter_decay=PlannerConfig.filter_decay,
-                               budget_ms=PlannerConfig.budget_ms, lower=lower)
+                               budget_ms=PlannerConfig.budget_ms, late_reuse_max=PlannerConfig.late_reuse_max, lower=lower)
 
 
 def road_limits(road: RoadView) -> Limits:

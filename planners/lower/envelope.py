@@ -26,6 +26,7 @@ relaxed where the ego cannot meet it from z_0 at full braking, so the problem st
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -136,12 +137,15 @@ def lead_on_path(path: ReferencePath, obstacles: Sequence[ObstacleTrack], vehicl
         if ob.follower:
             continue
         st = np.asarray(ob.states, dtype=float)
+        near = 0.5 * (vehicle.width + ob.width)
+        k0 = int(np.argmin(np.hypot(st[0, 0] - px, st[0, 1] - py)))  # now first: most vehicles are no lead
+        if not (math.hypot(st[0, 0] - px[k0], st[0, 1] - py[k0]) < near and math.cos(st[0, 2] - phi[k0]) > 0.7
+                and 0 < k0 < len(s) - 1):
+            continue
         dist = np.hypot(st[:, 0, None] - px[None, :], st[:, 1, None] - py[None, :])  # (nodes, path samples)
         k = np.argmin(dist, axis=1)
-        on = dist[np.arange(len(k)), k] < 0.5 * (vehicle.width + ob.width)
+        on = dist[np.arange(len(k)), k] < near
         align = np.cos(st[:, 2] - phi[k])
-        if not (on[0] and align[0] > 0.7 and 0.0 < k[0] < len(s) - 1):
-            continue
         d = s[k] - semi_axis(ob) - vehicle.front_overhang
         d = np.where(on, d, np.inf)  # a node off the path (the lead turned away) asks nothing
         if best is None or d[0] < best[0][0]:

@@ -180,6 +180,14 @@ def _rollouts(dts: tuple[float, ...], vehicle: VehicleParams, pieces: int, order
     return BrakeRollouts(dts, vehicle, pieces, order, lookahead, n)
 
 
+def prepare_braking(path: ReferencePath, dts: Sequence[float], vehicle: VehicleParams, lookahead: float = 1.0) -> None:
+    """Build the rollouts :func:`braking_plan` uses for paths shaped like ``path`` (the first plan
+    alone, then the other three): about 0.1 s each, which no control cycle should pay."""
+    _, pieces, k = np.asarray(path.coeffs).shape
+    for n in (1, 3):
+        _rollouts(tuple(float(d) for d in dts), vehicle, int(pieces), int(k) - 1, float(lookahead), n)
+
+
 def _brake_rollouts(z0: np.ndarray, path: ReferencePath, dts: np.ndarray, vehicle: VehicleParams,
                     decel: np.ndarray, lookahead: float, lat_limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """B braking rollouts at once, one per (decel, lat_limit) pair (lat_limit inf: no curvature
@@ -208,7 +216,7 @@ def braking_plan(
     with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
     limited to lat_max / v^2 of (17e); the limit is dropped, and then the deceleration raised to
     the ego's full braking, only while the plan would collide or leave the road; the least bad
-    plan of the four (rolled out together) is returned, with True when it is not the first
+    plan of the four is returned (the other three are rolled out only when the first fails), with True when it is not the first
     (braking for an obstacle or the road's edge).  Never raises."""
     z0 = np.nan_to_num(np.asarray(z0, dtype=float))
     z0[2] = max(z0[2], 0.0)
@@ -216,19 +224,30 @@ def braking_plan(
     # in this order: at decel within (17e), without the curvature limit, then both at full braking
     decels = np.array([decel, decel, full, full])
     lats = np.array([vehicle.lat_max, np.inf, vehicle.lat_max, np.inf])
-    z, u = _brake_rollouts(z0, path, np.asarray(dts, dtype=float), vehicle, decels, lookahead, lats)
-    nb, n = z.shape[0], z.shape[1]
-    try:
-        flat = z.reshape(nb * n, 6)
-        bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
-        if obstacle_data is not None and active is not None and np.any(active):
-            nodes = z[:, 1:].reshape(nb * (n - 1), NX)  # every rollout's nodes 1..m against the same predictions
-            coll = node_collision_margin(nodes, np.tile(obstacle_data, (1, nb, 1)), active, vehicle,
-                                         n_circles).reshape(nb, n - 1).min(axis=1)
-            bad = bad + 10.0 * np.maximum(0.0, -coll)
-        bad = np.where(np.isfinite(bad), bad, np.inf)
-    except Exception:  # noqa: BLE001 - the checks must not stop the brake
-        bad = np.full(nb, np.inf)
+    dts = np.asarray(dts, dtype=float)
+
+    def badness(z: np.ndarray) -> np.ndarray:  # (plans, m + 1, 6) -> how far each leaves the road / ellipses
+        nb, n = z.shape[0], z.shape[1]
+        try:
+            flat = z.reshape(nb * n, 6)
+            bad = np.maximum(0.0, -boundary_margin(flat, path, vehicle, True).reshape(nb, n)[:, 1:].min(axis=1))
+            if obstacle_data is not None and active is not None and np.any(active):
+                nodes = z[:, 1:].reshape(nb * (n - 1), NX)  # every plan's nodes 1..m against the same predictions
+                coll = node_collision_margin(nodes, np.tile(obstacle_data, (1, nb, 1)), active, vehicle,
+                                             n_circles).reshape(nb, n - 1).min(axis=1)
+                bad = bad + 10.0 * np.maximum(0.0, -coll)
+            out: np.ndarray = np.where(np.isfinite(bad), bad, np.inf)
+        except Exception:  # noqa: BLE001 - the checks must not stop the brake
+            out = np.full(nb, np.inf)
+        return out
+
+    # the first alone (the rest are rolled out only when it collides or leaves the road: a fallback
+    # cycle's cost, 1.3 of 2.6 ms in a heavy overtake cycle)
+    z, u = _brake_rollouts(z0, path, dts, vehicle, decels[:1], lookahead, lats[:1])
+    bad = badness(z)
+    if bad[0] > 0.0:
+        z2, u2 = _brake_rollouts(z0, path, dts, vehicle, decels[1:], lookahead, lats[1:])
+        z, u, bad = np.concatenate([z, z2]), np.concatenate([u, u2]), np.concatenate([bad, badness(z2)])
     ok = np.flatnonzero(bad <= 0.0)
     best = int(ok[0]) if ok.size else int(np.argmin(bad))  # argmin of all-inf is the first plan
     return z[best], u[best], best != 0
