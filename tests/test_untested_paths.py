@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -53,7 +54,7 @@ def planner() -> HierarchicalPlanner:
 
 @pytest.mark.parametrize("period,upper_calls", [(1, 7), (3, 3)])
 def test_replan_period_reuses_the_reference_path(planner, monkeypatch, period, upper_calls):
-    planner.config = dataclasses.replace(planner.config, replan_period=period)
+    planner.config = dataclasses.replace(planner.config, replan_period=period, late_reuse_max=0)
     planner.reset()
     calls = _counting_upper(monkeypatch)
     results = _drive(planner, 7)
@@ -61,6 +62,36 @@ def test_replan_period_reuses_the_reference_path(planner, monkeypatch, period, u
     assert [r.replanned for r in results] == [k % period == 0 for k in range(7)]
     for r in results:
         assert r.status is PlanLevel.SHARED and all(math.isfinite(c) for c in r.command)
+        x, y, _ = r.path.evaluate(np.array([0.0]))[:3]
+        assert abs(float(x[0])) < 0.05 and abs(float(y[0])) < 0.05  # the kept path is moved: the ego is at s = 0
+
+
+@pytest.mark.parametrize("late_reuse_max,budget,replanned", [
+    (2, "wall", [True, False, False, True, False, False, True]),
+    (1, "wall", [True, False, True, False, True, False, True]),
+    (0, "wall", [True] * 7),
+    (2, "iterations", [True] * 7),  # plans that do not depend on the machine
+])
+def test_an_upper_level_that_would_end_the_cycle_late_keeps_the_last_path(planner, monkeypatch, late_reuse_max,
+                                                                          budget, replanned):
+    """An upper level slower than the whole budget: the kept path serves at most late_reuse_max
+    cycles in a row, and the lower level still solves on it."""
+    lower = dataclasses.replace(planner.config.lower, budget=budget)
+    monkeypatch.setattr(planner, "config", dataclasses.replace(planner.config, replan_period=1, budget_ms=5.0,
+                                                               late_reuse_max=late_reuse_max, lower=lower))
+    monkeypatch.setattr(planner.mpcc, "config", lower)  # both restored after the test
+    planner.reset()
+    inner = hierarchical.plan_reference
+
+    def slow_upper(*args, **kwargs):
+        time.sleep(0.012)  # 12 ms: its estimate alone is past the 5 ms budget
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(hierarchical, "plan_reference", slow_upper)
+    results = _drive(planner, 7)
+    assert [r.replanned for r in results] == replanned
+    for r in results:
+        assert r.status.solved and all(math.isfinite(c) for c in r.command)
         x, y, _ = r.path.evaluate(np.array([0.0]))[:3]
         assert abs(float(x[0])) < 0.05 and abs(float(y[0])) < 0.05  # the kept path is moved: the ego is at s = 0
 

@@ -58,6 +58,12 @@ from planners.types import (
 )
 
 
+def lean_slow(estimate: float, sample: float) -> float:
+    """A running estimate of a wall time that leans to the slow side: a slower sample raises it at
+    once to at least half of it, a faster one lowers it by a fifth of the difference."""
+    return max(0.8 * estimate + 0.2 * sample, 0.5 * sample)
+
+
 @dataclass(frozen=True)
 class MPCCWeights:
     """The trajectory planner's coefficients, Table 2 (defaults are the paper's values)."""
@@ -317,6 +323,7 @@ class MPCC:
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
         self._tol = _Tolerances(self.config)  # this cycle's accepted slack and check violation
         self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
+        self._ms_floor = 0.0  # wall time of a cycle's part no budget cuts: to its first attempt's end, then a fallback [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
 
@@ -417,6 +424,12 @@ class MPCC:
         self._last = plan
         return plan
 
+    @property
+    def floor_ms(self) -> float:
+        """What a solve takes at the least, as measured so far: its set-up and first attempt (one
+        real-time iteration, warm), which no budget cuts, then the fallback that may follow [ms]."""
+        return self._ms_floor
+
     # ---------------------------------------------------------------- internals
     def _bounds(self, ocp: OCP, z0: np.ndarray, active: np.ndarray, nodes: dict[str, np.ndarray] | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -498,12 +511,13 @@ class MPCC:
         chosen = self._select_obstacles([o for o in obstacles if not o.follower])
         t_build = time.perf_counter()
         solver = self._ready_solver(max(order, 1), len(chosen))  # built on first use: not part of the budget
+        built = time.perf_counter() - t_build
         # a cold cycle or one after a fallback (a streak) gets the recovery budget
         streak = self._warm is None or (self._last is not None and not self._last.status.solved)
         if streak:
             budget_ms *= cfg.recovery_budget_factor
         # the solves end early enough for the fallback levels to run within the budget after them
-        deadline = t0 + 1e-3 * (budget_ms - self._ms_fallback) + (time.perf_counter() - t_build)
+        deadline = t0 + 1e-3 * (budget_ms - self._ms_fallback) + built
         if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
             deadline = math.inf
         ocp, shape = solver.ocp, solver.ocp.shape
@@ -566,6 +580,8 @@ class MPCC:
                 out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
                                     short)
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
+                if first:
+                    self._ms_floor = lean_slow(self._ms_floor, 1e3 * (time.perf_counter() - t0 - built) + self._ms_fallback)
                 if one and out.why == "unsafe replay" and out.guess is not None and \
                         out.violation <= cfg.rti_retry_violation and \
                         time.perf_counter() + 1e-3 * self._expected_ms(1) <= deadline:
@@ -628,8 +644,7 @@ class MPCC:
         return self._ms_iter * iterations
 
     def _record_ms(self, ms: float, iterations: int) -> None:
-        per = ms / max(iterations, 1)
-        self._ms_iter = max(0.8 * self._ms_iter + 0.2 * per, 0.5 * per)
+        self._ms_iter = lean_slow(self._ms_iter, ms / max(iterations, 1))
 
     def _replay_allowance(self) -> np.ndarray:
         """What a replay may leave (14)/(16) by at nodes 1..m (MPCCConfig.replay_slope)."""
