@@ -15,11 +15,12 @@ tightest edge over the two pieces touching it: never outside the driving area at
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
 
+from planners.poly import piece_index
 from planners.poly import symbolic as poly_symbolic
 
 
@@ -117,10 +118,11 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
         raise ValueError("conservative_linear: every piece needs at least one sample")
     inward = np.array([[1.0], [-1.0]])  # B_l's segments must stay below its samples, B_r's above
     b = inward * np.stack([b_left, b_right])  # as lower bounds: the segments stay at or below b
-    b = np.minimum(b, np.minimum(np.c_[b[:, :1], b[:, :-1]], np.c_[b[:, 1:], b[:, -1:]]))
+    cat = partial(np.concatenate, axis=1)  # np.c_'s index tricks cost ~25 us a call
+    b = np.minimum(b, np.minimum(cat((b[:, :1], b[:, :-1])), cat((b[:, 1:], b[:, -1:]))))
     lo = np.minimum.reduceat(b, first, axis=1)  # per piece
-    flat = np.minimum(np.c_[lo[:, :1], lo], np.c_[lo, lo[:, -1:]])  # per break
-    piece = np.clip(np.searchsorted(breaks, s, side="right") - 1, 0, n_p - 1)
+    flat = np.minimum(cat((lo[:, :1], lo)), cat((lo, lo[:, -1:])))  # per break
+    piece = piece_index(breaks, s)
     t = (s - breaks[piece]) / (breaks[piece + 1] - breaks[piece])
 
     def excess(v: np.ndarray) -> np.ndarray:  # per piece: how far its segment passes a sample (>= 0)
@@ -130,7 +132,7 @@ def conservative_linear(s: np.ndarray, b_left: np.ndarray, b_right: np.ndarray, 
 
     def ends(per_piece: np.ndarray) -> np.ndarray:  # per break: the larger of its two pieces' (>= 0) values
         pad = np.zeros_like(per_piece[:, :1])
-        per_break: np.ndarray = np.maximum(np.c_[pad, per_piece], np.c_[per_piece, pad])
+        per_break: np.ndarray = np.maximum(cat((pad, per_piece)), cat((per_piece, pad)))
         return per_break
 
     chord = np.stack([np.interp(breaks, s, row) for row in b])
