@@ -427,7 +427,8 @@ class MPCC:
     @property
     def floor_ms(self) -> float:
         """What a solve takes at the least, as measured so far: its set-up and first attempt (one
-        real-time iteration, warm), which no budget cuts, then the fallback that may follow [ms]."""
+        real-time iteration, warm), which no budget cuts, then the fallback that may follow [ms];
+        0 until a warm real-time iteration ran (the ``sqp`` backend's first solve is cut by the deadline)."""
         return self._ms_floor
 
     # ---------------------------------------------------------------- internals
@@ -580,7 +581,7 @@ class MPCC:
                 out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
                                     short)
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
-                if first:
+                if one:  # a warm real-time iteration: what every cycle spends (a cold or full solve is cut by the deadline)
                     self._ms_floor = lean_slow(self._ms_floor, 1e3 * (time.perf_counter() - t0 - built) + self._ms_fallback)
                 if one and out.why == "unsafe replay" and out.guess is not None and \
                         out.violation <= cfg.rti_retry_violation and \
