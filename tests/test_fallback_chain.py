@@ -281,5 +281,32 @@ def test_a_plan_no_worse_than_the_present_state_is_accepted(present_tol, served)
     for _ in range(3):
         plan = planner.solve(EgoState(v=0.0), path, (car,), HumanInput())
         assert plan.status is served
-        assert plan.max_slack <= now + cfg.slack_tol  # never deeper in than it is
+        assert plan.max_slack <= max(now, cfg.slack_tol) + 1e-3  # never deeper in than it is
         assert np.max(plan.z[:, 0]) < 0.05  # and stays where it is
+
+
+
+def test_inside_an_ellipse_a_plan_may_be_as_deep_as_the_present_state_and_no_deeper():
+    """The present-state allowance raises the tolerances to what z0 leaves (14)/(16), and no
+    further: with the base tolerance added on top, each cycle's plan could go safety_tol deeper
+    than the last, and the ego crept into a queued car's ellipse and clipped its corner (overtake,
+    stress seed 30002: the replays accepted 0.015 -> 0.036 radii in three cycles). z0's margins are
+    evaluated only when a value is beyond the base tolerance."""
+    from planners.lower.mpcc import PRESENT_EPS, MPCCConfig, _Tolerances
+
+    cfg = MPCCConfig()
+    calls = []
+
+    def margins(bound: float, ellipse: float):
+        return lambda: calls.append(1) or (bound, ellipse)
+
+    inside = _Tolerances(cfg, margins(1.0, -0.05))  # 0.05 radii inside an ellipse, far from the road's edge
+    assert inside.safe(cfg.safety_tol) and not calls  # within the base tolerance: z0 is not looked at
+    assert inside.safe(0.05) and inside.safe(0.05 + 0.5 * PRESENT_EPS) and inside.slack_ok(0.05)
+    assert not inside.safe(0.05 + 2 * PRESENT_EPS) and not inside.slack_ok(0.06) and len(calls) == 1
+    outside = _Tolerances(cfg, margins(1.0, 0.3))
+    assert outside.safe(cfg.safety_tol) and not outside.safe(cfg.safety_tol + 2 * PRESENT_EPS)
+    edge = _Tolerances(cfg, margins(0.04, 0.3))  # the body 0.04 m from the edge, boundary_margin 0.1 asked
+    assert edge.slack_ok(cfg.boundary_margin - 0.04) and not edge.slack_ok(cfg.boundary_margin - 0.04 + 0.01)
+    deep = _Tolerances(cfg, margins(1.0, -0.5))  # beyond present_tol: capped there
+    assert deep.safe(cfg.present_tol) and not deep.safe(cfg.present_tol + 2 * PRESENT_EPS)

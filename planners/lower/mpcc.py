@@ -126,9 +126,9 @@ class MPCCConfig:
     slack_l2: float = bounded(1e2, gt=0.0)  # L2 penalty on the same slack
     slack_tol: float = bounded(0.02, gt=0.0, max=0.2)  # slack above this counts as a failed solve [m for (14), ellipse radii for (16)]
     safety_tol: float = bounded(0.02, gt=0.0, max=0.2)  # tolerance of the numpy check of a shifted fallback plan
-    # slack and check tolerances grow by what the present state itself leaves (14)/(16), up to this
-    # [m, ellipse radii]: a plan no worse than where the ego is passes (0: never; with slack_tol at
-    # most 0.2, as for slack_tol alone)
+    # slack and check tolerances rise to what the present state itself leaves (14)/(16), up to this
+    # [m, ellipse radii]: a plan no worse than where the ego is passes, none deeper in (0: never;
+    # with slack_tol at most 0.2, as for slack_tol alone)
     present_tol: float = bounded(0.1, min=0.0, max=0.18)
     # (17e) is planned this fraction inside lat_max: the simulated car, between the nodes and off the
     # model, went up to 1.8 % past a plan at the bound (stress seed 7100: 0.611 m/s^2 against 0.6)
@@ -241,11 +241,17 @@ _Guess = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
 _Data = tuple[list[float], np.ndarray, np.ndarray, tuple[float, float], np.ndarray]
 
 
+PRESENT_EPS = 1e-3  # how much deeper than the present state a plan may be (14)/(16) [m, ellipse radii]
+
+
 class _Tolerances:
-    """One cycle's accepted slack (slack_tol) and numpy-check violation (safety_tol), each widened
-    by what the present state z0 itself leaves (14)/(16), up to present_tol: a plan no worse than
-    where the ego is passes. z0's margins (0.5-1.4 ms of numpy) are evaluated only for a value
-    between a base tolerance and its widest, which few cycles see."""
+    """One cycle's accepted slack (slack_tol) and numpy-check violation (safety_tol), each raised
+    to what the present state z0 itself leaves (14)/(16), up to present_tol: a plan no worse than
+    where the ego is passes, and none deeper in. (The base tolerance added on top of z0's let
+    every cycle's plan go safety_tol deeper than the last: overtake, stress seed 30002, the ego
+    inside a queued car's ellipse crept 0.015 -> 0.036 radii in three cycles and clipped its
+    corner.) z0's margins (0.5-1.4 ms of numpy) are evaluated only for a value between a base
+    tolerance and the widest, which few cycles see."""
 
     def __init__(self, cfg: MPCCConfig, margins: Callable[[], tuple[float, float]] | None = None) -> None:
         self._cfg, self._margins = cfg, margins
@@ -260,15 +266,17 @@ class _Tolerances:
             def now(margin: float) -> float:
                 return min(cfg.present_tol, max(0.0, margin - bound, -ellipse))
 
-            self._widened = cfg.slack_tol + now(cfg.boundary_margin), cfg.safety_tol + now(0.0)
+            # PRESENT_EPS: a plan that holds the present state needs its slack to the solver's precision
+            self._widened = (max(cfg.slack_tol, now(cfg.boundary_margin) + PRESENT_EPS),
+                             max(cfg.safety_tol, now(0.0) + PRESENT_EPS))
         return self._widened
 
     def slack_ok(self, slack: float) -> bool:
-        return slack <= self._cfg.slack_tol or (slack <= self._cfg.slack_tol + self._cfg.present_tol
+        return slack <= self._cfg.slack_tol or (slack <= self._cfg.present_tol + PRESENT_EPS
                                                 and slack <= self._widen()[0])
 
     def safe(self, violation: float) -> bool:
-        return violation <= self._cfg.safety_tol or (violation <= self._cfg.safety_tol + self._cfg.present_tol
+        return violation <= self._cfg.safety_tol or (violation <= self._cfg.present_tol + PRESENT_EPS
                                                      and violation <= self._widen()[1])
 
 
