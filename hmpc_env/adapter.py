@@ -197,7 +197,15 @@ class PlannerAdapter:
             score = [(tr.follower, float(np.nanmin(np.hypot(st[:, 0] - nominal[:, 0], st[:, 1] - nominal[:, 1])
                                                    + cfg.relevance_time_weight * times, initial=np.inf)))
                      for tr, (_, st) in zip(tracks, predicted)]
-            tracks = [tracks[k] for k in sorted(range(len(tracks)), key=score.__getitem__)[: cfg.max_obstacles]]
+            order = sorted(range(len(tracks)), key=score.__getitem__)
+            keep = order[: cfg.max_obstacles]
+            # the nearest follower comes too when it was cut: it bounds no plan (the MPCC drops it), but
+            # the upper level paces a goal's window ahead of it (USA_US101-4's follower 6 m behind was
+            # the fifth vehicle, unseen, and ran into the ego pacing at 2.7 m/s to its 3.0)
+            behind = [k for k in order[cfg.max_obstacles:] if tracks[k].follower]
+            if behind and not any(tracks[k].follower for k in keep):
+                keep.append(min(behind, key=lambda k: -float(tracks[k].states[0, 0])))
+            tracks = [tracks[k] for k in keep]
         return tuple(tracks)
 
     def ego_nominal(self, times: np.ndarray) -> np.ndarray:

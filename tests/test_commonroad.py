@@ -218,3 +218,35 @@ def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name)
 
     row = run_scenario({"path": str(shared_scenario(name)), "controller": "auto", "out": str(tmp_path)})
     assert row["counted"] and row["solved"], row["reason"]
+
+
+def test_a_recorded_follower_cut_by_the_selection_still_paces_the_goal_window(shared_scenario):
+    """USA_US101-4's recorded follower (6-12 m behind, 3 m/s at the end) was the fifth vehicle by
+    relevance, cut from the planner's input, and the ego paced to its goal window at 2.7 m/s; the
+    nearest follower now comes along (it bounds no plan of the lower level) and the pace to the
+    window keeps its front behind the ego until the window opens."""
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from hmpc_env.policy import planner_config_for
+    from planners.upper.planner import plan_reference
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("USA_US101-4_1_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    config = planner_config_for(env)
+    adapter = PlannerAdapter(env, horizon=config.lower.horizon, config=base.scenario.adapter)
+    inp = adapter.planning_input()
+    assert len(inp.obstacles) > base.scenario.adapter.max_obstacles
+    follower = next(o for o in inp.obstacles if o.follower)
+    assert follower.states[0, 0] < -5.0 and np.all(np.isfinite(follower.states[:, 3]))
+    goal = inp.road.goal
+    pace = 0.5 * (goal.start + goal.end) / goal.opens
+    alone = plan_reference(replace(inp, obstacles=tuple(o for o in inp.obstacles if not o.follower)), config.upper)
+    assert alone.v_ref == pytest.approx(pace)
+    paced = plan_reference(inp, config.upper)
+    assert paced.v_ref > pace + 0.5  # the follower's mean predicted speed less what its gap allows
+    env.close()

@@ -67,6 +67,8 @@ class UpperConfig:
     alpha_route: float = bounded(5.0, min=0.0)
     # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     stop_decel: float = bounded(1.5, gt=0.0)
+    # beyond Sec. 3.1.4: the pace to a goal's window keeps a follower this far behind [m]
+    follower_gap: float = bounded(1.0, min=0.0, lt=math.inf)
     fit_pieces: int = bounded(24, min=1)  # measured: 24 cubic C2 pieces fit within a few cm where one 8th-order
     fit_order: int = bounded(3, min=1)  # polynomial (Remark 3.3) misses by 0.5-0.9 m (benchmarks/upper_level.py)
     fit_first_piece: float = bounded(2.5, min=0.0)  # [m] first piece after the ego; later ones grow geometrically
@@ -195,6 +197,26 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     return plan.path
 
 
+def _ahead_of_followers(inp: PlanningInput, cfg: UpperConfig, opens: float) -> float:
+    """The slowest pace that keeps each follower's front ``follower_gap`` behind the ego's rear
+    until a goal's window opens, at the follower's mean predicted speed (0 without one): a
+    follower's distance is its own duty, but a recorded one does not react, and the pace to the
+    window (slower than the traffic) got the ego rear-ended (USA_US101-4: 2.7 m/s, the recorded
+    follower 3.0 m/s from 6 m behind)."""
+    need = 0.0
+    half = 0.5 * cfg.vehicle.length
+    for ob in inp.obstacles:
+        if not ob.follower:
+            continue
+        st = np.asarray(ob.states, dtype=float)
+        speed = st[np.isfinite(st[:, 3]), 3]
+        if not len(speed) or not np.isfinite(st[0, 0]):
+            continue
+        gap = -float(st[0, 0]) - half - 0.5 * ob.length - cfg.follower_gap
+        need = max(need, float(np.mean(speed)) - max(gap, 0.0) / opens)
+    return need
+
+
 def lanes_to_route(road: RoadView, lanes: np.ndarray, stations: np.ndarray) -> np.ndarray:
     """Lane changes each endpoint still needs to reach the route's lane (LaneView.lanes_to_route)."""
     out = np.zeros(len(lanes))
@@ -271,7 +293,8 @@ def _fit_path(inp: PlanningInput, cfg: UpperConfig, lat: Lattice, spirals: Spira
                             stop_decel=cfg.stop_decel)
     goal = road.goal
     if goal is not None and goal.opens > 0.0:  # beyond Sec. 3.1.4: reach the goal region's middle as its window opens
-        v_ref = min(v_ref, max(0.5 * (goal.start + goal.end), 0.0) / goal.opens)
+        v_ref = min(v_ref, max(max(0.5 * (goal.start + goal.end), 0.0) / goal.opens,
+                               _ahead_of_followers(inp, cfg, goal.opens)))
     path = ReferencePath(breaks=breaks, coeffs=coeffs, v_ref=v_ref,
                          lane_ids=tuple(int(v) for v in lat.lane_id[nodes]),
                          fit_error=fit_error, status=status)
