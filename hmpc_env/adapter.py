@@ -31,9 +31,10 @@ from planners.types import (
 TIGHT_CURVATURE = 1.0 / 15.0  # [1/m]
 
 
-def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
-    """Map-frame samples along a chain of lane spans, with per-sample lane metadata."""
-    cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane")}
+def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float, room=None):
+    """Map-frame samples along a chain of lane spans, with per-sample lane metadata; ``room(index,
+    s)``, when given, is the road beyond each edge ((left, right) arrays, or None: none)."""
+    cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane", "rl", "rr")}
     for k, span in enumerate(spans):
         lane = net.lane(span.index)
         # the upper level treats lanes as straight between samples: halve the spacing in tight curves
@@ -55,6 +56,9 @@ def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
         cols["cl"].append(lane.meta.change_left.sample(s).astype(bool) & has_left)
         cols["cr"].append(lane.meta.change_right.sample(s).astype(bool) & has_right)
         cols["lane"].append([span.index] * len(s))
+        extra = room(span.index, s) if room is not None else None
+        cols["rl"].append(np.zeros(len(s)) if extra is None else extra[0])
+        cols["rr"].append(np.zeros(len(s)) if extra is None else extra[1])
     out = {k: np.concatenate(v) if k != "lane" else [i for part in v for i in part] for k, v in cols.items()}
     out["h"] = np.unwrap(out["h"])
     return out
@@ -118,11 +122,15 @@ class PlannerAdapter:
         f, t, _ = pos.index
         edge = [(f, t, i) for i in range(len(net.graph[f][t])) if (f, t, i) in env.area.lanes]
         ego_xy = env.vehicle.position
+        # the env's road-boundary test, where it has one (CommonRoad), for the connectors' edges
+        edge_room = getattr(env, "edge_room", None)
+        room = None if edge_room is None or cfg.junction_edge_room <= 0.0 else (
+            lambda index, s: edge_room(index, s, cfg.junction_edge_room))
         chains = []
         for index in edge:
             lon, _ = net.lane(index).local_coordinates(ego_xy)
             spans = net.chain_ahead(index, lon, cfg.lookahead, route, behind=cfg.behind)
-            chains.append((index, _sample_chain(net, spans, cfg.spacing)))
+            chains.append((index, _sample_chain(net, spans, cfg.spacing, room)))
         ego_k = edge.index(pos.index)
         ref = chains[ego_k][1]
         rx, ry, _ = map_to_ego(ref["x"], ref["y"], ref["h"], pose)
@@ -152,7 +160,8 @@ class PlannerAdapter:
                 key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
                 x=x, y=y, heading=h, kappa=c["kappa"], width=c["w"], speed_limit=c["v"],
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right,
-                lanes_to_route=to_route))
+                lanes_to_route=to_route,
+                room_left=c["rl"] if c["rl"].any() else None, room_right=c["rr"] if c["rr"].any() else None))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
         g = getattr(env, "goal_on_route", None)  # a goal region, in distances before the route's end
         goal = None if g is None else Goal(start=pos.remaining - g["start"], end=pos.remaining - g["end"],

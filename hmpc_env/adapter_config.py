@@ -27,6 +27,12 @@ class AdapterConfig:
     # its present speed: a car slowing in a queue ahead was predicted to drive on at 1.3 m/s while it
     # stopped, and the ego's accepted plans braked too late; accelerating vehicles keep their speed
     predict_braking: bool = True
+    # a junction connector's edge that is no curb (road goes on beyond it, as the env's road-boundary
+    # test says: CommonRoad's) moves out by this much in the driving area, so the MPCC's boundary_margin
+    # is kept from the road's edge there, not from the connector's (a T-junction's 5 m radius in a
+    # 3.2 m lane left the body 6 cm of the 10 cm margin, and the braking fallback stopped the ego
+    # in the crossing) [m]; 0: the connector's edges bound the driving area
+    junction_edge_room: float = bounded(0.1, min=0.0, max=0.5)
     # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
     # area (its connector), see hmpc_env.junction.JunctionRule._decide; while the ego yields it sees a stop
     # line, a stationary virtual obstacle, stop_line_gap before the area

@@ -25,15 +25,18 @@ LANE_OFFSET = 1.0e6  # [m] between lanes in the concatenated coordinates; far be
 
 
 def _edges(skey: np.ndarray, lane: np.ndarray, width: np.ndarray, code: np.ndarray,
-           st_lo: np.ndarray, st_hi: np.ndarray) -> np.ndarray:
+           st_lo: np.ndarray, st_hi: np.ndarray, room: np.ndarray | None = None) -> np.ndarray:
     """Centre -> driving-area edge on one side for every sample (concatenated arrays), >= 0.
 
     Sample of lane i: w_i / 2, plus, where ``code`` (the neighbour on that side into which a
-    change is permitted, else -1) is j, w_j / 2 + lane j's own edge at the same station. A
-    fixed-point iteration: after k rounds chains of k permitted changes are complete.
+    change is permitted, else -1) is j, w_j / 2 + lane j's own edge at the same station, else
+    ``room`` (LaneView.room_left / room_right, 0 where None). A fixed-point iteration: after k
+    rounds chains of k permitted changes are complete.
     """
-    half: np.ndarray = width / 2.0
     has = code >= 0
+    half: np.ndarray = width / 2.0
+    if room is not None:
+        half = half + np.where(has, 0.0, room)
     if not has.any():
         return half
     j = code[has]
@@ -120,6 +123,20 @@ class RoadGeometry:
             raise ValueError(f"LaneView {bad!r}: station must increase and width must be > 0")
         st_lo = np.array([float(ln.station[0]) for ln in lanes])
         st_hi = np.array([float(ln.station[-1]) for ln in lanes])
+        rooms: list[np.ndarray | None] = []
+        for side in ("left", "right"):
+            given = [getattr(ln, f"room_{side}") for ln in lanes]
+            if all(r is None for r in given):
+                rooms.append(None)
+                continue
+            for ln, r in zip(lanes, given, strict=True):
+                if r is not None and len(r) != len(ln.station):
+                    raise ValueError(f"LaneView {ln.key!r}: field room_{side} has length {len(r)}, "
+                                     f"station has {len(ln.station)}")
+            room = cat([np.zeros(len(ln.station)) if r is None else np.asarray(r, float) for ln, r in zip(lanes, given, strict=True)])
+            if not np.all(room >= 0.0):
+                raise ValueError(f"RoadView: room_{side} must be >= 0")
+            rooms.append(room)
         codes = []
         for side in ("left", "right"):
             nb = cat([ln.left if side == "left" else ln.right for ln in lanes]).astype(int)
@@ -132,8 +149,8 @@ class RoadGeometry:
             road=road, arc=arc, skey=skey, x=x, y=y, heading=heading, cos=np.cos(heading),
             sin=np.sin(heading), kappa=cat([ln.kappa for ln in lanes]).astype(float), width=width,
             speed_limit=cat([ln.speed_limit for ln in lanes]).astype(float),
-            left_edge=_edges(skey, lane, width, codes[0], st_lo, st_hi),
-            right_edge=-_edges(skey, lane, width, codes[1], st_lo, st_hi),
+            left_edge=_edges(skey, lane, width, codes[0], st_lo, st_hi, rooms[0]),
+            right_edge=-_edges(skey, lane, width, codes[1], st_lo, st_hi, rooms[1]),
             code_left=codes[0], code_right=codes[1], lane=lane, lo=arc[start[:-1]],
             hi=arc[start[1:] - 1], st_lo=st_lo, st_hi=st_hi, start=start,
             index=np.arange(len(arc), dtype=float))

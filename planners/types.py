@@ -225,6 +225,10 @@ class LaneView:
     right: np.ndarray  # (n,) int: index of the right neighbour, -1 if none
     lanes_to_route: np.ndarray | None = None  # (n,) int: lane changes still needed to be in the lane
     # the route wants (0: in it; None: the route takes any lane)
+    # (n,) road beyond the lane's own edge on that side, where no permitted change leads on [m]:
+    # beyond Sec. 2.1.4, a junction's connector, whose edges are no curb (None: 0, the edge is the road's)
+    room_left: np.ndarray | None = None
+    room_right: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

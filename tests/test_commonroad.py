@@ -250,3 +250,45 @@ def test_a_recorded_follower_cut_by_the_selection_still_paces_the_goal_window(sh
     paced = plan_reference(inp, config.upper)
     assert paced.v_ref > pace + 0.5  # the follower's mean predicted speed less what its gap allows
     env.close()
+
+
+def test_a_junction_connectors_edges_that_are_no_curb_widen_the_driving_area(shared_scenario):
+    """ZAM_Tjunction-1_18's left turn (a 5 m radius in a 3.2 m connector): where road goes on beyond
+    the connector's edge (the checker's road boundary, any lanelet), the road view gives it
+    junction_edge_room, so the MPCC's boundary_margin is kept from the road's edge; a curb (the
+    approach road's right edge, continued into the connector) and the lanes before the junction
+    keep their own edges."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from planners.geometry import RoadGeometry
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    room = base.scenario.adapter.junction_edge_room
+    assert room > 0.0
+    view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
+    lane = view.lanes[view.ego_lane]
+    assert lane.room_left is not None and lane.room_right is not None
+    net = base.road.network
+    spans = net.chain_ahead(base.route_position.index, base.route_position.longitudinal, 60.0, base.route_for_chain)
+    conn = next(sp for sp in spans if net.lane(sp.index).meta.junction is not None)
+    begins = -base.route_position.longitudinal + net.lane(spans[0].index).length  # the connector's first station
+    inside = (lane.station > begins + 2.0) & (lane.station < begins + net.lane(conn.index).length - 2.0)
+    assert np.all(lane.room_left[~inside & (lane.station < begins - 1.0)] == 0.0)  # the approach: its own edges
+    assert np.all(lane.room_left[inside] == room)  # the junction's interior on the left of the left turn
+    right = lane.room_right[inside]  # on the right the approach road's curb, then the crossing lanes
+    assert (right[:5] == 0.0).all() and (right[-10:] == room).all()
+    plain = RoadGeometry.from_view(replace_rooms(view))
+    wide = RoadGeometry.from_view(view)
+    k = wide.lane == view.ego_lane
+    assert np.allclose(wide.left_edge[k] - plain.left_edge[k], lane.room_left)
+    env.close()
+
+
+def replace_rooms(view):
+    from dataclasses import replace
+
+    return replace(view, lanes=tuple(replace(ln, room_left=None, room_right=None) for ln in view.lanes))

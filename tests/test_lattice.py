@@ -144,3 +144,26 @@ def test_astar_reports_no_path():
     row = np.array([0, 1, 2])
     res = astar(row, np.array([[0, 1], [1, 2]]), np.array([1.0, np.inf]), 0, 2)
     assert res.status == "no_path" and res.nodes == () and res.cost == np.inf
+
+
+def test_road_beyond_a_lane_edge_widens_the_driving_area_only_where_no_change_leads_on():
+    # LaneView.room_left / room_right (a junction connector's edges, which are no curb) move the
+    # outermost edge out; where a permitted change continues into a neighbour, its edge rules
+    from dataclasses import replace
+
+    view = multilane_view(n_lanes=2, ego_lane=0, width=3.5)
+    plain = RoadGeometry.from_view(view)
+    inner = 0 if (view.lanes[0].left >= 0).all() else 1  # the lane with a left neighbour
+    outer = 1 - inner
+    n = [len(ln.station) for ln in view.lanes]
+    lanes = list(view.lanes)
+    lanes[inner] = replace(lanes[inner], room_left=np.full(n[inner], 0.3))  # a change leads on: ignored
+    wide = RoadGeometry.from_view(replace(view, lanes=tuple(lanes)))
+    np.testing.assert_allclose(wide.left_edge, plain.left_edge)
+    lanes[outer] = replace(lanes[outer], room_left=np.full(n[outer], 0.1))  # the outermost edge: moved
+    wide = RoadGeometry.from_view(replace(view, lanes=tuple(lanes)))
+    np.testing.assert_allclose(wide.left_edge, plain.left_edge + 0.1)  # both lanes' edge is the outer one's
+    np.testing.assert_allclose(wide.right_edge, plain.right_edge)
+    with pytest.raises(ValueError, match="room_left must be >= 0"):
+        RoadGeometry.from_view(replace(view, lanes=(replace(view.lanes[0], room_left=np.full(n[0], -1.0)),
+                                                    *view.lanes[1:])))

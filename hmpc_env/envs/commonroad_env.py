@@ -130,6 +130,32 @@ class CommonRoadEnv(HMPCEnv):
         step = self.start_step + int(round(self.time * self.scenario.policy_frequency))
         return ks_state(self.vehicle.state, self.params, step)
 
+    def edge_room(self, index, s: np.ndarray, room: float, ds: float = 0.5) -> tuple[np.ndarray, np.ndarray] | None:
+        """(left, right) road beyond a junction connector's edges at its stations ``s``: ``room``
+        where a strip 2 ``room`` wide beyond the edge is clear of the road boundary (the checker's:
+        any lanelet is road), else 0; None off junctions. A connector's edges are where its own
+        lanelet ends, mostly not the road's (the adapter's junction_edge_room). Cached per lane."""
+        net = self.road.network
+        lane = net.lane(index)
+        if lane.meta.junction is None:
+            return None
+        key = (index, room, ds)
+        cache = self.__dict__.setdefault("_edge_room", {})
+        if key not in cache or cache[key][0] is not self.road:
+            grid = np.arange(0.0, lane.length + ds, ds)
+            pts, heading, width = lane.map_points(grid), lane.map_heading(grid), lane.widths(grid)
+            sides = []
+            for sign in (1.0, -1.0):  # left, right of the lane's heading (map frame)
+                off = sign * (0.5 * width + room)
+                free = [not self.problem.off_road(float(x - o * np.sin(h)), float(y + o * np.cos(h)), float(h), ds, 2.0 * room)
+                        for (x, y), h, o in zip(pts, heading, off, strict=True)]
+                sides.append(np.where(free, room, 0.0))
+            cache[key] = (self.road, grid, sides)
+        _, grid, sides = cache[key]
+        k = np.clip(np.searchsorted(grid, np.asarray(s, float)), 1, len(grid) - 1)
+        left, right = (np.minimum(side[k - 1], side[k]) for side in sides)  # the tighter neighbour
+        return left, right
+
     def _measure(self) -> dict:
         """The base metrics, but arrival is the planning problem's goal and off-road is CommonRoad's:
         the body touching the road boundary (the checker's test), not leaving the route's lanes."""
