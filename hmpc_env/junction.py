@@ -66,6 +66,11 @@ class _Blocker:
     t_out: float
     ego_from: float
     ego_to: float
+    # a recorded vehicle's: where its body comes near the ego's (its centre's nearest points on the
+    # area, give or take half its length, within ego_from..ego_to: every area point within reach of
+    # its centre counts the lateral reach along the line as well, 5 m each way on a crossing); the
+    # gap check times the ego over it, a hard stop keeps short of ego_from. None: a predicted one
+    near: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -145,9 +150,12 @@ class JunctionRule:
         at ``yield_accel`` up to the speed limit and the envelope sqrt(lat_max / |kappa|) of
         the route's curvature; a conflicting vehicle at constant speed along its lane (every
         branch, where its route does not decide) blocks the gap when it is in the conflict
-        during [t_enter - yield_margin, t_exit + yield_margin]; a stopped one blocks when it is
-        in it already. A stopped or slow vehicle within the ego's length after the exit also
-        blocks (the ego would have to stop inside).
+        during [t_enter - yield_margin, t_exit + yield_margin], a recorded one (its future
+        exact) while the ego's body is on the stretch of the area its path comes near, with
+        yield_margin either side (the ego's front there as soon as at accel_max, its rear gone
+        no later than at yield_accel); a stopped one blocks when it is in it already. A stopped
+        or slow vehicle within the ego's length after the exit also blocks (the ego would have
+        to stop inside).
 
         Decisions, with their states kept over the cycles (``_decision``):
 
@@ -353,12 +361,27 @@ class JunctionRule:
         st, t = self._profile(area, speed, cfg.yield_accel, area.end + half + 1.0)
         t_enter = float(np.interp(area.start - half, st, t)) if area.start - half > 0 else 0.0
         t_exit = float(np.interp(area.end + half, st, t))
+        fast = None
         blockers = []
         for v in env.road.vehicles:
             if v is env.vehicle or getattr(v, "lane_index", None) is None:
                 continue
             for hit in self._occupancy(v, area, t_exit + cfg.yield_margin):
-                if hit.t_in < t_exit + cfg.yield_margin and hit.t_out > t_enter - cfg.yield_margin:
+                e_in, e_out = t_enter, t_exit  # a predicted vehicle: the ego's whole crossing
+                if hit.near is not None:
+                    # a recorded one knows its future (exact, as in eq. (15)'s ellipse): the ego's body
+                    # is on the stretch of the area its path comes near from its front reaching it to
+                    # its rear leaving it, not for its whole crossing (ZAM_Tjunction-1_18's 25 m left
+                    # turn: two cars crossing its far part 7.5 s and 9.3 s later kept it waiting until
+                    # its goal had closed); the front may be there as soon as at full acceleration
+                    # (v_ref is the speed limit: a committed ego takes it at accel_max), the rear
+                    # gone no later than at yield_accel
+                    front = area.start + hit.near[0] - half
+                    if fast is None:
+                        fast = self._profile(area, speed, self.params.accel_max, area.end + half + 1.0)
+                    e_in = float(np.interp(front, *fast)) if front > 0.0 else 0.0
+                    e_out = float(np.interp(area.start + hit.near[1] + half, st, t))
+                if hit.t_in < e_out + cfg.yield_margin and hit.t_out > e_in - cfg.yield_margin:
                     blockers.append(hit)
                     break
         exit_free = self._exit_free(area)
@@ -449,9 +472,12 @@ class JunctionRule:
             return []
         k = np.nonzero(close)[0]
         cols = np.nonzero((d[k] < reach).any(axis=0))[0]
+        along, half = stations[nearest[k]], 0.5 * float(vehicle.LENGTH)
         t_out = float(times[k[-1]] + dt) if k[-1] < len(times) - 1 else np.inf
-        return [_Blocker(ident=id(vehicle), t_in=float(times[k[0]]), t_out=t_out,
-                         ego_from=float(stations[cols.min()]), ego_to=float(stations[cols.max()]))]
+        wide = (float(stations[cols.min()]), float(stations[cols.max()]))
+        near = (max(float(along.min()) - half, wide[0]), min(float(along.max()) + half, wide[1]))
+        return [_Blocker(ident=id(vehicle), t_in=float(times[k[0]]), t_out=t_out, ego_from=wide[0], ego_to=wide[1],
+                         near=near)]
 
     def _area_line(self, area: _Area) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """The area's centre line every 0.5 m: map points, stations from the area's start,

@@ -212,6 +212,9 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
     "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader
     "USA_US101-23_1_T-1.xml",  # three lane changes left, past its lane's off-ramp, into a 2 m goal
+    # a 25 m left-turn connector: it goes before both crossing cars (they cross its far part later) and
+    # through a 5 m radius in a 3.2 m lanelet (its edges are no curb); yielding reached the goal too late
+    "ZAM_Tjunction-1_18_T-1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
