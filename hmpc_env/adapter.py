@@ -31,9 +31,10 @@ from planners.types import (
 TIGHT_CURVATURE = 1.0 / 15.0  # [1/m]
 
 
-def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
-    """Map-frame samples along a chain of lane spans, with per-sample lane metadata."""
-    cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane")}
+def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float, room=None):
+    """Map-frame samples along a chain of lane spans, with per-sample lane metadata; ``room(index,
+    s)``, when given, is the road beyond each edge ((left, right) arrays, or None: none)."""
+    cols = {k: [] for k in ("x", "y", "h", "kappa", "w", "v", "cl", "cr", "lane", "rl", "rr")}
     for k, span in enumerate(spans):
         lane = net.lane(span.index)
         # the upper level treats lanes as straight between samples: halve the spacing in tight curves
@@ -55,6 +56,9 @@ def _sample_chain(net: LaneNetwork, spans: list[LaneSpan], spacing: float):
         cols["cl"].append(lane.meta.change_left.sample(s).astype(bool) & has_left)
         cols["cr"].append(lane.meta.change_right.sample(s).astype(bool) & has_right)
         cols["lane"].append([span.index] * len(s))
+        extra = room(span.index, s) if room is not None else None
+        cols["rl"].append(np.zeros(len(s)) if extra is None else extra[0])
+        cols["rr"].append(np.zeros(len(s)) if extra is None else extra[1])
     out = {k: np.concatenate(v) if k != "lane" else [i for part in v for i in part] for k, v in cols.items()}
     out["h"] = np.unwrap(out["h"])
     return out
@@ -118,11 +122,15 @@ class PlannerAdapter:
         f, t, _ = pos.index
         edge = [(f, t, i) for i in range(len(net.graph[f][t])) if (f, t, i) in env.area.lanes]
         ego_xy = env.vehicle.position
+        # the env's road-boundary test, where it has one (CommonRoad), for the connectors' edges
+        edge_room = getattr(env, "edge_room", None)
+        room = None if edge_room is None or cfg.junction_edge_room <= 0.0 else (
+            lambda index, s: edge_room(index, s, cfg.junction_edge_room))
         chains = []
         for index in edge:
             lon, _ = net.lane(index).local_coordinates(ego_xy)
             spans = net.chain_ahead(index, lon, cfg.lookahead, route, behind=cfg.behind)
-            chains.append((index, _sample_chain(net, spans, cfg.spacing)))
+            chains.append((index, _sample_chain(net, spans, cfg.spacing, room)))
         ego_k = edge.index(pos.index)
         ref = chains[ego_k][1]
         rx, ry, _ = map_to_ego(ref["x"], ref["y"], ref["h"], pose)
@@ -152,7 +160,8 @@ class PlannerAdapter:
                 key=f"{meta.road_id}/{meta.section}/{meta.lane_id}", lane_id=meta.lane_id, station=station,
                 x=x, y=y, heading=h, kappa=c["kappa"], width=c["w"], speed_limit=c["v"],
                 change_left=c["cl"] & (left >= 0), change_right=c["cr"] & (right >= 0), left=left, right=right,
-                lanes_to_route=to_route))
+                lanes_to_route=to_route,
+                room_left=c["rl"] if c["rl"].any() else None, room_right=c["rr"] if c["rr"].any() else None))
         stop = pos.remaining if pos.remaining < cfg.lookahead else None
         g = getattr(env, "goal_on_route", None)  # a goal region, in distances before the route's end
         goal = None if g is None else Goal(start=pos.remaining - g["start"], end=pos.remaining - g["end"],
@@ -197,7 +206,15 @@ class PlannerAdapter:
             score = [(tr.follower, float(np.nanmin(np.hypot(st[:, 0] - nominal[:, 0], st[:, 1] - nominal[:, 1])
                                                    + cfg.relevance_time_weight * times, initial=np.inf)))
                      for tr, (_, st) in zip(tracks, predicted)]
-            tracks = [tracks[k] for k in sorted(range(len(tracks)), key=score.__getitem__)[: cfg.max_obstacles]]
+            order = sorted(range(len(tracks)), key=score.__getitem__)
+            keep = order[: cfg.max_obstacles]
+            # the nearest follower comes too when it was cut: it bounds no plan (the MPCC drops it), but
+            # the upper level paces a goal's window ahead of it (USA_US101-4's follower 6 m behind was
+            # the fifth vehicle, unseen, and ran into the ego pacing at 2.7 m/s to its 3.0)
+            behind = [k for k in order[cfg.max_obstacles:] if tracks[k].follower]
+            if behind and not any(tracks[k].follower for k in keep):
+                keep.append(min(behind, key=lambda k: -float(tracks[k].states[0, 0])))
+            tracks = [tracks[k] for k in keep]
         return tuple(tracks)
 
     def ego_nominal(self, times: np.ndarray) -> np.ndarray:

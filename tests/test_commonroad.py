@@ -212,9 +212,86 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
     "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader
     "USA_US101-23_1_T-1.xml",  # three lane changes left, past its lane's off-ramp, into a 2 m goal
+    # a 25 m left-turn connector: it goes before both crossing cars (they cross its far part later) and
+    # through a 5 m radius in a 3.2 m lanelet (its edges are no curb); yielding reached the goal too late
+    "ZAM_Tjunction-1_18_T-1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
 
     row = run_scenario({"path": str(shared_scenario(name)), "controller": "auto", "out": str(tmp_path)})
     assert row["counted"] and row["solved"], row["reason"]
+
+
+def test_a_recorded_follower_cut_by_the_selection_still_paces_the_goal_window(shared_scenario):
+    """USA_US101-4's recorded follower (6-12 m behind, 3 m/s at the end) was the fifth vehicle by
+    relevance, cut from the planner's input, and the ego paced to its goal window at 2.7 m/s; the
+    nearest follower now comes along (it bounds no plan of the lower level) and the pace to the
+    window keeps its front behind the ego until the window opens."""
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from hmpc_env.policy import planner_config_for
+    from planners.upper.planner import plan_reference
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("USA_US101-4_1_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    config = planner_config_for(env)
+    adapter = PlannerAdapter(env, horizon=config.lower.horizon, config=base.scenario.adapter)
+    inp = adapter.planning_input()
+    assert len(inp.obstacles) > base.scenario.adapter.max_obstacles
+    follower = next(o for o in inp.obstacles if o.follower)
+    assert follower.states[0, 0] < -5.0 and np.all(np.isfinite(follower.states[:, 3]))
+    goal = inp.road.goal
+    pace = 0.5 * (goal.start + goal.end) / goal.opens
+    alone = plan_reference(replace(inp, obstacles=tuple(o for o in inp.obstacles if not o.follower)), config.upper)
+    assert alone.v_ref == pytest.approx(pace)
+    paced = plan_reference(inp, config.upper)
+    assert paced.v_ref > pace + 0.5  # the follower's mean predicted speed less what its gap allows
+    env.close()
+
+
+def test_a_junction_connectors_edges_that_are_no_curb_widen_the_driving_area(shared_scenario):
+    """ZAM_Tjunction-1_18's left turn (a 5 m radius in a 3.2 m connector): where road goes on beyond
+    the connector's edge (the checker's road boundary, any lanelet), the road view gives it
+    junction_edge_room, so the MPCC's boundary_margin is kept from the road's edge; a curb (the
+    approach road's right edge, continued into the connector) and the lanes before the junction
+    keep their own edges."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from planners.geometry import RoadGeometry
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    room = base.scenario.adapter.junction_edge_room
+    assert room > 0.0
+    view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
+    lane = view.lanes[view.ego_lane]
+    assert lane.room_left is not None and lane.room_right is not None
+    net = base.road.network
+    spans = net.chain_ahead(base.route_position.index, base.route_position.longitudinal, 60.0, base.route_for_chain)
+    conn = next(sp for sp in spans if net.lane(sp.index).meta.junction is not None)
+    begins = -base.route_position.longitudinal + net.lane(spans[0].index).length  # the connector's first station
+    inside = (lane.station > begins + 2.0) & (lane.station < begins + net.lane(conn.index).length - 2.0)
+    assert np.all(lane.room_left[~inside & (lane.station < begins - 1.0)] == 0.0)  # the approach: its own edges
+    assert np.all(lane.room_left[inside] == room)  # the junction's interior on the left of the left turn
+    right = lane.room_right[inside]  # on the right the approach road's curb, then the crossing lanes
+    assert (right[:5] == 0.0).all() and (right[-10:] == room).all()
+    plain = RoadGeometry.from_view(replace_rooms(view))
+    wide = RoadGeometry.from_view(view)
+    k = wide.lane == view.ego_lane
+    assert np.allclose(wide.left_edge[k] - plain.left_edge[k], lane.room_left)
+    env.close()
+
+
+def replace_rooms(view):
+    from dataclasses import replace
+
+    return replace(view, lanes=tuple(replace(ln, room_left=None, room_right=None) for ln in view.lanes))
