@@ -310,3 +310,26 @@ def test_inside_an_ellipse_a_plan_may_be_as_deep_as_the_present_state_and_no_dee
     assert edge.slack_ok(cfg.boundary_margin - 0.04) and not edge.slack_ok(cfg.boundary_margin - 0.04 + 0.01)
     deep = _Tolerances(cfg, margins(1.0, -0.5))  # beyond present_tol: capped there
     assert deep.safe(cfg.present_tol) and not deep.safe(cfg.present_tol + 2 * PRESENT_EPS)
+
+
+def test_beside_a_slower_car_in_the_lane_the_path_turns_into_the_brake_goes_straight_on() -> None:
+    """Every path-following braking plan turns in behind a slower car's front when the path
+    changes into its lane: the fifth brakes straight on, clear of it (map-e6mini, stress seed
+    30005: the ego at 10 m/s 2.5 m beside a car at 8.5 m/s, braking along the path, hit it)."""
+    from planners.lower.fallback import collision_margin
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.paths import reference_from_polyline
+    from planners.lower.problem import obstacle_params
+
+    x = np.linspace(-5.0, 120.0, 251)
+    y = 3.5 * np.clip(x / 25.0, 0.0, 1.0) ** 2 * (3.0 - 2.0 * np.clip(x / 25.0, 0.0, 1.0))  # a lane change left
+    path = reference_from_polyline(x, y, 6.0, -6.0, pieces=24, order=3, v_ref=10.0, s_origin=5.0)
+    cfg = MPCCConfig()
+    t = np.asarray(cfg.horizon.times)
+    car = ObstacleTrack(1, 4.7, 1.8, np.column_stack([1.0 + 8.5 * t, np.full_like(t, 2.5), 0 * t, np.full_like(t, 8.5)]))
+    data, active = obstacle_params(cfg.shape(3, 1), [car], cfg.ellipse_a_min, cfg.ellipse_b_min,
+                                   cfg.ellipse_growth, cfg.ellipse_rate)
+    z0 = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
+    z, _, hard = braking_plan(z0, path, np.asarray(DTS), VEH, 5.0, obstacle_data=data, active=active)
+    assert hard and np.min(collision_margin(z, data, active, VEH)) >= 0.0
+    assert np.max(np.abs(z[:, 1])) < 0.3 and z[-1, 2] == 0.0  # straight on, to a stop

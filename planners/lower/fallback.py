@@ -182,9 +182,9 @@ def _rollouts(dts: tuple[float, ...], vehicle: VehicleParams, pieces: int, order
 
 def prepare_braking(path: ReferencePath, dts: Sequence[float], vehicle: VehicleParams, lookahead: float = 1.0) -> None:
     """Build the rollouts :func:`braking_plan` uses for paths shaped like ``path`` (the first plan
-    alone, then the other three): about 0.1 s each, which no control cycle should pay."""
+    alone, then the other four): about 0.1 s each, which no control cycle should pay."""
     _, pieces, k = np.asarray(path.coeffs).shape
-    for n in (1, 3):
+    for n in (1, 4):
         _rollouts(tuple(float(d) for d in dts), vehicle, int(pieces), int(k) - 1, float(lookahead), n)
 
 
@@ -214,16 +214,21 @@ def braking_plan(
 ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Brake at ``decel`` to standstill while steering along the reference path (pure pursuit
     with look-ahead max(3 m, lookahead * v)), steering rate within its bound, and the curvature
-    limited to lat_max / v^2 of (17e); the limit is dropped, and then the deceleration raised to
-    the ego's full braking, only while the plan would collide or leave the road; the least bad
-    plan of the four is returned (the other three are rolled out only when the first fails), with True when it is not the first
-    (braking for an obstacle or the road's edge).  Never raises."""
+    limited to lat_max / v^2 of (17e); the limit is dropped, then the deceleration raised to the
+    ego's full braking, then the path left for braking straight on, only while the plan would
+    collide or leave the road; the least bad plan of the five is returned (the other four are
+    rolled out only when the first fails), with True when it is not the first (braking for an
+    obstacle or the road's edge).  Never raises."""
     z0 = np.nan_to_num(np.asarray(z0, dtype=float))
     z0[2] = max(z0[2], 0.0)
     full = max(-vehicle.accel_min, decel)
-    # in this order: at decel within (17e), without the curvature limit, then both at full braking
-    decels = np.array([decel, decel, full, full])
-    lats = np.array([vehicle.lat_max, np.inf, vehicle.lat_max, np.inf])
+    # in this order: at decel within (17e), without the curvature limit, then both at full braking,
+    # then full braking straight on (lat_limit 0: the wheels to the centre). Every other plan follows
+    # the path: alongside a slower car in the lane the path turned into, each one ran into it
+    # (map-e6mini, stress seed 30005: the ego at 10 m/s 2.5 m beside a car at 8.5 braked, fell back
+    # along it and turned in behind its front)
+    decels = np.array([decel, decel, full, full, full])
+    lats = np.array([vehicle.lat_max, np.inf, vehicle.lat_max, np.inf, 0.0])
     dts = np.asarray(dts, dtype=float)
 
     def badness(z: np.ndarray) -> np.ndarray:  # (plans, m + 1, 6) -> how far each leaves the road / ellipses
