@@ -290,26 +290,35 @@ def test_inside_an_ellipse_a_plan_may_be_as_deep_as_the_present_state_and_no_dee
     """The present-state allowance raises the tolerances to what z0 leaves (14)/(16), and no
     further: with the base tolerance added on top, each cycle's plan could go safety_tol deeper
     than the last, and the ego crept into a queued car's ellipse and clipped its corner (overtake,
-    stress seed 30002: the replays accepted 0.015 -> 0.036 radii in three cycles). z0's margins are
-    evaluated only when a value is beyond the base tolerance."""
+    stress seed 30002: the replays accepted 0.015 -> 0.036 radii in three cycles). A plan that
+    needs the raise keeps its circles no nearer the boxes than min(z0's, present_clearance): the
+    shifted plan slid along an inner level set of the ellipse into the car's body (the same seed).
+    z0's margins are evaluated only when a value is beyond the base tolerance."""
     from planners.lower.mpcc import PRESENT_EPS, MPCCConfig, _Tolerances
 
     cfg = MPCCConfig()
     calls = []
+    far, near = np.zeros((31, 6)), np.ones((31, 6))  # two plans: their box margins below
 
     def margins(bound: float, ellipse: float):
         return lambda: calls.append(1) or (bound, ellipse)
 
-    inside = _Tolerances(cfg, margins(1.0, -0.05))  # 0.05 radii inside an ellipse, far from the road's edge
-    assert inside.safe(cfg.safety_tol) and not calls  # within the base tolerance: z0 is not looked at
-    assert inside.safe(0.05) and inside.safe(0.05 + 0.5 * PRESENT_EPS) and inside.slack_ok(0.05)
-    assert not inside.safe(0.05 + 2 * PRESENT_EPS) and not inside.slack_ok(0.06) and len(calls) == 1
-    outside = _Tolerances(cfg, margins(1.0, 0.3))
-    assert outside.safe(cfg.safety_tol) and not outside.safe(cfg.safety_tol + 2 * PRESENT_EPS)
-    edge = _Tolerances(cfg, margins(0.04, 0.3))  # the body 0.04 m from the edge, boundary_margin 0.1 asked
-    assert edge.slack_ok(cfg.boundary_margin - 0.04) and not edge.slack_ok(cfg.boundary_margin - 0.04 + 0.01)
-    deep = _Tolerances(cfg, margins(1.0, -0.5))  # beyond present_tol: capped there
-    assert deep.safe(cfg.present_tol) and not deep.safe(cfg.present_tol + 2 * PRESENT_EPS)
+    def boxes(now: float):
+        return lambda z: now if z is None else (0.5 if z is far else 0.05)
+
+    inside = _Tolerances(cfg, margins(1.0, -0.05), boxes(0.3))  # 0.05 radii inside an ellipse, 0.3 m off its box
+    assert inside.safe(cfg.safety_tol, near) and not calls  # within the base tolerance: z0 is not looked at
+    assert inside.safe(0.05, far) and inside.safe(0.05 + 0.5 * PRESENT_EPS, far) and inside.slack_ok(0.05, far)
+    assert not inside.safe(0.05 + 2 * PRESENT_EPS, far) and not inside.slack_ok(0.06, far) and len(calls) == 1
+    assert not inside.safe(0.05, near) and not inside.slack_ok(0.05, near)  # nearer the box than present_clearance
+    touching = _Tolerances(cfg, margins(1.0, -0.05), boxes(0.05))  # z0 as near as the plan: it may stay there
+    assert touching.safe(0.05, near) and not _Tolerances(cfg, margins(1.0, -0.05), boxes(0.08)).safe(0.05, near)
+    outside = _Tolerances(cfg, margins(1.0, 0.3), boxes(1.0))
+    assert outside.safe(cfg.safety_tol, far) and not outside.safe(cfg.safety_tol + 2 * PRESENT_EPS, far)
+    edge = _Tolerances(cfg, margins(0.04, 0.3), boxes(1.0))  # the body 0.04 m from the edge, boundary_margin 0.1 asked
+    assert edge.slack_ok(cfg.boundary_margin - 0.04, far) and not edge.slack_ok(cfg.boundary_margin - 0.03, far)
+    deep = _Tolerances(cfg, margins(1.0, -0.5), boxes(1.0))  # beyond present_tol: capped there
+    assert deep.safe(cfg.present_tol, far) and not deep.safe(cfg.present_tol + 2 * PRESENT_EPS, far)
 
 
 def test_beside_a_slower_car_in_the_lane_the_path_turns_into_the_brake_goes_straight_on() -> None:
@@ -333,3 +342,28 @@ def test_beside_a_slower_car_in_the_lane_the_path_turns_into_the_brake_goes_stra
     z, _, hard = braking_plan(z0, path, np.asarray(DTS), VEH, 5.0, obstacle_data=data, active=active)
     assert hard and np.min(collision_margin(z, data, active, VEH)) >= 0.0
     assert np.max(np.abs(z[:, 1])) < 0.3 and z[-1, 2] == 0.0  # straight on, to a stop
+
+
+@pytest.mark.parametrize("speed", [0.0, 2.0, 8.0])
+def test_the_ellipse_of_16_holds_the_obstacles_box_grown_by_the_ego_circles(speed) -> None:
+    """An ego circle whose centre keeps (16) does not touch the obstacle's box: every point of the
+    box grown by the circle radius is inside the enlarged ellipse. With the semi-axes a + r, b + r
+    of eq. (16) alone the rounded corners poke out by 2.3 % of the radius for a car at rest, and
+    the ego's front corner met a stopped car's pulling out of a queue (overtake, stress seed 30002)."""
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.problem import obstacle_params
+    from planners.lower.terms import circle_layout, collision_terms
+
+    cfg = MPCCConfig()
+    car = ObstacleTrack(1, 4.7, 1.8, np.tile([10.0, 3.0, 0.3, speed], (31, 1)))
+    data, active = obstacle_params(cfg.shape(3, 1), [car], cfg.ellipse_a_min, cfg.ellipse_b_min,
+                                   cfg.ellipse_growth, cfg.ellipse_rate)
+    _, r = circle_layout(cfg.vehicle, cfg.n_circles)
+    theta = np.linspace(0.0, 2.0 * np.pi, 721)
+    sx, sy = np.sign(np.cos(theta)), np.sign(np.sin(theta))  # the rounded box, in the car's frame
+    lx, ly = sx * 2.35 + r * np.cos(theta), sy * 0.9 + r * np.sin(theta)
+    c, s = math.cos(0.3), math.sin(0.3)
+    pts = np.zeros((len(theta), 6))
+    pts[:, 0], pts[:, 1] = 10.0 + c * lx - s * ly, 3.0 + s * lx + c * ly
+    values = collision_terms(pts, data[0, 0], np.zeros(1), r)[0]  # a circle centred at each point
+    assert np.max(values) <= 1e-6  # inside or on the ellipse (to the 1e-6 under its root): (16) keeps every such centre out

@@ -83,6 +83,28 @@ def node_collision_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: 
     return out
 
 
+def box_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, boxes: np.ndarray,
+               vehicle: VehicleParams, n_circles: int = 4) -> float:
+    """The least distance from the ego circles of states (n, 6) to the active obstacles' boxes
+    (``boxes`` (slots, 2): length, width) at the same nodes of obstacle_data (slots, n, 5), less
+    the circle radius [m] (inf: no active obstacle). Exact where eq. (16)'s ellipse is not: inside
+    it, the ellipse's level sets cut into the box's corners."""
+    idx = np.flatnonzero(active)
+    if idx.size == 0 or len(nodes) == 0:
+        return math.inf
+    offsets, r = circle_layout(vehicle, n_circles)
+    x, y, phi = nodes[:, 0], nodes[:, 1], nodes[:, 3]
+    cx = x + offsets[:, None] * np.cos(phi)  # (circles, n)
+    cy = y + offsets[:, None] * np.sin(phi)
+    ob = np.asarray(obstacle_data)[idx]  # (obstacles, n, 5)
+    c, s = np.cos(ob[..., 2])[:, None], np.sin(ob[..., 2])[:, None]  # (obstacles, 1, n)
+    dx, dy = cx[None] - ob[:, None, :, 0], cy[None] - ob[:, None, :, 1]
+    half = 0.5 * np.asarray(boxes, dtype=float)[idx]
+    lon = np.maximum(np.abs(c * dx + s * dy) - half[:, 0, None, None], 0.0)
+    lat = np.maximum(np.abs(-s * dx + c * dy) - half[:, 1, None, None], 0.0)
+    return float(np.min(np.hypot(lon, lat))) - r
+
+
 def safety_violation(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
     corners: bool = True, n_circles: int = 4, allowance: np.ndarray | float = 0.0,

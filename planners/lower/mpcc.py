@@ -22,6 +22,7 @@ import numpy as np
 from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
 from planners.lower.fallback import (
     Replay,
+    box_margin,
     braking_plan,
     present_margins,
     safety_violation,
@@ -130,6 +131,10 @@ class MPCCConfig:
     # [m, ellipse radii]: a plan no worse than where the ego is passes, none deeper in (0: never;
     # with slack_tol at most 0.2, as for slack_tol alone)
     present_tol: float = bounded(0.1, min=0.0, max=0.18)
+    # a plan that needs present_tol keeps its circles no nearer an obstacle's box than this, or than
+    # z0's circles are if nearer [m] (fallback.box_margin: the ellipse's inner level sets cut into
+    # the box's corners)
+    present_clearance: float = bounded(0.1, min=0.0, max=1.0)
     # (17e) is planned this fraction inside lat_max: the simulated car, between the nodes and off the
     # model, went up to 1.8 % past a plan at the bound (stress seed 7100: 0.611 m/s^2 against 0.6)
     lat_margin: float = bounded(0.02, min=0.0, max=0.2)
@@ -250,13 +255,18 @@ class _Tolerances:
     where the ego is passes, and none deeper in. (The base tolerance added on top of z0's let
     every cycle's plan go safety_tol deeper than the last: overtake, stress seed 30002, the ego
     inside a queued car's ellipse crept 0.015 -> 0.036 radii in three cycles and clipped its
-    corner.) z0's margins (0.5-1.4 ms of numpy) are evaluated only for a value between a base
-    tolerance and the widest, which few cycles see."""
+    corner.) A plan that needs the raise also keeps its circles no nearer the obstacles' boxes
+    than min(z0's distance, present_clearance): inside an ellipse its level sets cut into the
+    box's corners, and the shifted plan slid along one, 0.08 radii in, from 0.69 m off the
+    queued car's body to contact (the same seed). z0's margins (0.5-1.4 ms of numpy) are
+    evaluated only for a value between a base tolerance and the widest, which few cycles see."""
 
-    def __init__(self, cfg: MPCCConfig, margins: Callable[[], tuple[float, float]] | None = None) -> None:
-        self._cfg, self._margins = cfg, margins
+    def __init__(self, cfg: MPCCConfig, margins: Callable[[], tuple[float, float]] | None = None,
+                 boxes: Callable[[np.ndarray | None], float] | None = None) -> None:
+        self._cfg, self._margins, self._boxes = cfg, margins, boxes
         self._widened: tuple[float, float] | None = None if margins is not None and cfg.present_tol > 0 else (
             cfg.slack_tol, cfg.safety_tol)
+        self._clearance: float | None = None
 
     def _widen(self) -> tuple[float, float]:
         if self._widened is None:
@@ -271,13 +281,21 @@ class _Tolerances:
                              max(cfg.safety_tol, now(0.0) + PRESENT_EPS))
         return self._widened
 
-    def slack_ok(self, slack: float) -> bool:
-        return slack <= self._cfg.slack_tol or (slack <= self._cfg.present_tol + PRESENT_EPS
-                                                and slack <= self._widen()[0])
+    def _clear(self, z: np.ndarray) -> bool:
+        """The plan's circles no nearer the boxes than z0's, or than present_clearance [m]."""
+        if self._boxes is None:
+            return True
+        if self._clearance is None:
+            self._clearance = min(self._boxes(None), self._cfg.present_clearance)
+        return self._boxes(z) >= self._clearance - PRESENT_EPS
 
-    def safe(self, violation: float) -> bool:
+    def slack_ok(self, slack: float, z: np.ndarray) -> bool:
+        return slack <= self._cfg.slack_tol or (slack <= self._cfg.present_tol + PRESENT_EPS
+                                                and slack <= self._widen()[0] and self._clear(z))
+
+    def safe(self, violation: float, z: np.ndarray) -> bool:
         return violation <= self._cfg.safety_tol or (violation <= self._cfg.present_tol + PRESENT_EPS
-                                                     and violation <= self._widen()[1])
+                                                     and violation <= self._widen()[1] and self._clear(z))
 
 
 @dataclass
@@ -548,8 +566,15 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
+        boxes = np.array([[o.length, o.width] for o in chosen[: shape.n_obstacles]]).reshape(-1, 2)
+        boxes = np.vstack([boxes, np.ones((shape.n_obstacles - len(boxes), 2))])  # unused slots are inactive
+
+        def box_margin_of(z: np.ndarray | None) -> float:  # z None: z0 against the predictions at node 1
+            nodes, data = (z0[None], obs_data[:, :1]) if z is None else (z[1:], obs_data)
+            return box_margin(nodes, data, active, boxes, cfg.vehicle, cfg.n_circles)
+
         self._tol = _Tolerances(cfg, lambda: present_margins(z0, path, obs_data, active, cfg.vehicle,
-                                                             cfg.body_corners, cfg.n_circles))
+                                                             cfg.body_corners, cfg.n_circles), box_margin_of)
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
@@ -674,7 +699,7 @@ class MPCC:
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
         slack = float(np.max(u[:, 2:]))
-        slack_ok = self._tol.slack_ok(slack)
+        slack_ok = self._tol.slack_ok(slack, z)
         # an SQP solve its cap or deadline stopped short of accept_pr is an unconverged iterate like a
         # real-time iteration's, and judged the same way (a rescue the deadline cut after 2 iterations
         # was rejected, though its replay kept (14)/(16)/(17e) as well as the one iteration it began from)
@@ -684,7 +709,7 @@ class MPCC:
         z, _ = self._replay(z0, u[:, :2])
         violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
                                      self._replay_allowance())
-        return (res.success or cut) and self._tol.safe(violation) and slack_ok, slack, z, violation
+        return (res.success or cut) and self._tol.safe(violation, z) and slack_ok, slack, z, violation
 
     def _attempt(
         self, solver: NLPSolver, path: ReferencePath, human: HumanInput, data: _Data, guess: _Guess, z0: np.ndarray,
@@ -719,7 +744,7 @@ class MPCC:
             covered = windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None)
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
-                why = "slack" if not self._tol.slack_ok(slack) else ("unsafe replay" if one else "not converged")
+                why = "slack" if not self._tol.slack_ok(slack, zs) else ("unsafe replay" if one else "not converged")
                 return _Attempt(res, iters, zs, False, slack, why, nxt, violation, one)
             if (covered and inside) or one:  # a real-time iteration's replay passed the numpy check on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)
@@ -729,7 +754,7 @@ class MPCC:
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         assert zs is not None  # the loop returned on None
         if why == "window" and inside and self._tol.safe(safety_violation(zs, path, obs_data, active, cfg.vehicle,
-                                                                            cfg.body_corners, cfg.n_circles)):
+                                                                            cfg.body_corners, cfg.n_circles), zs):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
             # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
             return _Attempt(res, iters, zs, True, slack, "", nxt)
@@ -760,7 +785,7 @@ class MPCC:
                 _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
                 zs, us = self._replay(z0, us)
                 if obs_data is not None and active is not None and self._tol.safe(safety_violation(
-                        zs, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles)):
+                        zs, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles), zs):
                     status, z, u = PlanLevel.SHIFTED, zs, us
             except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
                 pass

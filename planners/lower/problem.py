@@ -31,6 +31,7 @@ from planners.lower.terms import (
     circle_layout,
     collision_terms,
     contouring,
+    corner_cover,
     corner_lags,
     corner_terms,
     path_rows,
@@ -170,14 +171,16 @@ def obstacle_params(
     data[:, :, 3] = 1.0
     data[:, :, 4] = 1.0
     active = np.zeros(n, dtype=bool)
+    radius = circle_layout(shape.vehicle, shape.n_circles)[1]
     for i, ob in enumerate(list(obstacles)[:n]):
         st = np.asarray(ob.states, dtype=float)
         if st.shape != (m + 1, 4):
             raise ValueError(f"ObstacleTrack.states must have shape {(m + 1, 4)}, got {st.shape}")
         a, b = track_axes(ob, st[1:], a_min, b_min, growth, rate)
+        grow = corner_cover(a, b, 0.5 * ob.length, 0.5 * ob.width, radius)  # (16) holds the whole box
         data[i, :, 0:3] = st[1:, 0:3]
-        data[i, :, 3] = a
-        data[i, :, 4] = b
+        data[i, :, 3] = grow * (a + radius) - radius
+        data[i, :, 4] = grow * (b + radius) - radius
         active[i] = True
     return data, active
 

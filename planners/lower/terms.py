@@ -113,6 +113,21 @@ def circle_layout(vehicle: VehicleParams, n: int = 4) -> tuple[np.ndarray, float
     return offsets, float(np.hypot(half, vehicle.width / 2))
 
 
+def corner_cover(a: np.ndarray, b: np.ndarray, half_length: float, half_width: float, radius: float) -> np.ndarray:
+    """The factor (>= 1) by which eq. (16)'s enlarged ellipse, semi-axes (a + r, b + r), must grow
+    to hold the obstacle's box grown by the ego circles' radius r, the Minkowski sum it stands for.
+    The box's corners lie on eq. (15)'s (a, b) ellipse, and towards its diagonals the enlarged
+    ellipse passes inside the rounded corner: by 2.3 % of its radius for a car at rest (L 4.7 m,
+    W 1.8 m, r 1.08 m), some 6 cm, which a plan riding the ellipse with safety_tol spent (overtake,
+    stress seed 30002: pulling out of a queue, the ego's front corner met a stopped car's)."""
+    theta = np.linspace(0.0, 0.5 * np.pi, 17)  # the rounded corner's arc
+    px, py = half_length + radius * np.cos(theta), half_width + radius * np.sin(theta)
+    a, b = np.asarray(a, dtype=float)[..., None], np.asarray(b, dtype=float)[..., None]
+    rho = np.sqrt((px / (a + radius)) ** 2 + (py / (b + radius)) ** 2).max(axis=-1)
+    out: np.ndarray = np.maximum(rho, 1.0)
+    return out
+
+
 def collision_terms(z: Any, obstacle: Any, offsets: np.ndarray, radius: float) -> list[Any]:
     """Eq. (16) for one obstacle: for each ego circle,
     sqrt((d_x / (a + r))^2 + (d_y / (b + r))^2) - 1 >= 0 in the obstacle's frame (the circle's
