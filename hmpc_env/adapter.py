@@ -16,6 +16,7 @@ from hmpc_env.frames import map_to_ego, mirror, sim_to_map
 from hmpc_env.junction import JunctionRule, JunctionState
 from hmpc_env.road.network import LaneNetwork, LaneSpan
 from hmpc_env.vehicles import recorded_accel
+from planners.geometry import wrap_angle
 from planners.lower.problem import FAR
 from planners.types import (
     EgoState,
@@ -284,6 +285,9 @@ class PlannerAdapter:
             out[sel, 2] = ln.map_heading(s)
         out[:, 3] = np.gradient(dist, times) if len(times) > 1 else speed
         out[:, 2] = np.unwrap(out[:, 2])
+        # its own heading now, returning to the lane's over heading_settle driven (AdapterConfig)
+        askew = float(wrap_angle(float(h0) - float(net.lane(index).map_heading(np.array([lon]))[0])))
+        out[:, 2] += askew * np.maximum(1.0 - dist / self.config.heading_settle, 0.0)
         return out
 
 

@@ -27,6 +27,11 @@ class AdapterConfig:
     # its present speed: a car slowing in a queue ahead was predicted to drive on at 1.3 m/s while it
     # stopped, and the ego's accepted plans braked too late; accelerating vehicles keep their speed
     predict_braking: bool = True
+    # a vehicle's heading off its lane's is predicted to return to the lane's over this distance driven,
+    # linearly [m]: one stopped askew keeps its heading. Predicting the lane's heading at once put the
+    # box of a car that stopped 0.23 rad off its lane mid-change up to 0.5 m from where its corner
+    # was, and the ego pulling out of the queue behind it hit that corner (overtake, stress seed 30002)
+    heading_settle: float = bounded(10.0, gt=0.0)
     # a junction connector's edge that is no curb (road goes on beyond it, as the env's road-boundary
     # test says: CommonRoad's) moves out by this much in the driving area, so the MPCC's boundary_margin
     # is kept from the road's edge there, not from the connector's (a T-junction's 5 m radius in a

@@ -39,3 +39,22 @@ def test_constant_speed_when_accelerating_or_when_switched_off():
         states = ad.predict(car, TIMES)
         assert abs(_travelled(states)[-1] - float(car.speed) * TIMES[-1]) < 0.05
         assert np.allclose(states[:, 3], float(car.speed))
+
+
+def test_a_vehicle_askew_of_its_lane_keeps_its_heading_until_it_has_driven_to_realign():
+    """A car that stopped 0.23 rad off its lane mid-change, creeping at 0.02 m/s, had been predicted
+    along its lane's heading at once: its box sat up to 0.5 m from where its corner was, and the ego
+    pulling out of the queue behind it hit that corner (overtake, stress seed 30002)."""
+    from hmpc_env.frames import sim_to_map
+    from planners.geometry import wrap_angle
+
+    for speed, settled in ((0.02, False), (8.0, True)):
+        car, adapter = _oncoming(0.0)
+        car.heading += 0.23
+        car.speed = speed
+        states = adapter.predict(car, TIMES)
+        own = sim_to_map(car.position[0], car.position[1], car.heading)[2]
+        assert abs(float(wrap_angle(states[0, 2] - own))) < 1e-9  # its own heading now
+        # the lane's once it has driven heading_settle (10 m: at 8 m/s within 1.25 s), its own while it creeps
+        off = abs(float(wrap_angle(states[-1, 2] - own)))
+        assert off > 0.2 if settled else off < 0.01
