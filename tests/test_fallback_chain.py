@@ -189,7 +189,7 @@ def test_a_solve_stops_at_its_deadline_and_goes_on_next_cycle(planner: MPCC, mon
 
 
 def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:
-    from planners.lower.fallback import plan_is_safe, safety_violation
+    from planners.lower.fallback import safety_violation
 
     path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
     m = len(DTS)
@@ -198,11 +198,10 @@ def test_safety_violation_measures_how_far_a_plan_leaves_the_road() -> None:
     z[:, 2], z[:, 5] = 5.0, z[:, 0]
     none = np.zeros((0, 1))
     inside = safety_violation(z, path, none, np.zeros(0, bool), VEH)
-    assert inside == 0.0 and plan_is_safe(z, path, none, np.zeros(0, bool), VEH, 0.02)
+    assert inside == 0.0
     z[5:, 1] = LANE  # the centre on the left boundary: the left corners half a width beyond it
     out = safety_violation(z, path, none, np.zeros(0, bool), VEH)
-    assert out == pytest.approx(VEH.width / 2, abs=0.05)
-    assert not plan_is_safe(z, path, none, np.zeros(0, bool), VEH, 0.02)
+    assert out == pytest.approx(VEH.width / 2, abs=0.05) and out > 0.02  # beyond any check tolerance
     z[5:, 1] = np.nan
     assert safety_violation(z, path, none, np.zeros(0, bool), VEH) == math.inf
 
@@ -348,7 +347,7 @@ def test_beside_a_slower_car_in_the_lane_the_path_turns_into_the_brake_goes_stra
 def test_the_ellipse_of_16_holds_the_obstacles_box_grown_by_the_ego_circles(speed) -> None:
     """An ego circle whose centre keeps (16) does not touch the obstacle's box: every point of the
     box grown by the circle radius is inside the enlarged ellipse. With the semi-axes a + r, b + r
-    of eq. (16) alone the rounded corners poke out by 2.3 % of the radius for a car at rest, and
+    of eq. (16) alone the rounded corners poke out by 2.2 % of the radius for a car at rest, and
     the ego's front corner met a stopped car's pulling out of a queue (overtake, stress seed 30002)."""
     from planners.lower.mpcc import MPCCConfig
     from planners.lower.problem import obstacle_params

@@ -25,6 +25,7 @@ from planners.lower.terms import (
     collision_terms,
     contouring,
     corner_terms,
+    obstacle_frame,
     path_rows,
     window_rows,
 )
@@ -93,16 +94,11 @@ def box_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray,
     if idx.size == 0 or len(nodes) == 0:
         return math.inf
     offsets, r = circle_layout(vehicle, n_circles)
-    x, y, phi = nodes[:, 0], nodes[:, 1], nodes[:, 3]
-    cx = x + offsets[:, None] * np.cos(phi)  # (circles, n)
-    cy = y + offsets[:, None] * np.sin(phi)
-    ob = np.asarray(obstacle_data)[idx]  # (obstacles, n, 5)
-    c, s = np.cos(ob[..., 2])[:, None], np.sin(ob[..., 2])[:, None]  # (obstacles, 1, n)
-    dx, dy = cx[None] - ob[:, None, :, 0], cy[None] - ob[:, None, :, 1]
+    obstacles = np.asarray(obstacle_data)[idx].transpose(2, 0, 1)  # (5 fields, obstacles, n)
+    lon, lat = obstacle_frame(nodes, obstacles, offsets[None, :, None, None])[0]  # (circles, obstacles, n)
     half = 0.5 * np.asarray(boxes, dtype=float)[idx]
-    lon = np.maximum(np.abs(c * dx + s * dy) - half[:, 0, None, None], 0.0)
-    lat = np.maximum(np.abs(-s * dx + c * dy) - half[:, 1, None, None], 0.0)
-    return float(np.min(np.hypot(lon, lat))) - r
+    out = np.hypot(np.maximum(np.abs(lon) - half[:, 0, None], 0.0), np.maximum(np.abs(lat) - half[:, 1, None], 0.0))
+    return float(np.min(out)) - r
 
 
 def safety_violation(
@@ -130,14 +126,6 @@ def present_margins(
     z = np.stack([z0, z0])
     return (float(np.min(boundary_margin(z[1:], path, vehicle, corners))),
             float(np.min(collision_margin(z, obstacle_data[:, :1], active, vehicle, n_circles), initial=np.inf)))
-
-
-def plan_is_safe(
-    z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams, tol: float,
-    corners: bool = True, n_circles: int = 4,
-) -> bool:
-    """Boundaries (14), rollover (17e) and ellipses (16) hold within tol on nodes 1..m."""
-    return safety_violation(z, path, obstacle_data, active, vehicle, corners, n_circles) <= tol
 
 
 def _brake_input(zk: ca.SX, rows: Rows, dt: ca.SX, vehicle: VehicleParams, decel: ca.SX, lookahead: float,

@@ -566,8 +566,9 @@ class MPCC:
         # inside a parked car's ellipse, say): a plan is accepted no worse than that, up to
         # present_tol, or no plan ever passed again and the braking fallback served until the
         # episode ended (overtake, aggressive human, stress seed 7103: 464 of 500 cycles)
-        boxes = np.array([[o.length, o.width] for o in chosen[: shape.n_obstacles]]).reshape(-1, 2)
-        boxes = np.vstack([boxes, np.ones((shape.n_obstacles - len(boxes), 2))])  # unused slots are inactive
+        boxes = np.ones((shape.n_obstacles, 2))  # (length, width) per slot, as obstacle_params fills them
+        for i, o in enumerate(chosen[: shape.n_obstacles]):
+            boxes[i] = o.length, o.width
 
         def box_margin_of(z: np.ndarray | None) -> float:  # z None: z0 against the predictions at node 1
             nodes, data = (z0[None], obs_data[:, :1]) if z is None else (z[1:], obs_data)
@@ -744,7 +745,7 @@ class MPCC:
             covered = windows_cover(path, z, cover, shape.vehicle if shape.body_corners else None)
             inside = envelope_violation(path, cfg.vehicle, cfg.envelope, limits, z, float(z0[2]), times) <= cfg.envelope.tol
             if not ok:
-                why = "slack" if not self._tol.slack_ok(slack, zs) else ("unsafe replay" if one else "not converged")
+                why = "slack" if not self._tol.slack_ok(slack, z) else ("unsafe replay" if one else "not converged")
                 return _Attempt(res, iters, zs, False, slack, why, nxt, violation, one)
             if (covered and inside) or one:  # a real-time iteration's replay passed the numpy check on the whole path
                 return _Attempt(res, iters, zs, True, slack, "", nxt)

@@ -117,14 +117,29 @@ def corner_cover(a: np.ndarray, b: np.ndarray, half_length: float, half_width: f
     """The factor (>= 1) by which eq. (16)'s enlarged ellipse, semi-axes (a + r, b + r), must grow
     to hold the obstacle's box grown by the ego circles' radius r, the Minkowski sum it stands for.
     The box's corners lie on eq. (15)'s (a, b) ellipse, and towards its diagonals the enlarged
-    ellipse passes inside the rounded corner: by 2.3 % of its radius for a car at rest (L 4.7 m,
-    W 1.8 m, r 1.08 m), some 6 cm, which a plan riding the ellipse with safety_tol spent (overtake,
+    ellipse passes inside the rounded corner: by 2.2 % of its radius for a car at rest (L 4.7 m,
+    W 1.8 m, r 1.08 m), 7 cm, more than a plan riding the ellipse within safety_tol keeps (overtake,
     stress seed 30002: pulling out of a queue, the ego's front corner met a stopped car's)."""
     theta = np.linspace(0.0, 0.5 * np.pi, 17)  # the rounded corner's arc
     px, py = half_length + radius * np.cos(theta), half_width + radius * np.sin(theta)
     a, b = np.asarray(a, dtype=float)[..., None], np.asarray(b, dtype=float)[..., None]
     rho = np.sqrt((px / (a + radius)) ** 2 + (py / (b + radius)) ** 2).max(axis=-1)
     out: np.ndarray = np.maximum(rho, 1.0)
+    return out
+
+
+def obstacle_frame(z: Any, obstacle: Any, offsets: np.ndarray) -> list[tuple[Any, Any]]:
+    """Each ego circle's centre (``offsets`` along the body axis from the centroid) in the
+    obstacle's frame: (d_x, d_y) of eq. (16) per offset. ``obstacle`` starts (x, y, phi), as in
+    :func:`collision_terms`, whose broadcasting it shares."""
+    lib = _lib(z)
+    x, y, _, phi, _, _ = _state(z)
+    ox, oy, ophi = obstacle[0], obstacle[1], obstacle[2]
+    c, s_ = lib.cos(ophi), lib.sin(ophi)
+    out = []
+    for off in offsets:
+        dx, dy = x + off * lib.cos(phi) - ox, y + off * lib.sin(phi) - oy
+        out.append((c * dx + s_ * dy, -s_ * dx + c * dy))
     return out
 
 
@@ -137,12 +152,6 @@ def collision_terms(z: Any, obstacle: Any, offsets: np.ndarray, radius: float) -
     root keeps far obstacles' values small: QP solvers replace infinite bounds by a finite
     number (1e4 for hpipm here), which the squared form exceeds beyond ~200 m."""
     lib = _lib(z)
-    x, y, _, phi, _, _ = _state(z)
-    ox, oy, ophi, a, b = (obstacle[i] for i in range(5))
-    c, s_ = lib.cos(ophi), lib.sin(ophi)
-    out = []
-    for off in offsets:
-        dx, dy = x + off * lib.cos(phi) - ox, y + off * lib.sin(phi) - oy
-        lon, lat = c * dx + s_ * dy, -s_ * dx + c * dy
-        out.append(lib.sqrt((lon / (a + radius)) ** 2 + (lat / (b + radius)) ** 2 + 1e-6) - 1.0)
-    return out
+    a, b = obstacle[3], obstacle[4]
+    return [lib.sqrt((lon / (a + radius)) ** 2 + (lat / (b + radius)) ** 2 + 1e-6) - 1.0
+            for lon, lat in obstacle_frame(z, obstacle, offsets)]
