@@ -63,9 +63,11 @@ def main(argv=None) -> dict:
             episodes[f"{name}/{human}" if human else name] = eps
             if first is None:
                 first = float(eps[0].steps[0]["cycle_ms"])
-                eps[0].steps[0]["cycle_ms"] = np.nan  # solver build or cache load, reported apart
+                eps[0].steps[0]["cycle_ms"] = eps[0].steps[0]["cycle_cpu_ms"] = np.nan  # solver build or cache load
             stage = {}
-            for label, key in (("upper", "cycle_upper_ms"), ("lower", "cycle_lower_ms"), ("total", "cycle_ms")):
+            # "cpu": the planner's CPU time in the cycle; a total far above it was time off the CPU
+            for label, key in (("upper", "cycle_upper_ms"), ("lower", "cycle_lower_ms"), ("total", "cycle_ms"),
+                               ("cpu", "cycle_cpu_ms")):
                 ms = np.array([s[key] for ep in eps for s in ep.steps], dtype=float)
                 stage[label] = _stats(ms[np.isfinite(ms)])
             if human:

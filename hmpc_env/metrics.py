@@ -113,7 +113,7 @@ def summarize(steps: list[dict], dt: float) -> dict:
     }
     cycle = col("cycle_ms")
     if np.isfinite(cycle).any():
-        for stage in ("upper", "lower", ""):
+        for stage in ("upper", "lower", "cpu", ""):
             values = col(f"cycle_{stage}_ms" if stage else "cycle_ms")
             values = values[np.isfinite(values)]
             key = f"cycle_{stage}_ms" if stage else "cycle_ms"

@@ -62,7 +62,7 @@ class PlannerController:
         action, _ = self.policy.predict(obs, human_action=info["human_action"])
         res = self.policy.last
         extra = {"cycle_ms": res.timings.total_ms, "cycle_upper_ms": res.timings.upper_ms,
-                 "cycle_lower_ms": res.timings.lower_ms, "plan_level": res.status,
+                 "cycle_lower_ms": res.timings.lower_ms, "cycle_cpu_ms": res.timings.cpu_ms, "plan_level": res.status,
                  "plan_fallback": res.fallback,
                  "plan_obstacle_brake": res.obstacle_brake}
         if res.plan is not None:

@@ -200,7 +200,14 @@ def run_job(job: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - one episode's error is its row's, not the end of the run
         return {**out, "metrics": None, "cycle_ms": [], "error": f"{type(exc).__name__}: {exc}"}
     out["metrics"] = ep.metrics
-    out["cycle_ms"] = [float(s["cycle_ms"]) for s in ep.steps if "cycle_ms" in s]
+    timed = [(k, s) for k, s in enumerate(ep.steps) if "cycle_ms" in s]
+    out["cycle_ms"] = [float(s["cycle_ms"]) for _, s in timed]
+    out["cycle_cpu_ms"] = [float(s.get("cycle_cpu_ms", np.nan)) for _, s in timed]
+    if timed:  # the slowest cycle, and whether it computed for that long or waited off the CPU
+        k, s = max(timed, key=lambda ks: ks[1]["cycle_ms"])
+        out["slowest"] = {"step": k, "ms": float(s["cycle_ms"]), "cpu_ms": float(s.get("cycle_cpu_ms", np.nan)),
+                          "upper_ms": float(s.get("cycle_upper_ms", np.nan)),
+                          "lower_ms": float(s.get("cycle_lower_ms", np.nan)), "level": str(s.get("plan_level"))}
     if ep.metrics["collided"]:
         out["collision"] = classify_collision(env, ep.steps)
     return out
@@ -281,6 +288,7 @@ def table_rows(results: list[dict]) -> list[dict]:
         levels = {str(lv): counts[str(lv)] for lv in PlanLevel if counts.get(str(lv))}
         fallbacks = sum(m.get("fallbacks", 0) for m in ms)
         cycles = np.array([c for r in rs for c in r["cycle_ms"]], dtype=float)
+        cpu = np.array([c for r in rs for c in r.get("cycle_cpu_ms", [])], dtype=float)
         rows.append({
             "scenario": scenario, "human": human, "episodes": len(rs), "errors": len(every) - len(rs),
             "collisions": sum(bool(m["collided"]) for m in ms),
@@ -296,6 +304,7 @@ def table_rows(results: list[dict]) -> list[dict]:
             "cycle_ms_p50": float(np.percentile(cycles, 50)) if cycles.size else float("nan"),
             "cycle_ms_p99": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
             "cycle_ms_max": float(cycles.max()) if cycles.size else float("nan"),
+            "cycle_cpu_ms_max": _max(cpu),
         })
     return rows
 
@@ -340,16 +349,33 @@ LEVEL_COLUMNS = tuple(f"level_{name}" for name in ("shared", "auto", "safe_stop"
 STRESS_KEYS = ("scenario", "human", "episodes", "errors", "collisions", "unavoidable", "offroad", "arrival_rate",
                *LEVEL_COLUMNS, "fallback_share", "max_lat_acc_solved_mps2", "max_lat_acc_fallback_mps2",
                "obstacle_brakes", "max_lat_acc_obstacle_brake_mps2",
-               "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max")
+               "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max", "cycle_cpu_ms_max")
 STRESS_SHORT = {"episodes": "eps", "errors": "err", "collisions": "coll", "unavoidable": "unavoid", "arrival_rate": "arrive",
                 "fallback_share": "fb_share", "max_lat_acc_solved_mps2": "lat_solved",
                 "max_lat_acc_fallback_mps2": "lat_fb", "obstacle_brakes": "ob_brk",
                 "max_lat_acc_obstacle_brake_mps2": "lat_ob", "cycle_ms_p50": "ms_p50", "cycle_ms_p99": "ms_p99",
-                "cycle_ms_max": "ms_max", "level_human": "as_human",
+                "cycle_ms_max": "ms_max", "cycle_cpu_ms_max": "cpu_max", "level_human": "as_human",
                 **{k: k[len("level_"):] for k in LEVEL_COLUMNS if k != "level_human"}}
 
 
-def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
+def slowest_cycle(results: list[dict]) -> dict | None:
+    """The run's slowest planner cycle, with its episode: its wall time, the CPU time the planner
+    spent in it, and so the time it waited off the CPU (preempted by other processes)."""
+    timed = [r for r in results if r.get("slowest")]
+    if not timed:
+        return None
+    r = max(timed, key=lambda r: r["slowest"]["ms"])
+    return {**r["slowest"], "scenario": r["scenario"], "human": r["human"], "seed": r["seed"], "command": r["command"]}
+
+
+def slowest_line(c: dict) -> str:
+    off = c["ms"] - c["cpu_ms"]
+    return (f"slowest cycle: {c['ms']:.1f} ms ({c['cpu_ms']:.1f} ms on the CPU, {off:.1f} ms off it; upper "
+            f"{c['upper_ms']:.1f}, lower {c['lower_ms']:.1f}; {c['level']}) in {c['scenario']} {c['human']} "
+            f"seed={c['seed']} step {c['step']}\n    {c['command']}")
+
+
+def print_report(rows: list[dict], fails: list[dict], file=None, slowest: dict | None = None) -> None:
     from hmpc_env.report import print_table
 
     file = file or sys.stdout
@@ -363,6 +389,8 @@ def print_report(rows: list[dict], fails: list[dict], file=None) -> None:
             print(failure_line(f), file=file)
     else:
         print("\nno failed episode", file=file)
+    if slowest:
+        print(slowest_line(slowest), file=file)
 
 
 def cmd_stress(args) -> int:
@@ -398,13 +426,14 @@ def cmd_stress(args) -> int:
         load_scenario(scenario, overrides=fixed, labels=labels, source="--set")
         _env_and_controller(scenario, args.controller, fixed)
     results = run_jobs(jobs, workers=args.workers, progress=sys.stderr.isatty() or len(jobs) > 1)
-    rows, fails = table_rows(results), failures(results)
-    print_report(rows, fails)
+    rows, fails, slowest = table_rows(results), failures(results), slowest_cycle(results)
+    print_report(rows, fails, slowest=slowest)
     if args.json:
         doc = {"seed": args.seed, "episodes_per_scenario": args.episodes, "controller": args.controller,
                "humans": humans or None,
-               "scenarios": scenarios, "set": args.set, "rows": rows, "failures": fails,
+               "scenarios": scenarios, "set": args.set, "rows": rows, "failures": fails, "slowest_cycle": slowest,
                "episodes": [{k: r[k] for k in ("scenario", "index", "seed", "human", "settings", "command")}
-                            | {"metrics": r["metrics"], "collision": r.get("collision")} for r in results]}
+                            | {"metrics": r["metrics"], "collision": r.get("collision"), "slowest": r.get("slowest")}
+                            for r in results]}
         write_json(args.json, doc)
     return 0

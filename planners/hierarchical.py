@@ -239,7 +239,7 @@ class HierarchicalPlanner:
 
     def plan(self, inp: PlanningInput) -> CycleResult:
         cfg = self.config
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         human = (inp.human.accel, inp.human.steer)
         if cfg.mode == "human":
             ms = 1e3 * (time.perf_counter() - t0)
@@ -268,7 +268,7 @@ class HierarchicalPlanner:
             steer = lam * human[1] + (1 - lam) * steer
         self._cycle += 1
         timings = CycleTimings(upper_ms=1e3 * (t1 - t0), lower_ms=1e3 * (t2 - t1), total_ms=1e3 * (t2 - t0),
-                               stages=stages)
+                               cpu_ms=1e3 * (time.thread_time() - c0), stages=stages)
         first = PlanLevel.SHARED if cfg.mode in ("hmpc", "filter") else PlanLevel.AUTO
         return CycleResult(path, plan, (float(accel), float(steer)), plan.status, timings, replanned,
                            fallback=plan.status is not first, upper_error=self._upper_error)

@@ -406,9 +406,11 @@ class Plan:
 
 @dataclass(frozen=True)
 class CycleTimings:
-    """Per-stage wall times of one hierarchical cycle [ms]."""
+    """Per-stage wall times of one hierarchical cycle [ms], and the CPU time the planning thread
+    spent in it: a wall time far above it was spent off the CPU (preempted), not computing."""
 
     upper_ms: float = 0.0
     lower_ms: float = 0.0
     total_ms: float = 0.0
+    cpu_ms: float = float("nan")
     stages: dict[str, float] = field(default_factory=dict)

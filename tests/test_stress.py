@@ -128,6 +128,10 @@ def test_small_stress_run_prints_and_writes_the_table(tmp_path, capsys):
         assert ep["metrics"]["steps"] <= 20
     for f in doc["failures"]:
         assert f["command"].startswith("hmpc eval ") and f["failure"] in ("collided", "offroad")
+    # the slowest cycle names its episode and step, and how much of it was computing (not preempted)
+    slow = doc["slowest_cycle"]
+    assert slow["ms"] == max(r["cycle_ms_max"] for r in rows) and 0 < slow["cpu_ms"] <= slow["ms"] * 1.05 + 0.5
+    assert "slowest cycle:" in text and slow["command"] in text
 
 
 def test_bad_stress_input_names_the_flag(capsys):

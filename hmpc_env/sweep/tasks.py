@@ -11,9 +11,8 @@ import time
 
 from hmpc_env.sweep.spec import Point, column_values, swept_types, task_overrides
 
-TIMING_COLUMNS = ("elapsed_s", "cpu_s", "cycle_ms_p50", "cycle_ms_p99", "cycle_ms_max", "cycle_upper_ms_p50",
-                  "cycle_upper_ms_p99", "cycle_upper_ms_max", "cycle_lower_ms_p50", "cycle_lower_ms_p99",
-                  "cycle_lower_ms_max")  # the columns that depend on the machine's load
+TIMING_COLUMNS = ("elapsed_s", "cpu_s", *(f"cycle_{stage}ms_{q}" for stage in ("", "upper_", "lower_", "cpu_")
+                                           for q in ("p50", "p99", "max")))  # the columns that depend on the machine's load
 
 
 def task_id(scenario: str, human: str | None, controller: str, seed: int, overrides: dict) -> str:
