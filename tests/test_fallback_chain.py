@@ -2,6 +2,7 @@
 (speed envelope, stop, clearance) on the real CasADi solver."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -366,3 +367,43 @@ def test_the_ellipse_of_16_holds_the_obstacles_box_grown_by_the_ego_circles(spee
     pts[:, 0], pts[:, 1] = 10.0 + c * lx - s * ly, 3.0 + s * lx + c * ly
     values = collision_terms(pts, data[0, 0], np.zeros(1), r)[0]  # a circle centred at each point
     assert np.max(values) <= 1e-6  # inside or on the ellipse (to the 1e-6 under its root): (16) keeps every such centre out
+
+
+def test_a_real_time_step_that_overshoots_is_shortened_towards_the_plan_that_served(monkeypatch) -> None:
+    """A real-time iteration whose full step leaves (17e) and whose rescue stops short too (no
+    time left) is damped towards the last plan shifted (MPCCConfig.rti_damping): a shorter step
+    whose replay keeps (14)/(16)/(17e) serves at the same level; without damping the next level did."""
+    from planners.lower.fallback import safety_violation
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.solvers import SolverOptions
+
+    path = straight_path(100.0, LANE, -LANE, v_ref=8.0)
+    served = {}
+    for damping in ((0.5, 0.25), ()):
+        planner = MPCC(MPCCConfig(budget_ms=1000.0, rti_damping=damping, solver=SolverOptions(backend="rti")))
+        planner.prepare()
+        assert planner.solve(EgoState(v=8.0), path, (), HumanInput()).status is PlanLevel.SHARED
+        for solver in planner._solvers.values():
+            inner = solver.solve
+
+            def overshoot(w0, p, *a, _inner=inner, _ocp=solver.ocp, **k):
+                # every step overshoots: a steering-rate doublet on the first second (0.05 rad of
+                # steering, 1.2 m/s^2 at 8 m/s) leaves (17e) and the lane; a quarter of it does not.
+                # The rescue stops short, as when the deadline cuts it
+                res = _inner(w0, p, *a, **k)
+                z, u = _ocp.split(res.w)
+                u[:5, 0] += 0.1
+                u[5:10, 0] -= 0.1
+                return dataclasses.replace(res, w=_ocp.join(z, u), success=False, status="Maximum_Iterations_Exceeded")
+
+            monkeypatch.setattr(solver, "solve", overshoot)
+        plan = planner.solve(EgoState(y=0.05, v=8.0), path, (), HumanInput())
+        served[damping] = plan
+        monkeypatch.undo()
+    damped, undamped = served[(0.5, 0.25)], served[()]
+    assert undamped.status is not PlanLevel.SHARED  # the full step's replay left (17e): the next level served
+    assert damped.status is PlanLevel.SHARED and "step x" in damped.solver_status
+    none = np.zeros((0, 1))
+    assert safety_violation(damped.z, path, none, np.zeros(0, bool), VEH) <= MPCCConfig().safety_tol
+    lat = np.abs(damped.z[1:, 2] * yaw_rate(damped.z[1:, 2], damped.z[1:, 4], VEH))
+    assert lat.max() <= VEH.lat_max + MPCCConfig().safety_tol

@@ -158,6 +158,13 @@ class MPCCConfig:
     # a real-time iteration whose replay left (14)/(16)/(17e) by at most this (fallback.safety_violation:
     # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
     rti_retry_violation: float = bounded(0.25, gt=0.0)
+    # a real-time iteration still rejected is damped towards the warm start it began from, the
+    # largest of these fractions of its step whose replay passes being taken (a backtracking line
+    # search whose merit is the replay's check; the full step stays the rule, so no chatter): a full
+    # Gauss-Newton step from a shifted guess far from the new optimum overshoots (17e) on the late
+    # nodes by 1-4 m/s^2 (map-e6mini, lane-keep human, stress seed 45009), and the shifted plan served
+    # for up to 13 cycles in a row. () : never damped
+    rti_damping: tuple[float, ...] = bounded((0.5, 0.25), gt=0.0, lt=1.0)
     # The replay of an unconverged iterate (a real-time iteration, a solve its deadline cut) runs its
     # inputs open loop, so its linearisation error grows along the horizon, most at speed: every
     # cycle replans long before the late nodes, and a shifted plan is still checked without the
@@ -210,6 +217,8 @@ class MPCCConfig:
             raise ValueError(f"MPCCConfig.n_obstacles must be >= 1 (0 ignores every other vehicle), got {self.n_obstacles!r}")
         if self.n_circles < 2:
             raise ValueError(f"MPCCConfig.n_circles must be >= 2 (one circle does not cover the body), got {self.n_circles!r}")
+        if not all(isinstance(a, (int, float)) and 0.0 < a < 1.0 for a in self.rti_damping):
+            raise ValueError(f"MPCCConfig.rti_damping must hold fractions of a step in (0, 1), got {self.rti_damping!r}")
         check_bounds(self)  # every other range, as bounded() declares it (budget_ms, recovery_budget_factor, ...)
         stop_time = self.vehicle.speed_max / self.brake_decel
         if sum(self.horizon.dts) < stop_time:
@@ -641,6 +650,10 @@ class MPCC:
                                         False, deadline)
                     self.trace.append((level, "rescue", out.ok, out.why, out.iterations,
                                        1e3 * (time.perf_counter() - t_a)))
+                if one and not out.ok and out.guess is not None and cfg.rti_damping:
+                    # no rescue fitted, or it was cut short: a shorter step (a few replays, ~0.5 ms)
+                    out = self._damped(ocp, guess, out, path, z0, obs_data, active)
+                    self.trace.append((level, "damped", out.ok, out.why, 0, 0.0))
                 iters += out.iterations
                 last = out
                 if out.ok:
@@ -672,6 +685,38 @@ class MPCC:
             # into what the failed solve could not avoid and fail again
             self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
         return plan
+
+    def _shifted_last(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The last cycle's plan shifted by one cycle and replayed from ``z0``: (states, inputs),
+        or None without a finite last plan of this horizon."""
+        cfg = self.config
+        times, last = cfg.horizon.times, self._last
+        if last is None or last.z.shape != (len(times), NX) or not np.all(np.isfinite(last.u)):
+            return None
+        _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or cfg.horizon.dts[0], times)
+        return self._replay(z0, us)
+
+    def _damped(self, ocp: OCP, start: _Guess, out: _Attempt, path: ReferencePath, z0: np.ndarray,
+                obs_data: np.ndarray, active: np.ndarray) -> _Attempt:
+        """The rejected real-time iteration ``out`` shortened towards the last plan shifted (the
+        plan that served; else the guess ``start``) by the fractions MPCCConfig.rti_damping: the
+        longest step whose replay keeps (14)/(16)/(17e) and whose slack passes, as an accepted
+        attempt (duals: the full step's); else ``out`` unchanged."""
+        cfg = self.config
+        assert out.guess is not None  # the caller checks it
+        u_step = out.guess[1]
+        shifted = self._shifted_last(z0)
+        u_start = start[1] if shifted is None else np.hstack([shifted[1], np.zeros((len(u_step), u_step.shape[1] - 2))])
+        for alpha in cfg.rti_damping:
+            u = u_start + alpha * (u_step - u_start)
+            z, u[:, :2] = self._replay(z0, u[:, :2])
+            slack = float(np.max(u[:, 2:]))
+            violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
+                                         self._replay_allowance())
+            if self._tol.slack_ok(slack, z) and self._tol.safe(violation, z):
+                res = replace(out.res, w=ocp.join(z, u), status=f"{out.res.status}; step x{alpha:g}")
+                return _Attempt(res, out.iterations, z, True, slack, "", (z, u, res.lam_x, res.lam_g), violation, True)
+        return out
 
     def _expected_ms(self, iterations: int) -> float:
         """A guess of an attempt's wall time from the SQP iterations it may take and the time per
@@ -780,16 +825,13 @@ class MPCC:
         times, dts = cfg.horizon.times, np.asarray(cfg.horizon.dts)
         z0 = np.nan_to_num(clip_initial_state(ego.as_array(), cfg.vehicle))
         status, z, u, hard = PlanLevel.BRAKE, None, None, False
-        last = self._last
-        if last is not None and last.z.shape == (len(times), NX) and np.all(np.isfinite(last.u)):
-            try:
-                _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or dts[0], times)
-                zs, us = self._replay(z0, us)
-                if obs_data is not None and active is not None and self._tol.safe(safety_violation(
-                        zs, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles), zs):
-                    status, z, u = PlanLevel.SHIFTED, zs, us
-            except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
-                pass
+        try:
+            shifted = self._shifted_last(z0)
+            if shifted is not None and obs_data is not None and active is not None and self._tol.safe(safety_violation(
+                    shifted[0], path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles), shifted[0]):
+                status, (z, u) = PlanLevel.SHIFTED, shifted
+        except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
+            pass
         if z is None or u is None:  # both or neither
             z, u, hard = brake if brake is not None else braking_plan(
                 z0, path, dts, cfg.vehicle, cfg.brake_decel, obstacle_data=obs_data, active=active, n_circles=cfg.n_circles)
