@@ -407,3 +407,35 @@ def test_a_real_time_step_that_overshoots_is_shortened_towards_the_plan_that_ser
     assert safety_violation(damped.z, path, none, np.zeros(0, bool), VEH) <= MPCCConfig().safety_tol
     lat = np.abs(damped.z[1:, 2] * yaw_rate(damped.z[1:, 2], damped.z[1:, 4], VEH))
     assert lat.max() <= VEH.lat_max + MPCCConfig().safety_tol
+
+
+def test_the_command_of_an_accepted_plan_keeps_the_rollover_bound_exactly(monkeypatch) -> None:
+    """A plan is accepted within the replay's tolerance (safety_tol), but the state its command
+    reaches (node 1) keeps (17e) exactly: its first steering step is shortened to the bound
+    (the car had reached 0.601-0.604 m/s^2 against 0.6 under accepted plans)."""
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.solvers import SolverOptions
+
+    path = arc_path(30.0, 20.0, 1.2, LANE, -LANE, v_ref=4.2)
+    planner = MPCC(MPCCConfig(budget_ms=1000.0, solver=SolverOptions(backend="rti")))
+    planner.prepare()
+    ego = EgoState(v=4.2, delta=math.atan(VEH.wheelbase / 30.0))
+    assert planner.solve(ego, path, (), HumanInput()).status is PlanLevel.SHARED
+    over = 1.01 * VEH.lat_max  # within the replay's tolerance
+    for solver in planner._solvers.values():
+        inner = solver.solve
+
+        def past_the_bound(w0, p, *a, _inner=inner, _ocp=solver.ocp, **k):
+            res = _inner(w0, p, *a, **k)
+            z, u = _ocp.split(res.w)
+            v1 = z[1, 2]
+            u[0, 0] = (math.atan(over * VEH.wheelbase / v1**2) - z[0, 4]) / DTS[0]
+            return dataclasses.replace(res, w=_ocp.join(z, u), success=False, status="Maximum_Iterations_Exceeded")
+
+        monkeypatch.setattr(solver, "solve", past_the_bound)
+    plan = planner.solve(ego, path, (), HumanInput())
+    assert plan.status is PlanLevel.SHARED
+    lat1 = abs(plan.z[1, 2] * yaw_rate(plan.z[1, 2], plan.z[1, 4], VEH))
+    _, steer = plan.command()
+    assert lat1 <= VEH.lat_max and abs(plan.z[1, 2] ** 2 * math.tan(steer) / VEH.wheelbase) <= VEH.lat_max
+    assert lat1 >= 0.99 * VEH.lat_max  # shortened to the bound, not further

@@ -28,7 +28,7 @@ from planners.lower.fallback import (
     safety_violation,
     shift_trajectory,
 )
-from planners.lower.model import NX
+from planners.lower.model import NX, yaw_rate
 from planners.lower.problem import (
     NU,
     OCP,
@@ -659,8 +659,9 @@ class MPCC:
                 if out.ok:
                     assert out.z is not None  # an accepted attempt has states
                     _, u = ocp.split(out.res.w)
-                    self._warm = _WarmStart(shape, out.z, u, out.res.lam_x, out.res.lam_g)
-                    return Plan(times=cfg.horizon.times, z=out.z, u=u[:, :2].copy(), status=level,
+                    z = self._first_step_within_rollover(z0, out.z, u, path, obs_data, active)
+                    self._warm = _WarmStart(shape, z, u, out.res.lam_x, out.res.lam_g)
+                    return Plan(times=cfg.horizon.times, z=z, u=u[:, :2].copy(), status=level,
                                 solver_status=out.res.status, iterations=iters, max_slack=out.slack,
                                 solve_ms=(time.perf_counter() - t0) * 1e3, cost=out.res.cost)
                 if out.guess is not None:
@@ -685,6 +686,29 @@ class MPCC:
             # into what the failed solve could not avoid and fail again
             self._warm = _WarmStart(shape, plan.z, np.hstack([plan.u, np.zeros((shape.m, NU - 2))]), None, None)
         return plan
+
+    def _first_step_within_rollover(self, z0: np.ndarray, z: np.ndarray, u: np.ndarray, path: ReferencePath,
+                                    obs_data: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """The accepted plan's states, its first steering step (``u[0, 0]``, changed in place)
+        shortened so that node 1, the state the command reaches, keeps (17e) exactly: a plan is
+        accepted within the solver's and the replay's tolerances (slack_tol, safety_tol), and the
+        car reached 0.601-0.604 m/s^2 under such plans (stress seeds 45009, 47000). The states are
+        replayed; the shortened plan is kept when it still passes the accepted plan's check."""
+        cfg, veh = self.config, self.config.vehicle
+        dt = float(cfg.horizon.dts[0])
+        v1 = float(z[1, 2])
+        if abs(v1 * yaw_rate(v1, z[1, 4], veh)) <= veh.lat_max or v1 < 0.1:
+            return z
+        bound = math.atan(veh.lat_max * veh.wheelbase / v1**2) * (1.0 - 1e-6)
+        tried = u.copy()
+        tried[0, 0] = (math.copysign(bound, z[1, 4]) - z0[4]) / dt
+        zs, tried[:, :2] = self._replay(z0, tried[:, :2])
+        violation = safety_violation(zs, path, obs_data, active, veh, cfg.body_corners, cfg.n_circles,
+                                     self._replay_allowance())
+        if not self._tol.safe(violation, zs):
+            return z
+        u[0, 0] = tried[0, 0]
+        return zs
 
     def _shifted_last(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """The last cycle's plan shifted by one cycle and replayed from ``z0``: (states, inputs),
