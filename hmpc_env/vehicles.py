@@ -135,6 +135,15 @@ class ConstantSpeedVehicle(QuickCollisionCheck, IDMVehicle):
 
 
 class TrafficVehicle(QuickCollisionCheck, IDMVehicle):
-    """highway-env's IDM + MOBIL vehicle with the paper's body size."""
+    """highway-env's IDM + MOBIL vehicle with the paper's body size. It brakes to a stop and
+    never reverses: highway-env's vehicles may reach -40 m/s (``MIN_SPEED``), and an IDM car
+    braking hard for the car ahead of it went on braking into reverse and backed into the
+    stopped ego at 3.5 m/s (overtake, step-steer human, stress seed 48004)."""
 
     LENGTH, WIDTH = VehicleParams.length, VehicleParams.width
+    MIN_SPEED = 0.0
+
+    def step(self, dt: float) -> None:
+        if self.action and self.speed + self.action["acceleration"] * dt < 0.0:
+            self.action["acceleration"] = -self.speed / dt  # to rest within the step, not past it
+        super().step(dt)

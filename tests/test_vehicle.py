@@ -67,3 +67,26 @@ def test_left_steer_turns_left_on_the_map():
     x, y, v, phi, delta, s = ego.state
     assert phi > 0 and y > 0 and delta > 0  # map frame: counter-clockwise, to the left
     assert np.isclose(s, 5.0, atol=1e-9)
+
+
+def test_traffic_braking_for_a_stopped_car_stops_and_never_reverses():
+    """An IDM car closing fast on a stopped car brakes to a stop and stays there (highway-env's
+    vehicles may reach -40 m/s: one braked into reverse and backed into the stopped ego)."""
+    from hmpc_env.vehicles import ConstantSpeedVehicle, TrafficVehicle
+
+    net = builders.straight_lane_road().network
+    road = Road(network=net)
+    lane = net.lane(("start", "end", 0))
+    stopped = ConstantSpeedVehicle(road, lane.position(30, 0), lane.heading_at(30), 0.0)
+    car = TrafficVehicle(road, lane.position(14, 0), lane.heading_at(14), 10.0)
+    road.vehicles += [stopped, car]
+    lowest, back = car.speed, 0.0
+    x = car.position[0]
+    for _ in range(100):  # 10 s
+        road.act()
+        road.step(0.1)
+        lowest = min(lowest, car.speed)
+        back = max(back, x - car.position[0])
+        x = max(x, car.position[0])
+    assert car.crashed or car.speed == 0.0
+    assert lowest >= 0.0 and back <= 1e-9
