@@ -155,16 +155,16 @@ class MPCCConfig:
     # cycles instead of doubling one (stress seed 7100, 48 episodes: with 2, max 45.8 ms, p99 19.3,
     # 133 fallbacks; with 1, max 24.0, p99 17.0, 132 fallbacks)
     recovery_budget_factor: float = bounded(1.0, min=1.0, max=5.0)
+    # a real-time iteration still rejected after its rescue (none fitted, or the deadline cut it) is
+    # damped towards the last plan shifted, the largest of these fractions of its step whose replay
+    # passes being taken (a backtracking line search whose merit is the replay's check; the full step
+    # stays the rule, so no chatter): a full Gauss-Newton step from a shifted guess far from the new
+    # optimum overshot (17e) on the late nodes by 1-4 m/s^2 (map-e6mini, lane-keep human, stress seed
+    # 45009), and the shifted plan served for up to 13 cycles in a row. () : never damped
+    rti_damping: tuple[float, ...] = bounded((0.5, 0.25), gt=0.0, lt=1.0)
     # a real-time iteration whose replay left (14)/(16)/(17e) by at most this (fallback.safety_violation:
     # m, ellipse radii, m/s^2) gets a second step; one that missed by more goes to the converged rescue
     rti_retry_violation: float = bounded(0.25, gt=0.0)
-    # a real-time iteration still rejected is damped towards the warm start it began from, the
-    # largest of these fractions of its step whose replay passes being taken (a backtracking line
-    # search whose merit is the replay's check; the full step stays the rule, so no chatter): a full
-    # Gauss-Newton step from a shifted guess far from the new optimum overshoots (17e) on the late
-    # nodes by 1-4 m/s^2 (map-e6mini, lane-keep human, stress seed 45009), and the shifted plan served
-    # for up to 13 cycles in a row. () : never damped
-    rti_damping: tuple[float, ...] = bounded((0.5, 0.25), gt=0.0, lt=1.0)
     # The replay of an unconverged iterate (a real-time iteration, a solve its deadline cut) runs its
     # inputs open loop, so its linearisation error grows along the horizon, most at speed: every
     # cycle replans long before the late nodes, and a shifted plan is still checked without the
