@@ -122,6 +122,11 @@ class PlannerAdapter:
         # the ego's lane and the lanes of its edge reachable through the driving area
         f, t, _ = pos.index
         edge = [(f, t, i) for i in range(len(net.graph[f][t])) if (f, t, i) in env.area.lanes]
+        # an oncoming lane (CommonRoad's opposite-direction neighbour) is the road view's only while a
+        # static obstacle blocks the way ahead or the ego is in it: it is there to pass, not to drive
+        if any(net.lane(ix).meta.oncoming for ix in edge) and not net.lane(pos.index).meta.oncoming \
+                and not self.static_ahead(pos, route):
+            edge = [ix for ix in edge if not net.lane(ix).meta.oncoming]
         ego_xy = env.vehicle.position
         # the env's road-boundary test, where it has one (CommonRoad), for the connectors' edges
         edge_room = getattr(env, "edge_room", None)
@@ -168,6 +173,33 @@ class PlannerAdapter:
         goal = None if g is None else Goal(start=pos.remaining - g["start"], end=pos.remaining - g["end"],
                                            opens=g["opens"] - env.time, v_max=g["v_max"])
         return RoadView(lanes=tuple(views), ego_lane=ego_k, stop_station=stop, goal=goal)
+
+    def static_ahead(self, pos, route) -> bool:
+        """Whether a static obstacle (a parked car, a construction site: it never moves) overlaps a
+        lane of the ego's row ahead, from the ego's rear on, within the lookahead."""
+        env = self.env
+        net: LaneNetwork = env.road.network
+        static = [v for v in env.road.vehicles if getattr(v, "static", False)]
+        if not static:
+            return False
+        f, t, _ = pos.index
+        ego = env.vehicle
+        for i, lane in enumerate(net.graph[f][t]):
+            if lane.meta.oncoming:
+                continue
+            lon, _ = lane.local_coordinates(ego.position)
+            spans = net.chain_ahead((f, t, i), lon, self.config.lookahead, route)
+            run = -lon
+            for sp in spans:
+                ln = net.lane(sp.index)
+                for v in static:
+                    s, lat = ln.local_coordinates(v.position)
+                    reach = 0.5 * float(v.LENGTH)
+                    if sp.s_from - reach <= s <= sp.s_to + reach and run + s + reach > -0.5 * float(ego.LENGTH) \
+                            and abs(lat) < 0.5 * (ln.width_at(s) + float(v.WIDTH)):
+                        return True
+                run += ln.length
+        return False
 
     # ---- traffic rules: junctions (hmpc_env.junction) ----------------------------------
     def reset(self) -> None:

@@ -295,3 +295,53 @@ def replace_rooms(view):
     from dataclasses import replace
 
     return replace(view, lanes=tuple(replace(ln, room_left=None, room_right=None) for ln in view.lanes))
+
+
+def test_an_oncoming_lanelet_beside_the_route_is_an_overtaking_lane(shared_scenario):
+    """ZAM_Over's two lanelets are each other's opposite-direction left neighbour: the oncoming one,
+    driven the row's way, is the row's leftmost lane (``meta.oncoming``), changes allowed across the
+    non-solid marking between them, so a static obstacle across the ego's lane can be passed; the
+    route's length is still its own lane's."""
+    from hmpc_env.road.route import RouteTracker
+
+    problem = load(shared_scenario("ZAM_Over-1_1.xml"))
+    net = problem.network(16.67)
+    own = net.commonroad_lanes[1000]
+    passing = net.commonroad_overtaking[1001]
+    assert passing == (*own[:2], 0) and own[2] == 1
+    lane, opp = net.lane(passing), problem.scenario.lanelet_network.find_lanelet_by_id(1001)
+    assert lane.meta.oncoming and not net.lane(own).meta.oncoming
+    start = lane.map_points(np.array([0.0]))[0]
+    assert np.hypot(*(start - opp.center_vertices[-1])) < 0.5  # driven from 1001's end to its start
+    assert net.may_change(own, "left", 30.0) and net.may_change(passing, "right", 30.0)
+    assert not net.may_change(passing, "left", 30.0)
+    assert RouteTracker(net, [(*own[:2], None)]).length == pytest.approx(net.lane(own).length)
+    # a two-way street keeps the lanelet's own marks: an oncoming lane is no lane of a junction
+    lohmar = load(shared_scenario("DEU_Lohmar-13_1_T-1.xml")).network(16.67)
+    assert all(lohmar.lane(ix).meta.junction is None for ix in lohmar.commonroad_overtaking.values())
+
+
+def test_the_oncoming_lane_is_in_the_road_view_only_to_pass_a_static_obstacle(shared_scenario):
+    """The oncoming lane joins the road view while a static obstacle lies ahead in the ego's row
+    (ZAM_Over's 6 x 3.5 m obstacle 30 m ahead), not on a two-way street without one (DEU_Lohmar's
+    route runs beside oncoming lanelets): it is there to pass, not to drive."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+
+    seen = {}
+    for name in ("ZAM_Over-1_1.xml", "DEU_Lohmar-13_1_T-1.xml"):
+        env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario(name))})
+        env.reset(seed=0)
+        base = env.unwrapped
+        net = base.road.network
+        f, t, _ = base.route_position.index
+        assert name != "DEU_Lohmar-13_1_T-1.xml" or any(
+            net.lane((f_, t_, 0)).meta.oncoming for f_, t_, _ in base.route_for_chain)
+        view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
+        seen[name] = [ln.key.endswith("-/0/-1") for ln in view.lanes]
+        env.close()
+    assert seen["ZAM_Over-1_1.xml"] == [True, False]
+    assert not any(seen["DEU_Lohmar-13_1_T-1.xml"])
+

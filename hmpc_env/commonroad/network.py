@@ -191,6 +191,7 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
     row_of = {lid: k for k, row in enumerate(groups) for lid in row}
     limits = speed_limits(ln, country)
     turns = junctions(ln) if ln.intersections else inferred_junctions(ln)
+    passing = overtaking_lanes(ln, groups, keep, turns)
     nodes = _Nodes()
     key = [(f"L{row[0]}", 0, 1) for row in groups]
     links = [(a, b) for a in keep for b in by_id[a].successor if b in keep]
@@ -198,15 +199,27 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
         nodes.union(("end", key[row_of[a]]), ("start", key[row_of[b]]))
     net = LaneNetwork()
     index: dict[int, tuple[str, str, int]] = {}
+    copies: dict[int, tuple[str, str, int]] = {}  # oncoming lanelet id -> its overtaking lane
     for k, row in enumerate(groups):
         f, t = nodes.name(("start", key[k])), nodes.name(("end", key[k]))
         if t in net.graph.get(f, {}) or f == t:
             t = f"{t}~{key[k][0]}"
+        opposite = passing.get(row[0])
+        shift = 0 if opposite is None else 1
+        if opposite is not None:  # the oncoming lanelet, driven the row's way, as the row's leftmost lane
+            speed = limits.get(row[0], default_speed)
+            net.add_lane(f, t, _oncoming_lane(by_id[opposite], by_id[row[0]], len(row) + 1, speed, file))
+            copies[opposite] = (f, t, 0)
         for i, lid in enumerate(row):
-            net.add_lane(f, t, _lane(by_id[lid], i, len(row), limits.get(lid, default_speed), turns.get(lid), file))
-            index[lid] = (f, t, i)
+            net.add_lane(f, t, _lane(by_id[lid], i + shift, len(row) + shift, limits.get(lid, default_speed),
+                                     turns.get(lid), file, left_open=opposite is not None))
+            index[lid] = (f, t, i + shift)
     for a, b in links:
         net.connect(index[a], index[b])
+    for a, lane_a in copies.items():  # an oncoming lanelet's predecessor lies ahead in the row's direction
+        for b in by_id[a].predecessor:
+            if b in copies and copies[b][0] == lane_a[1]:
+                net.connect(lane_a, copies[b])
     extensions: dict[int, tuple[str, str, int]] = {}
     if extend > 0.0:
         for row in groups:
@@ -221,7 +234,47 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
     net.commonroad_lanes = index
     net.commonroad_lanelets = {v: k for k, v in index.items()}
     net.commonroad_extensions = extensions
+    net.commonroad_overtaking = copies
     return net
+
+
+def overtaking_lanes(ln: LaneletNetwork, groups: list[list[int]], keep: set[int],
+                     turns: dict[int, tuple[str, str]]) -> dict[int, int]:
+    """Row's leftmost lanelet id -> the oncoming lanelet beside it that may be driven to overtake:
+    its ``adj_left`` of the opposite direction (each the other's left neighbour), drivable, with
+    no solid marking between them and neither in a junction. ZAM_Over's two-lane road has a
+    static obstacle across the ego's lane: the oncoming lane is the only way past it."""
+    by_id = {lan.lanelet_id: lan for lan in ln.lanelets}
+    out = {}
+    for row in groups:
+        lan = by_id[row[0]]
+        j = lan.adj_left
+        if j is None or lan.adj_left_same_direction or j not in keep or j in turns or row[0] in turns:
+            continue
+        opp = by_id[j]
+        if opp.adj_left != lan.lanelet_id or opp.adj_left_same_direction:
+            continue
+        if lan.line_marking_left_vertices in SOLID or opp.line_marking_left_vertices in SOLID:
+            continue
+        out[row[0]] = j
+    return out
+
+
+def _oncoming_lane(opp: Lanelet, beside: Lanelet, n: int, speed: float, file: str | None) -> SampledLane:
+    """The oncoming lanelet ``opp`` driven the other way, as lane 0 of a row of ``n`` lanes beside
+    ``beside``: its centre line reversed, changes only back to the right; ``meta.oncoming``."""
+    try:
+        centre, width = centre_and_width(opp)
+    except (ValueError, IndexError) as err:
+        raise CommonRoadError(f"bad bounds: {err}", file=file, element=f"lanelet {opp.lanelet_id}") from None
+    meta = LaneMeta(road_id=f"{opp.lanelet_id}-", section=0, lane_id=-1, speed_limit=speed,
+                    change_left=Steps.constant(False), change_right=Steps.constant(n > 1),
+                    junction=None, turn=None, oncoming=True)
+    lines = [LineType.CONTINUOUS_LINE, _LINES.get(beside.line_marking_left_vertices, LineType.CONTINUOUS_LINE)]
+    try:
+        return SampledLane(centre[::-1].copy(), width[::-1].copy(), meta, line_types=lines)
+    except ValueError as err:
+        raise CommonRoadError(str(err), file=file, element=f"lanelet {opp.lanelet_id}") from None
 
 
 def _extension(lane: SampledLane, length: float) -> SampledLane:
@@ -236,12 +289,13 @@ def _extension(lane: SampledLane, length: float) -> SampledLane:
 
 
 def _lane(lan: Lanelet, i: int, n: int, speed: float, junction: tuple[str, str] | None,
-          file: str | None) -> SampledLane:
+          file: str | None, left_open: bool = False) -> SampledLane:
     try:
         centre, width = centre_and_width(lan)
     except (ValueError, IndexError) as err:
         raise CommonRoadError(f"bad bounds: {err}", file=file, element=f"lanelet {lan.lanelet_id}") from None
-    may_left = i > 0 and lan.line_marking_left_vertices not in SOLID
+    # the left neighbour of the leftmost lanelet is the oncoming one (overtaking_lanes checked the marks)
+    may_left = i > 0 and (left_open or lan.line_marking_left_vertices not in SOLID)
     may_right = i < n - 1 and lan.line_marking_right_vertices not in SOLID
     meta = LaneMeta(road_id=str(lan.lanelet_id), section=0, lane_id=-(i + 1), speed_limit=speed,
                     change_left=Steps.constant(bool(may_left)), change_right=Steps.constant(bool(may_right)),

@@ -32,6 +32,11 @@ class ReplayVehicle(QuickCollisionCheck, Vehicle):
         self._place()
 
     @property
+    def static(self) -> bool:
+        """A static obstacle of the file (parked, a construction site): it never moves."""
+        return bool(self.record.static)
+
+    @property
     def step_now(self) -> float:
         return self.start_step + self.time / self.dt
 

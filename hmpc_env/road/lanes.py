@@ -64,6 +64,7 @@ class LaneMeta:
     lane_type: str = DRIVING
     junction: str | None = None  # junction id when the lane is a junction connector
     turn: str | None = None  # "left" | "straight" | "right" for junction connectors
+    oncoming: bool = False  # the other direction's lane, driven the lane's way only to overtake (CommonRoad)
 
     @property
     def drivable(self) -> bool:

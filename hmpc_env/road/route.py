@@ -34,7 +34,9 @@ class RouteTracker:
         for f, t, _ in self.route:
             if f not in network.graph or t not in network.graph[f]:
                 raise ValueError(f"route edge ({f!r}, {t!r}) is not in the road network")
-        lengths = [self._lanes(k)[0][1].length for k in range(len(self.route))]
+        # an edge's length is its first own lane's, not that of an oncoming lane beside it (CommonRoad)
+        lengths = [next((ln for _, ln in self._lanes(k) if not getattr(ln.meta, "oncoming", False)),
+                        self._lanes(k)[0][1]).length for k in range(len(self.route))]
         self.offsets = [sum(lengths[:k]) for k in range(len(lengths))]
         self.after = [sum(lengths[k + 1:]) for k in range(len(lengths))]  # edges after edge k
         self.length = sum(lengths)
