@@ -345,3 +345,37 @@ def test_the_oncoming_lane_is_in_the_road_view_only_to_pass_a_static_obstacle(sh
     assert seen["ZAM_Over-1_1.xml"] == [True, False]
     assert not any(seen["DEU_Lohmar-13_1_T-1.xml"])
 
+
+def test_the_reference_path_keeps_out_of_a_standing_obstacle(shared_scenario):
+    """J_dynamic counts the points within sqrt(6) m of an obstacle's centre at 0.4 each: ZAM_Over's
+    cheapest path changed lanes past the 6 x 3.5 m static obstacle's side (two points counted),
+    the lower level took the obstacle for a lead on that path and braked. A point in a standing
+    obstacle's box grown by ``blocked_clearance`` costs ``alpha_blocked``: the path changes lanes
+    before it."""
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from hmpc_env.policy import planner_config_for
+    from planners.upper.cost import standing_boxes
+    from planners.upper.planner import plan_upper
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Over-1_1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    config = planner_config_for(env)
+    inp = PlannerAdapter(env, horizon=config.lower.horizon, config=base.scenario.adapter).planning_input()
+    (box,) = standing_boxes(inp.obstacles, 0.0)
+
+    def clearance(upper) -> float:  # the path's least distance to the obstacle's box over 60 m
+        x, y = plan_upper(inp, upper).path.evaluate(np.arange(0.0, 60.0, 0.25))[:2]
+        c, s = np.cos(box[2]), np.sin(box[2])
+        u = np.abs((x - box[0]) * c + (y - box[1]) * s) - box[3]
+        v = np.abs((y - box[1]) * c - (x - box[0]) * s) - box[4]
+        return float(np.min(np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))))
+
+    assert clearance(config.upper) > 1.2
+    assert clearance(replace(config.upper, alpha_blocked=0.0)) < 0.8
+    env.close()

@@ -16,11 +16,13 @@ Failed spirals cost +inf.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from planners.geometry import RoadGeometry
+from planners.types import ObstacleTrack
 from planners.upper.spiral import SpiralBatch, sample_spirals
 
 
@@ -70,3 +72,31 @@ def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
     total = a1 * dcurv + a2 * curv + a3 * lane + a4 * dynamic + a5 * bound
     total = np.where(batch.ok, total, np.inf)
     return SpiralCosts(dcurv, curv, lane, dynamic, bound, total)
+
+
+STANDING_SPEED = 0.1  # [m/s] a track no faster than this over its whole horizon stands still
+STANDING_DRIFT = 0.5  # [m] nor farther than this from where it is now
+
+
+def standing_boxes(obstacles: Sequence[ObstacleTrack], grow: float) -> np.ndarray:
+    """(n, 5) x, y, heading, half length + grow, half width + grow of the obstacles whose whole
+    predicted track stands still (a parked car, a construction site, a stopped car)."""
+    rows = []
+    for o in obstacles:
+        st = np.asarray(o.states, dtype=float)
+        if o.follower or not np.all(np.isfinite(st)) or np.max(np.abs(st[:, 3])) > STANDING_SPEED \
+                or np.max(np.hypot(st[:, 0] - st[0, 0], st[:, 1] - st[0, 1])) > STANDING_DRIFT:
+            continue
+        rows.append([st[0, 0], st[0, 1], st[0, 2], 0.5 * o.length + grow, 0.5 * o.width + grow])
+    return np.array(rows, dtype=float).reshape(-1, 5)
+
+
+def blocked_points(px: np.ndarray, py: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Per spiral (rows of px, py), how many of its points lie in any of ``boxes`` (standing_boxes)."""
+    if not len(boxes):
+        return np.zeros(len(px))
+    dx, dy = px[:, :, None] - boxes[:, 0], py[:, :, None] - boxes[:, 1]
+    c, s = np.cos(boxes[:, 2]), np.sin(boxes[:, 2])
+    inside = (np.abs(dx * c + dy * s) < boxes[:, 3]) & (np.abs(dy * c - dx * s) < boxes[:, 4])
+    out: np.ndarray = inside.any(axis=2).sum(axis=1).astype(float)
+    return out

@@ -26,7 +26,7 @@ from planners.types import (
     ego_vehicle_field,
 )
 from planners.upper.astar import SearchResult, astar
-from planners.upper.cost import SpiralCosts, spiral_costs
+from planners.upper.cost import SpiralCosts, blocked_points, spiral_costs, standing_boxes
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
@@ -65,6 +65,10 @@ class UpperConfig:
     stop_distance: float = bounded(math.inf, min=0.0)  # a stop_station closer than this is a stop (paper: any)
     # beyond eq. (6): cost per lane between the path's last row and the route's lane
     alpha_route: float = bounded(5.0, min=0.0)
+    # beyond eq. (6): cost per spiral point in a standing obstacle's box grown by blocked_clearance
+    alpha_blocked: float = bounded(2.0, min=0.0)
+    # beyond eq. (6): the growth of that box: the ego's half width and a margin [m]
+    blocked_clearance: float = bounded(1.3, min=0.0, lt=math.inf)
     # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     stop_decel: float = bounded(1.5, gt=0.0)
     # beyond Sec. 3.1.4: the pace to a goal's window keeps a follower this far behind [m]
@@ -166,6 +170,14 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     if lanes_to_route(road, np.array([road.ego_lane]), np.zeros(1))[0] > 0:
         counted = np.maximum(counted, 1.0 / lat.rows)
     total = costs.total + cfg.alpha_route * counted * lanes_to_route(road, lat.lane[eb[:ns]], lat.station[eb[:ns]])
+    # a path through a standing obstacle is a collision, not the near miss J_dynamic's sqrt(6) m of its
+    # centre counts at 0.4 a point: ZAM_Over's change past a 6 x 3.5 m obstacle was cheapest where its
+    # last 20 m passed the obstacle's side (2 points counted), and the lower level took the obstacle
+    # for a lead on that path and braked
+    if cfg.alpha_blocked > 0.0:
+        boxes = standing_boxes(inp.obstacles, cfg.blocked_clearance)
+        if len(boxes):
+            total = total + cfg.alpha_blocked * blocked_points(pts[1][:ns], pts[2][:ns], boxes)
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges[:ns], total, 0, lat.rows)
