@@ -36,8 +36,10 @@ class AdapterConfig:
     # test says: CommonRoad's) moves out by this much in the driving area, so the MPCC's boundary_margin
     # is kept from the road's edge there, not from the connector's (a T-junction's 5 m radius in a
     # 3.2 m lane left the body 6 cm of the 10 cm margin, and the braking fallback stopped the ego
-    # in the crossing) [m]; 0: the connector's edges bound the driving area
-    junction_edge_room: float = bounded(0.1, min=0.0, max=0.5)
+    # in the crossing; USA_Peach's left turn, a 5 m radius at the end of a 3.0-3.4 m lanelet, pinned
+    # the body's front outer corner to the margin at 0.1 and 0.2 and crept through it at 0.4 m/s)
+    # [m]; 0: the connector's edges bound the driving area
+    junction_edge_room: float = bounded(0.3, min=0.0, max=0.5)
     # traffic rule (Sec. 3.1.4, "stop ... to wait"): gap acceptance before a junction's conflict
     # area (its connector), see hmpc_env.junction.JunctionRule._decide; while the ego yields it sees a stop
     # line, a stationary virtual obstacle, stop_line_gap before the area

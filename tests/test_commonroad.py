@@ -215,6 +215,9 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     # a 25 m left-turn connector: it goes before both crossing cars (they cross its far part later) and
     # through a 5 m radius in a 3.2 m lanelet (its edges are no curb); yielding reached the goal too late
     "ZAM_Tjunction-1_18_T-1.xml",
+    # a left turn carried on in an unmarked lanelet (a 5 m radius in 3.0-3.4 m): crept through at 0.4 m/s
+    # within the lanelet's own edges, short of its goal
+    "USA_Peach-4_8_T-1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
@@ -267,11 +270,14 @@ def test_a_junction_connectors_edges_that_are_no_curb_widen_the_driving_area(sha
     from hmpc_env.adapter import PlannerAdapter
     from planners.geometry import RoadGeometry
 
-    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml"))})
+    # at the 0.1 m this test was written for: a wider room needs a wider strip clear beyond the edge,
+    # which the crossing lanes' last metres do not have
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml")),
+                                                "adapter": {"junction_edge_room": 0.1}})
     env.reset(seed=0)
     base = env.unwrapped
     room = base.scenario.adapter.junction_edge_room
-    assert room > 0.0
+    assert room == 0.1
     view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
     lane = view.lanes[view.ego_lane]
     assert lane.room_left is not None and lane.room_right is not None
@@ -379,3 +385,35 @@ def test_the_reference_path_keeps_out_of_a_standing_obstacle(shared_scenario):
     assert clearance(config.upper) > 1.2
     assert clearance(replace(config.upper, alpha_blocked=0.0)) < 0.8
     env.close()
+
+
+def test_a_turn_carried_on_past_its_connector_gets_the_junctions_edge_room(shared_scenario):
+    """An intersection names each turn's first lanelet: USA_Peach's left turn goes on in an unmarked
+    15.6 m lanelet (43648) that the other connectors cross, ending in a 5 m radius 3.0-3.4 m wide.
+    It is a connector's continuation, and its edges move out by junction_edge_room where road goes
+    on beyond them, as a connector's do: within its own edges the body's front outer corner was
+    pinned to the boundary margin and the ego crept through the turn at 0.4 m/s, short of its
+    goal; the lanes before the junction and after it keep their edges."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.commonroad.network import connector_continuations, junctions
+
+    problem = load(shared_scenario("USA_Peach-4_8_T-1.xml"))
+    ln = problem.scenario.lanelet_network
+    turns = junctions(ln)
+    assert 43648 not in turns and turns[43834][1] == "left" and 43648 in ln.find_lanelet_by_id(43834).successor
+    carried = connector_continuations(ln, turns)
+    assert 43648 in carried and 43616 not in carried  # the turn goes on; the road after it is no junction
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("USA_Peach-4_8_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    net = base.road.network
+    room = base.scenario.adapter.junction_edge_room
+    turn = net.commonroad_lanes[43648]
+    s = np.linspace(0.0, net.lane(turn).length, 20)
+    left, right = base.edge_room(turn, s, room)
+    assert (right == room).sum() > 5  # the outer edge of the turn's end: the crossing connectors
+    assert base.edge_room(net.commonroad_lanes[43616], s[:5], room) is None
+    env.close()
+

@@ -172,6 +172,37 @@ def inferred_junctions(ln: LaneletNetwork, min_overlap: float = 0.5) -> dict[int
     return out
 
 
+def connector_continuations(ln: LaneletNetwork, turns: dict[int, tuple[str, str]],
+                            min_overlap: float = 0.5) -> set[int]:
+    """The lanelets that carry a junction connector on inside the junction: after a connector (every
+    predecessor one, or one of these), no connector or incoming themselves, and overlapping by
+    ``min_overlap`` m^2 a lanelet that is none of their predecessors, successors or neighbours
+    (another connector crossing them). An intersection names the first lanelet of each turn only:
+    USA_Peach's left turn goes on in an unmarked 15.6 m lanelet, a 5 m radius at its end."""
+    by_id = {lan.lanelet_id: lan for lan in ln.lanelets if drivable(lan)}
+    incoming = {lid for inter in ln.intersections for inc in inter.incomings for lid in inc.incoming_lanelets}
+    ids = list(by_id)
+    shapes = [by_id[i].polygon.shapely_object for i in ids]
+    box = np.array([sh.bounds for sh in shapes]).reshape(-1, 4)  # min x, min y, max x, max y
+    out: set[int] = set()
+    frontier = [lid for lid in turns if lid in by_id]
+    while frontier:
+        for b in by_id[frontier.pop()].successor:
+            lan = by_id.get(b)
+            if lan is None or b in turns or b in out or b in incoming:
+                continue
+            if not all(p in turns or p in out for p in lan.predecessor):
+                continue
+            own = {b, *lan.predecessor, *lan.successor, lan.adj_left, lan.adj_right}
+            k = ids.index(b)
+            near = np.flatnonzero((box[:, 0] <= box[k, 2]) & (box[k, 0] <= box[:, 2])
+                                  & (box[:, 1] <= box[k, 3]) & (box[k, 1] <= box[:, 3]))
+            if any(ids[j] not in own and shapes[k].intersection(shapes[j]).area >= min_overlap for j in near):
+                out.add(b)
+                frontier.append(b)
+    return out
+
+
 def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM",
                file: str | None = None, extend: float = 0.0) -> LaneNetwork:
     """The lanelet network as a finalized LaneNetwork; ``net.commonroad_lanes`` maps each lanelet
@@ -235,6 +266,8 @@ def to_network(ln: LaneletNetwork, *, default_speed: float, country: str = "ZAM"
     net.commonroad_lanelets = {v: k for k, v in index.items()}
     net.commonroad_extensions = extensions
     net.commonroad_overtaking = copies
+    # lanes that are no connector but carry one on inside its junction (CommonRoadEnv.edge_room)
+    net.commonroad_in_junction = {index[lid] for lid in connector_continuations(ln, turns) if lid in index}
     return net
 
 

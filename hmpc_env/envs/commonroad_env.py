@@ -137,7 +137,7 @@ class CommonRoadEnv(HMPCEnv):
         lanelet ends, mostly not the road's (the adapter's junction_edge_room). Cached per lane."""
         net = self.road.network
         lane = net.lane(index)
-        if lane.meta.junction is None:
+        if lane.meta.junction is None and index not in getattr(net, "commonroad_in_junction", ()):
             return None
         key = (index, room, ds)
         cache = self.__dict__.setdefault("_edge_room", {})
