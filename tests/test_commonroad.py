@@ -215,6 +215,9 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     # a 25 m left-turn connector: it goes before both crossing cars (they cross its far part later) and
     # through a 5 m radius in a 3.2 m lanelet (its edges are no curb); yielding reached the goal too late
     "ZAM_Tjunction-1_18_T-1.xml",
+    # a left turn carried on in an unmarked lanelet (a 5 m radius in 3.0-3.4 m): crept through at 0.4 m/s
+    # within the lanelet's own edges, short of its goal
+    "USA_Peach-4_8_T-1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
@@ -267,11 +270,14 @@ def test_a_junction_connectors_edges_that_are_no_curb_widen_the_driving_area(sha
     from hmpc_env.adapter import PlannerAdapter
     from planners.geometry import RoadGeometry
 
-    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml"))})
+    # at the 0.1 m this test was written for: a wider room needs a wider strip clear beyond the edge,
+    # which the crossing lanes' last metres do not have
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Tjunction-1_18_T-1.xml")),
+                                                "adapter": {"junction_edge_room": 0.1}})
     env.reset(seed=0)
     base = env.unwrapped
     room = base.scenario.adapter.junction_edge_room
-    assert room > 0.0
+    assert room == 0.1
     view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
     lane = view.lanes[view.ego_lane]
     assert lane.room_left is not None and lane.room_right is not None
@@ -295,3 +301,119 @@ def replace_rooms(view):
     from dataclasses import replace
 
     return replace(view, lanes=tuple(replace(ln, room_left=None, room_right=None) for ln in view.lanes))
+
+
+def test_an_oncoming_lanelet_beside_the_route_is_an_overtaking_lane(shared_scenario):
+    """ZAM_Over's two lanelets are each other's opposite-direction left neighbour: the oncoming one,
+    driven the row's way, is the row's leftmost lane (``meta.oncoming``), changes allowed across the
+    non-solid marking between them, so a static obstacle across the ego's lane can be passed; the
+    route's length is still its own lane's."""
+    from hmpc_env.road.route import RouteTracker
+
+    problem = load(shared_scenario("ZAM_Over-1_1.xml"))
+    net = problem.network(16.67)
+    own = net.commonroad_lanes[1000]
+    passing = net.commonroad_overtaking[1001]
+    assert passing == (*own[:2], 0) and own[2] == 1
+    lane, opp = net.lane(passing), problem.scenario.lanelet_network.find_lanelet_by_id(1001)
+    assert lane.meta.oncoming and not net.lane(own).meta.oncoming
+    start = lane.map_points(np.array([0.0]))[0]
+    assert np.hypot(*(start - opp.center_vertices[-1])) < 0.5  # driven from 1001's end to its start
+    assert net.may_change(own, "left", 30.0) and net.may_change(passing, "right", 30.0)
+    assert not net.may_change(passing, "left", 30.0)
+    assert RouteTracker(net, [(*own[:2], None)]).length == pytest.approx(net.lane(own).length)
+    # a two-way street keeps the lanelet's own marks: an oncoming lane is no lane of a junction
+    lohmar = load(shared_scenario("DEU_Lohmar-13_1_T-1.xml")).network(16.67)
+    assert all(lohmar.lane(ix).meta.junction is None for ix in lohmar.commonroad_overtaking.values())
+
+
+def test_the_oncoming_lane_is_in_the_road_view_only_to_pass_a_static_obstacle(shared_scenario):
+    """The oncoming lane joins the road view while a static obstacle lies ahead in the ego's row
+    (ZAM_Over's 6 x 3.5 m obstacle 30 m ahead), not on a two-way street without one (DEU_Lohmar's
+    route runs beside oncoming lanelets): it is there to pass, not to drive."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+
+    seen = {}
+    for name in ("ZAM_Over-1_1.xml", "DEU_Lohmar-13_1_T-1.xml"):
+        env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario(name))})
+        env.reset(seed=0)
+        base = env.unwrapped
+        net = base.road.network
+        f, t, _ = base.route_position.index
+        assert name != "DEU_Lohmar-13_1_T-1.xml" or any(
+            net.lane((f_, t_, 0)).meta.oncoming for f_, t_, _ in base.route_for_chain)
+        view = PlannerAdapter(env, config=base.scenario.adapter).road_view()
+        seen[name] = [ln.key.endswith("-/0/-1") for ln in view.lanes]
+        env.close()
+    assert seen["ZAM_Over-1_1.xml"] == [True, False]
+    assert not any(seen["DEU_Lohmar-13_1_T-1.xml"])
+
+
+def test_the_reference_path_keeps_out_of_a_standing_obstacle(shared_scenario):
+    """J_dynamic counts the points within sqrt(6) m of an obstacle's centre at 0.4 each: ZAM_Over's
+    cheapest path changed lanes past the 6 x 3.5 m static obstacle's side (two points counted),
+    the lower level took the obstacle for a lead on that path and braked. A point in a standing
+    obstacle's box grown by ``blocked_clearance`` costs ``alpha_blocked``: the path changes lanes
+    before it."""
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.adapter import PlannerAdapter
+    from hmpc_env.policy import planner_config_for
+    from planners.upper.cost import standing_boxes
+    from planners.upper.planner import plan_upper
+
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("ZAM_Over-1_1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    config = planner_config_for(env)
+    inp = PlannerAdapter(env, horizon=config.lower.horizon, config=base.scenario.adapter).planning_input()
+    (box,) = standing_boxes(inp.obstacles, 0.0)
+
+    def clearance(upper) -> float:  # the path's least distance to the obstacle's box over 60 m
+        x, y = plan_upper(inp, upper).path.evaluate(np.arange(0.0, 60.0, 0.25))[:2]
+        c, s = np.cos(box[2]), np.sin(box[2])
+        u = np.abs((x - box[0]) * c + (y - box[1]) * s) - box[3]
+        v = np.abs((y - box[1]) * c - (x - box[0]) * s) - box[4]
+        return float(np.min(np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))))
+
+    assert clearance(config.upper) > 1.2
+    assert clearance(replace(config.upper, alpha_blocked=0.0)) < 0.8
+    env.close()
+
+
+def test_a_turn_carried_on_past_its_connector_gets_the_junctions_edge_room(shared_scenario):
+    """An intersection names each turn's first lanelet: USA_Peach's left turn goes on in an unmarked
+    15.6 m lanelet (43648) that the other connectors cross, ending in a 5 m radius 3.0-3.4 m wide.
+    It is a connector's continuation, and its edges move out by junction_edge_room where road goes
+    on beyond them, as a connector's do: within its own edges the body's front outer corner was
+    pinned to the boundary margin and the ego crept through the turn at 0.4 m/s, short of its
+    goal; the lanes before the junction and after it keep their edges."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.commonroad.network import connector_continuations, junctions
+
+    problem = load(shared_scenario("USA_Peach-4_8_T-1.xml"))
+    ln = problem.scenario.lanelet_network
+    turns = junctions(ln)
+    assert 43648 not in turns and turns[43834][1] == "left" and 43648 in ln.find_lanelet_by_id(43834).successor
+    carried = connector_continuations(ln, turns)
+    assert 43648 in carried and 43616 not in carried  # the turn goes on; the road after it is no junction
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("USA_Peach-4_8_T-1.xml"))})
+    env.reset(seed=0)
+    base = env.unwrapped
+    net = base.road.network
+    room = base.scenario.adapter.junction_edge_room
+    turn = net.commonroad_lanes[43648]
+    s = np.linspace(0.0, net.lane(turn).length, 20)
+    left, right = base.edge_room(turn, s, room)
+    assert (right == room).sum() > 5  # the outer edge of the turn's end: the crossing connectors
+    assert base.edge_room(net.commonroad_lanes[43616], s[:5], room) is None
+    env.close()
+
