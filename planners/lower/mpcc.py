@@ -692,8 +692,11 @@ class MPCC:
         """The accepted plan's states, its first steering step (``u[0, 0]``, changed in place)
         shortened so that node 1, the state the command reaches, keeps (17e) exactly: a plan is
         accepted within the solver's and the replay's tolerances (slack_tol, safety_tol), and the
-        car reached 0.601-0.604 m/s^2 under such plans (stress seeds 45009, 47000). The states are
-        replayed; the shortened plan is kept when it still passes the accepted plan's check."""
+        car reached 0.601-0.607 m/s^2 under such plans (stress seeds 45009, 47000, 49002). The states
+        are replayed; the shortened plan is kept when it keeps (14)/(16) within the check's
+        tolerance or no worse than the accepted plan (a converged plan is accepted on its slack).
+        Later nodes' (17e) stays the accepted plan's: a shorter first step moves them by far less
+        than its tolerance."""
         cfg, veh = self.config, self.config.vehicle
         dt = float(cfg.horizon.dts[0])
         v1 = float(z[1, 2])
@@ -703,10 +706,16 @@ class MPCC:
         tried = u.copy()
         tried[0, 0] = (math.copysign(bound, z[1, 4]) - z0[4]) / dt
         zs, tried[:, :2] = self._replay(z0, tried[:, :2])
-        violation = safety_violation(zs, path, obs_data, active, veh, cfg.body_corners, cfg.n_circles,
-                                     self._replay_allowance())
-        if not self._tol.safe(violation, zs):
-            return z
+        allowance = self._replay_allowance()
+        unbounded = replace(veh, lat_max=1e9)
+
+        def violation(states: np.ndarray) -> float:  # (14)/(16) only: node 1's (17e) is what changed
+            return safety_violation(states, path, obs_data, active, unbounded, cfg.body_corners,
+                                    cfg.n_circles, allowance)
+
+        shortened = violation(zs)
+        if not (self._tol.safe(shortened, zs) or shortened <= violation(z) + PRESENT_EPS):
+            return z  # the shorter step would take a later node out of (14)/(16): no worse than accepted
         u[0, 0] = tried[0, 0]
         return zs
 
