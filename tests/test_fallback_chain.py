@@ -235,6 +235,7 @@ def test_a_replay_may_miss_the_road_and_ellipses_late_in_the_horizon_only() -> N
     z[1:, 4] = np.where(late, 0.2, 0.0)  # steering 0.2 rad at 5 m/s, 3 s ahead: past (17e)
     lat = float(np.max(np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], VEH)))) - VEH.lat_max
     assert lat > 0.1 and safety_violation(z, path, none, act, VEH, allowance=allowance) == pytest.approx(lat)
+    assert safety_violation(z, path, none, act, VEH, allowance=allowance, rollover=False) == 0.0  # (14)/(16) only
 
 
 def test_a_solve_its_deadline_cut_is_judged_by_its_replay(monkeypatch) -> None:

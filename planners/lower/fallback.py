@@ -70,6 +70,14 @@ def collision_margin(z: np.ndarray, obstacle_data: np.ndarray, active: np.ndarra
     return node_collision_margin(z[1:], obstacle_data, active, vehicle, n_circles)
 
 
+def _active_slots(obstacle_data: np.ndarray, idx: np.ndarray, vehicle: VehicleParams,
+                  n_circles: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """The slots ``idx`` of obstacle_data (slots, n, 5) as fields (5, obstacles, n), with the ego
+    circles' offsets shaped (1, circles, 1, 1) to broadcast against them, and their radius."""
+    offsets, r = circle_layout(vehicle, n_circles)
+    return np.asarray(obstacle_data)[idx].transpose(2, 0, 1), offsets[None, :, None, None], r
+
+
 def node_collision_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
                           n_circles: int = 4) -> np.ndarray:
     """Eq. (16) for states (n, 6) against obstacle_data (slots, n, 5) node by node: min over the
@@ -77,9 +85,8 @@ def node_collision_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: 
     idx = np.flatnonzero(active)
     if idx.size == 0:
         return np.full(len(nodes), np.inf)
-    offsets, r = circle_layout(vehicle, n_circles)
-    obstacles = np.asarray(obstacle_data)[idx].transpose(2, 0, 1)  # (5 fields, obstacles, n)
-    terms = collision_terms(nodes, obstacles, offsets[None, :, None, None], r)[0]  # (circles, obstacles, n)
+    obstacles, offsets, r = _active_slots(obstacle_data, idx, vehicle, n_circles)
+    terms = collision_terms(nodes, obstacles, offsets, r)[0]  # (circles, obstacles, n)
     out: np.ndarray = terms.min(axis=(0, 1))
     return out
 
@@ -93,9 +100,8 @@ def box_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray,
     idx = np.flatnonzero(active)
     if idx.size == 0 or len(nodes) == 0:
         return math.inf
-    offsets, r = circle_layout(vehicle, n_circles)
-    obstacles = np.asarray(obstacle_data)[idx].transpose(2, 0, 1)  # (5 fields, obstacles, n)
-    lon, lat = obstacle_frame(nodes, obstacles, offsets[None, :, None, None])[0]  # (circles, obstacles, n)
+    obstacles, offsets, r = _active_slots(obstacle_data, idx, vehicle, n_circles)
+    lon, lat = obstacle_frame(nodes, obstacles, offsets)[0]  # (circles, obstacles, n)
     half = 0.5 * np.asarray(boxes, dtype=float)[idx]
     out = np.hypot(np.maximum(np.abs(lon) - half[:, 0, None], 0.0), np.maximum(np.abs(lat) - half[:, 1, None], 0.0))
     return float(np.min(out)) - r
@@ -103,17 +109,17 @@ def box_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray,
 
 def safety_violation(
     z: np.ndarray, path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
-    corners: bool = True, n_circles: int = 4, allowance: np.ndarray | float = 0.0,
+    corners: bool = True, n_circles: int = 4, allowance: np.ndarray | float = 0.0, rollover: bool = True,
 ) -> float:
     """How far the plan leaves the boundaries (14) (with the body corners unless ``corners`` is
-    False) [m], the ellipses (16) [radii] or rollover (17e) [m/s^2] on nodes 1..m, the largest of
-    the three (0: inside all; inf: not finite); (14) and (16) at each node less its ``allowance``
-    (one per node 1..m, MPCCConfig.replay_slope)."""
+    False) [m], the ellipses (16) [radii] or rollover (17e) [m/s^2; not with ``rollover`` False]
+    on nodes 1..m, the largest of them (0: inside all; inf: not finite); (14) and (16) at each
+    node less its ``allowance`` (one per node 1..m, MPCCConfig.replay_slope)."""
     if not np.all(np.isfinite(z)):
         return math.inf
-    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle)) - vehicle.lat_max
     worst = np.maximum(-boundary_margin(z[1:], path, vehicle, corners),
                        -collision_margin(z, obstacle_data, active, vehicle, n_circles)) - allowance
+    lat = np.abs(z[1:, 2] * yaw_rate(z[1:, 2], z[1:, 4], vehicle)) - vehicle.lat_max if rollover else np.zeros(1)
     return max(0.0, float(np.max(worst)), float(np.max(lat)))
 
 

@@ -706,15 +706,10 @@ class MPCC:
         tried = u.copy()
         tried[0, 0] = (math.copysign(bound, z[1, 4]) - z0[4]) / dt
         zs, tried[:, :2] = self._replay(z0, tried[:, :2])
-        allowance = self._replay_allowance()
-        unbounded = replace(veh, lat_max=1e9)
-
-        def violation(states: np.ndarray) -> float:  # (14)/(16) only: node 1's (17e) is what changed
-            return safety_violation(states, path, obs_data, active, unbounded, cfg.body_corners,
-                                    cfg.n_circles, allowance)
-
-        shortened = violation(zs)
-        if not (self._tol.safe(shortened, zs) or shortened <= violation(z) + PRESENT_EPS):
+        # (14)/(16) only: node 1's (17e) is what changed
+        shortened = self._violation(zs, path, obs_data, active, replayed=True, rollover=False)
+        if not (self._tol.safe(shortened, zs)
+                or shortened <= self._violation(z, path, obs_data, active, replayed=True, rollover=False) + PRESENT_EPS):
             return z  # the shorter step would take a later node out of (14)/(16): no worse than accepted
         u[0, 0] = tried[0, 0]
         return zs
@@ -744,8 +739,7 @@ class MPCC:
             u = u_start + alpha * (u_step - u_start)
             z, u[:, :2] = self._replay(z0, u[:, :2])
             slack = float(np.max(u[:, 2:]))
-            violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
-                                         self._replay_allowance())
+            violation = self._violation(z, path, obs_data, active, replayed=True)
             if self._tol.slack_ok(slack, z) and self._tol.safe(violation, z):
                 res = replace(out.res, w=ocp.join(z, u), status=f"{out.res.status}; step x{alpha:g}")
                 return _Attempt(res, out.iterations, z, True, slack, "", (z, u, res.lam_x, res.lam_g), violation, True)
@@ -758,6 +752,14 @@ class MPCC:
 
     def _record_ms(self, ms: float, iterations: int) -> None:
         self._ms_iter = lean_slow(self._ms_iter, ms / max(iterations, 1))
+
+    def _violation(self, z: np.ndarray, path: ReferencePath, obs_data: np.ndarray, active: np.ndarray,
+                   replayed: bool = False, rollover: bool = True) -> float:
+        """fallback.safety_violation of states ``z`` with this MPCC's vehicle and body; ``replayed``:
+        an unconverged iterate's replay, with the late nodes' allowance (MPCCConfig.replay_slope)."""
+        cfg = self.config
+        return safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
+                                self._replay_allowance() if replayed else 0.0, rollover)
 
     def _replay_allowance(self) -> np.ndarray:
         """What a replay may leave (14)/(16) by at nodes 1..m (MPCCConfig.replay_slope)."""
@@ -773,7 +775,6 @@ class MPCC:
         real-time iteration, or a solve stopped short (its cap or deadline) and not within accept_pr,
         is not converged: its inputs are replayed through the model and the resulting states must
         also pass the numpy check of (14), (16) and (17e)."""
-        cfg = self.config
         if not np.all(np.isfinite(res.w)):
             return False, math.inf, None, math.inf
         z, u = ocp.split(res.w)
@@ -786,8 +787,7 @@ class MPCC:
         if not (one or cut):
             return res.success and slack_ok, slack, z, 0.0
         z, _ = self._replay(z0, u[:, :2])
-        violation = safety_violation(z, path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles,
-                                     self._replay_allowance())
+        violation = self._violation(z, path, obs_data, active, replayed=True)
         return (res.success or cut) and self._tol.safe(violation, z) and slack_ok, slack, z, violation
 
     def _attempt(
@@ -832,8 +832,7 @@ class MPCC:
                 break
             w0, lam_x, lam_g = res.w, res.lam_x, res.lam_g
         assert zs is not None  # the loop returned on None
-        if why == "window" and inside and self._tol.safe(safety_violation(zs, path, obs_data, active, cfg.vehicle,
-                                                                            cfg.body_corners, cfg.n_circles), zs):
+        if why == "window" and inside and self._tol.safe(self._violation(zs, path, obs_data, active), zs):
             # the windows kept moving between two local solutions (a car ahead: follow or pass);
             # the plan satisfies (14), (16) and (17e) on the whole path in numpy: accept it
             return _Attempt(res, iters, zs, True, slack, "", nxt)
@@ -860,8 +859,8 @@ class MPCC:
         status, z, u, hard = PlanLevel.BRAKE, None, None, False
         try:
             shifted = self._shifted_last(z0)
-            if shifted is not None and obs_data is not None and active is not None and self._tol.safe(safety_violation(
-                    shifted[0], path, obs_data, active, cfg.vehicle, cfg.body_corners, cfg.n_circles), shifted[0]):
+            if shifted is not None and obs_data is not None and active is not None and \
+                    self._tol.safe(self._violation(shifted[0], path, obs_data, active), shifted[0]):
                 status, (z, u) = PlanLevel.SHIFTED, shifted
         except Exception:  # noqa: BLE001, S110 - the fallback itself must not raise
             pass
