@@ -1,6 +1,8 @@
 """Junctions (issue 9, item 3): gap acceptance at a conflict area, the commit rule and the
 ``RoadView.conflict`` stations (the stop rule of Sec. 3.1.4), on the real envs; and closed loop
 with the real planner: the ego never comes to rest inside a connector and does not collide."""
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from hmpc_env.junction import JunctionDecision
 from hmpc_env.runner import run_episode
 from hmpc_env.shared_control import PlannerController
 from hmpc_env.vehicles import ConstantSpeedVehicle
+from planners.lower.envelope import Limits, state_bounds
 
 HALF = 4.7 / 2  # half the ego's length [m]
 
@@ -300,3 +303,41 @@ def test_closed_loop_a_creeping_queue_that_moves_off():
     assert ep.metrics["min_boundary_margin_m"] > 0.5 and ep.metrics["fallbacks"] <= 3, ep.metrics
     if inside.any():
         assert speeds[inside].min() >= 0.1, f"at rest in the connector: {speeds[inside].min():.2f} m/s"
+
+
+@pytest.mark.slow
+def test_closed_loop_a_car_waiting_in_the_way_of_the_committed_ego_stops_the_clearance_floor():
+    """A car turning in beside the ego's right turn stops in its way and waits for it (a deadlock of
+    the simulated traffic): the committed ego's clearance floor must end short of that car's ellipse
+    (Limits.blocker), or every solve needs slack to keep it, and the safe stop served the rest of the
+    episode (283 of 400 cycles)."""
+    ep, _, _ = _closed_loop("grid", 53008, "drift", ego_speed=4.3, traffic=5, planner={"lower": {"budget": "iterations"}})
+    assert not ep.metrics["collided"] and not ep.metrics["offroad"], ep.metrics
+    assert ep.metrics["fallbacks"] <= 5, ep.metrics["levels"]
+
+
+def test_the_clearance_floor_ends_before_a_vehicle_beside_the_path():
+    from planners.lower.fallback import blocked_distance
+    from planners.lower.mpcc import MPCCConfig
+    from planners.lower.paths import straight_path
+    from planners.lower.problem import obstacle_params
+    from planners.types import Conflict, ObstacleTrack
+
+    cfg = MPCCConfig()
+    shape = cfg.shape(3, 1)
+    path = straight_path(120.0, 2.0, -2.0, v_ref=8.0, order=3)
+    m = cfg.horizon.m
+    # a car at rest 12 m ahead, 1.5 m beside the path, facing the ego: not a lead, but in the way
+    car = ObstacleTrack(ident=1, length=4.5, width=1.8, states=np.tile([12.0, 1.5, np.pi, 0.0], (m + 1, 1)))
+    data, active = obstacle_params(shape, [car], cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth,
+                                   cfg.ellipse_rate)
+    block = blocked_distance(path, data, active, cfg.vehicle, cfg.n_circles, 30.0)
+    assert np.all(block > 3.0) and np.all(block < 12.0), block
+    far = blocked_distance(path, data, active, cfg.vehicle, cfg.n_circles, 2.0)
+    assert np.all(np.isinf(far))  # nothing in [0, reach]
+    committed = Limits(conflict=Conflict(enter=-1.0, exit=25.0, committed=True))
+    times = cfg.horizon.times
+    free = state_bounds(path, cfg.vehicle, cfg.envelope, committed, times, 3.0, 3.0 * times)
+    bound = state_bounds(path, cfg.vehicle, cfg.envelope, replace(committed, blocker=block), times, 3.0, 3.0 * times)
+    assert free["s_lo"].max() > block.min()  # the floor alone drives into the car
+    assert np.all(bound["s_lo"][1:] <= block - cfg.envelope.blocker_gap + 1e-9)

@@ -18,7 +18,8 @@ the road ahead implies, so the human's throttle is overridden before the turn, n
 * a **stop** s_k <= stop (a stop line the ego yields at, Sec. 3.1.4), and s_k <= the goal
   region's end while its time window is not yet open (the ego waits in it);
 * a **clearance** s_k >= S_k (a committed conflict area): the ego keeps moving until its
-  centroid has left the area, whatever the human does.
+  centroid has left the area, whatever the human does, but never into a vehicle standing in
+  its way (``Limits.blocker``).
 
 The bounds are box bounds of the nodes' states (free in the QP), taken at the warm start's
 distances and checked again on the solution (:func:`envelope_violation`). Each bound is
@@ -53,6 +54,7 @@ class EnvelopeConfig:
     clear_speed: float = bounded(1.5, gt=0.0, lt=np.inf)  # a committed ego keeps at least this speed in the conflict area [m/s]
     clear_accel: float = bounded(1.0, gt=0.0, lt=np.inf)  # ... reached at this acceleration [m/s^2]
     goal_margin: float = bounded(1.0, min=0.0, lt=np.inf)  # a goal region's end the waiting ego keeps off [m]
+    blocker_gap: float = bounded(0.5, min=0.0, lt=np.inf)  # the clearance floor ends this far before a vehicle in the way [m]
     tol: float = bounded(0.3, gt=0.0, lt=np.inf)  # a solution above the envelope at its own s by more than this is solved again [m/s]
 
     def __post_init__(self) -> None:
@@ -74,6 +76,10 @@ class Limits:
     # (d, v_l) per predicted node of the nearest vehicle ahead on the path: the path distance
     # where the ego's front would meet its ellipse, and its speed along the path (lead_on_path)
     lead: tuple[np.ndarray, np.ndarray] | None = None
+    # per node 1..m, the distance along the path at which the ego, its centroid on the path,
+    # would first take eq. (16)'s ellipse of a vehicle in the way (fallback.blocked_distance; inf:
+    # none): the clearance floor stops short of it. Set by the MPCC while a conflict area binds
+    blocker: np.ndarray | None = None
 
     def must_clear(self, v0: float, decel: float) -> float | None:
         """The distance the centroid must pass, once the ego's front is in the committed area or
@@ -203,6 +209,11 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
             tb = np.minimum(t, (v0 - v_min) / cfg.relax_decel)
             prog = v0 * tb - 0.5 * cfg.relax_decel * tb**2 + v_min * (t - tb)
         s_lo = np.clip(prog - 0.05 * t, 0.0, clear)
+        if limits.blocker is not None:
+            # never into what stands in the way: a car that turned in beside the ego's turn and
+            # waits for it (grid, drift human, stress seed 53008: every solve needed slack to keep
+            # the floor, and the shifted plan served, at rest, for 283 cycles)
+            s_lo[1:] = np.minimum(s_lo[1:], np.maximum(limits.blocker - cfg.blocker_gap, 0.0))
     s_lo[0] = 0.0
     v_hi[0] = np.inf
     s_hi[0] = np.inf

@@ -91,6 +91,24 @@ def node_collision_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: 
     return out
 
 
+def blocked_distance(path: ReferencePath, obstacle_data: np.ndarray, active: np.ndarray, vehicle: VehicleParams,
+                     n_circles: int, reach: float, ds: float = 0.5) -> np.ndarray:
+    """Per node 1..m of obstacle_data (slots, m, 5): the least distance s in [0, reach] along
+    the path at which the ego, its centroid on the path and its heading the path's, would have a
+    circle inside an active ellipse of eq. (16) predicted for that node [m] (inf: none on [0,
+    reach]; 0: already at s = 0)."""
+    s = np.arange(0.0, max(reach, 0.0) + ds, ds)
+    x, y, phi = path.evaluate(np.minimum(s, path.breaks[-1]))[:3]
+    samples = np.zeros((len(s), NX))
+    samples[:, 0], samples[:, 1], samples[:, 3], samples[:, 5] = x, y, phi, s
+    m = np.asarray(obstacle_data).shape[1]
+    nodes = np.tile(samples, (m, 1))  # node k's predictions against every sample: k-major
+    data = np.repeat(np.asarray(obstacle_data), len(s), axis=1)
+    inside = (node_collision_margin(nodes, data, active, vehicle, n_circles) < 0.0).reshape(m, len(s))
+    first = np.argmax(inside, axis=1)
+    return np.where(inside.any(axis=1), s[first], np.inf)
+
+
 def box_margin(nodes: np.ndarray, obstacle_data: np.ndarray, active: np.ndarray, boxes: np.ndarray,
                vehicle: VehicleParams, n_circles: int = 4) -> float:
     """The least distance from the ego circles of states (n, 6) to the active obstacles' boxes

@@ -22,6 +22,7 @@ import numpy as np
 from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
 from planners.lower.fallback import (
     Replay,
+    blocked_distance,
     box_margin,
     braking_plan,
     present_margins,
@@ -357,7 +358,9 @@ class MPCC:
         self._bound_memo: dict[tuple[ProblemShape, tuple[bool, ...]], tuple[np.ndarray, ...]] = {}
         self._ms_iter = 1.5  # wall time of one SQP iteration, running estimate for the budget [ms]
         self._tol = _Tolerances(self.config)  # this cycle's accepted slack and check violation
-        self._ms_fallback = 2.0  # wall time of the numpy fallback levels (shifted check, braking plan), kept free [ms]
+        # wall time of what follows the last solve of a cycle that falls back (the damped step, the
+        # shifted plan's check, the braking plan), kept free at the budget's end [ms]
+        self._ms_tail = 3.0
         self._ms_floor = 0.0  # wall time of a cycle's part no budget cuts: to its first attempt's end, then a fallback [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -553,7 +556,7 @@ class MPCC:
         if streak:
             budget_ms *= cfg.recovery_budget_factor
         # the solves end early enough for the fallback levels to run within the budget after them
-        deadline = t0 + 1e-3 * (budget_ms - self._ms_fallback) + built
+        deadline = t0 + 1e-3 * (budget_ms - self._ms_tail) + built
         if cfg.budget == "iterations":  # deterministic: every check against the deadline passes
             deadline = math.inf
         ocp, shape = solver.ocp, solver.ocp.shape
@@ -561,9 +564,14 @@ class MPCC:
         obs_data, active = obstacle_params(
             shape, chosen, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate
         )
+        def semi_axis(ob: ObstacleTrack) -> np.ndarray:
+            return track_axes(ob, ob.states, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate)[0]
+
         if cfg.envelope.enabled and limits.lead is None:
-            limits = replace(limits, lead=lead_on_path(path, chosen, cfg.vehicle, lambda ob: track_axes(
-                ob, ob.states, cfg.ellipse_a_min, cfg.ellipse_b_min, cfg.ellipse_growth, cfg.ellipse_rate)[0]))
+            limits = replace(limits, lead=lead_on_path(path, chosen, cfg.vehicle, semi_axis))
+        clear = limits.must_clear(float(z0[2]), cfg.envelope.decel) if cfg.envelope.enabled else None
+        if clear is not None and limits.blocker is None and np.any(active):
+            limits = replace(limits, blocker=blocked_distance(path, obs_data, active, cfg.vehicle, cfg.n_circles, clear))
         dts = np.asarray(shape.dts)
         levels = [PlanLevel.AUTO if weights.human_free else PlanLevel.SHARED]
         if cfg.fallback_auto and levels[0] is PlanLevel.SHARED:
@@ -588,6 +596,7 @@ class MPCC:
         brake_guess = None
         brake_plan: tuple[np.ndarray, np.ndarray, bool] | None = None
         iters, failed, last = 0, None, None
+        t_solved = time.perf_counter()  # when the last solve of this cycle ended: the tail starts there
         self.trace = []
         for level in levels:
             w = weights if level is PlanLevel.SHARED else (auto_weights or weights.automation())
@@ -623,9 +632,10 @@ class MPCC:
                 t_a = time.perf_counter()
                 out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
                                     short)
+                t_solved = time.perf_counter()
                 self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
                 if one:  # a warm real-time iteration: what every cycle spends (a cold or full solve is cut by the deadline)
-                    self._ms_floor = lean_slow(self._ms_floor, 1e3 * (time.perf_counter() - t0 - built) + self._ms_fallback)
+                    self._ms_floor = lean_slow(self._ms_floor, 1e3 * (time.perf_counter() - t0 - built) + self._ms_tail)
                 if one and out.why == "unsafe replay" and out.guess is not None and \
                         out.violation <= cfg.rti_retry_violation and \
                         time.perf_counter() + 1e-3 * self._expected_ms(1) <= deadline:
@@ -637,6 +647,7 @@ class MPCC:
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
                                         True, deadline)
+                    t_solved = time.perf_counter()
                     self.trace.append((level, "rti2", out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
                 # a rejected real-time iteration is converged from at the same level, when two SQP
                 # iterations still fit: the deadline cuts the rescue, and one cut goes on next cycle from
@@ -648,6 +659,7 @@ class MPCC:
                     t_a = time.perf_counter()
                     out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
                                         False, deadline)
+                    t_solved = time.perf_counter()
                     self.trace.append((level, "rescue", out.ok, out.why, out.iterations,
                                        1e3 * (time.perf_counter() - t_a)))
                 if one and not out.ok and out.guess is not None and cfg.rti_damping:
@@ -667,12 +679,16 @@ class MPCC:
                 if out.guess is not None:
                     failed = out.guess
         why = "over budget" if last is None else f"{last.res.status}; rejected: {last.why}"
-        t_f = time.perf_counter()
         plan = self._fallback(ego, path, obs_data, active, t0, why, iters,
                               math.nan if last is None else last.slack, math.nan if last is None else last.res.cost,
                               brake_plan)
-        ms = 1e3 * (time.perf_counter() - t_f)
-        self._ms_fallback = max(0.9 * self._ms_fallback + 0.1 * ms, ms if brake_plan is None else 0.0)
+        # the tail: the damped step's replays, the shifted check, the braking plan (its five rollouts
+        # when the first collides: 2-3 ms beside an obstacle). A tail that made the braking plan is the
+        # full cost and raises the estimate at once (one that reused the chain's braking plan says
+        # less); the first solve of the next cycle ends that much before the budget's end (reserving
+        # the fallback alone, the damped step's ~1 ms ran past it: CommonRoad cells at p99 20-24 ms)
+        ms = 1e3 * (time.perf_counter() - t_solved)
+        self._ms_tail = max(0.9 * self._ms_tail + 0.1 * ms, ms if brake_plan is None else 0.0)
         if last is not None and last.guess is not None and last.cut_short:
             # a solve the deadline cut short, or a real-time iteration with no time left for its rescue,
             # goes on next cycle from its iterate and duals (a real-time iteration's idea; its slack
