@@ -43,7 +43,7 @@ def _record(env, ep: Episode) -> None:
     x, y, phi = sim_to_map(ego.position[0], ego.position[1], ego.heading)
     ep.ego.append(np.array([base.time, x, y, phi, ego.speed, ego.delta], dtype=float))
     for v in base.road.vehicles:
-        if v is ego:
+        if v is ego or not getattr(v, "present", True):  # a recorded vehicle not yet or no longer in the scene
             continue
         vx, vy, vh = sim_to_map(v.position[0], v.position[1], v.heading)
         ep.others.setdefault(id(v), []).append((base.time, float(vx), float(vy), float(vh)))

@@ -417,3 +417,30 @@ def test_a_turn_carried_on_past_its_connector_gets_the_junctions_edge_room(share
     assert base.edge_room(net.commonroad_lanes[43616], s[:5], room) is None
     env.close()
 
+
+
+def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
+    """A recorded vehicle before its first or after its last step waits far away (replay.PARKED);
+    recorded there, it stretched the trajectory picture of DEU_Lohmar to a million metres."""
+    import gymnasium as gym
+
+    import hmpc_env  # noqa: F401
+    from hmpc_env.commonroad.replay import PARKED
+    from hmpc_env.runner import run_episode
+    from hmpc_env.shared_control import PlannerController
+
+    # at lat_max 8 the ego gets 9 s into the scene, past some recordings' ends
+    env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("DEU_Lohmar-13_1_T-1.xml")),
+                                               "lat_max": 8.0, "planner": {"lower": {"budget": "iterations"}}})
+    controller = PlannerController(env, mode="auto")
+    absent = []
+
+    def note_absent(_episode) -> bool:
+        absent.extend(v for v in env.unwrapped.road.vehicles if not getattr(v, "present", True))
+        return True
+
+    ep = run_episode(env, controller, 0, on_step=note_absent)
+    assert absent  # some recorded vehicle was not in the scene at some step
+    assert ep.others and all(abs(row[1]) < 0.5 * PARKED and abs(row[2]) < 0.5 * PARKED
+                             for track in ep.others.values() for row in track)
+    env.close()
