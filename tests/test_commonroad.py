@@ -183,11 +183,11 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})
     env.reset(seed=0)
     base = env.unwrapped
-    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=3.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
+    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=4.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
     config = planner_config_for(env)
     assert base.params == base.vehicle.params == config.upper.vehicle == config.lower.vehicle == ego
     base.configure({"vehicle": "paper", "vehicle_overrides": {"steer_rate_max": None}})
-    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=3.0)
+    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=4.0)
     env.close()
 
 
