@@ -64,6 +64,9 @@ class AdapterConfig:
     commit_buffer: float = bounded(3.0, min=0.0)  # [m] (the lower level stops a little short of a stop station)
     # the dangerous case (the gap not acceptable, the line out of reach at commit_decel)
     hard_decel: float = bounded(7.0, gt=0.0)  # braking a hard stop may use (the ego's bound, Sec. 4.1.3) [m/s^2]
+    # a stop is no safer than going when a recorded vehicle (it does not react) comes within this of
+    # the ego's body, front to back, while the ego brakes for it or waits there [m]
+    run_into_gap: float = bounded(1.0, min=0.0)
     hard_buffer: float = bounded(0.5, min=0.0)  # a hard stop inside the area keeps the front this far from a blocking path [m]
     dangerous_margin: float = bounded(0.5, min=0.0)  # going must clear each blocking vehicle by this much time [s]
 

@@ -205,7 +205,7 @@ class JunctionRule:
                 state = JunctionDecision.COMMIT  # in the area (it started there): complete the crossing
             elif state is JunctionDecision.HARD:
                 result = self._wall(area, station=area.start + self._hard_at, why=JunctionDecision.HARD)  # keep waiting there
-            elif stop_at >= speed * speed / (2.0 * cfg.commit_decel) and not self._run_into(area, stop_at):
+            elif stop_at >= speed * speed / (2.0 * cfg.commit_decel) and not self._run_into(area, stop_at, speed):
                 state, result = JunctionDecision.YIELD, self._wall(area, station=line, why=JunctionDecision.YIELD)
             else:
                 state, result = self._dangerous(area, gap, speed, line, reach)
@@ -223,7 +223,7 @@ class JunctionRule:
         hard = min(cfg.hard_decel, -p.accel_min)
         cycle = 1.0 / getattr(getattr(self.env, "scenario", None), "policy_frequency", 10.0)
         d_hard = speed * speed / (2.0 * hard) + speed * cycle  # the centroid's stopping distance, one cycle late
-        if line - reach >= d_hard and not self._run_into(area, line - reach):
+        if line - reach >= d_hard and not self._run_into(area, line - reach, speed):
             return JunctionDecision.YIELD, self._wall(area, station=line, why=JunctionDecision.HARD)  # (1)
         if not gap.exit_free:  # a stopped car after the exit: the ego stops in the area anyway, stop soonest
             self._hard_at = d_hard + reach - area.start
@@ -240,30 +240,43 @@ class JunctionRule:
             return JunctionDecision.COMMIT, None  # (2)
         first = area.start + min(b.ego_from for b in gap.blockers)
         wall = first - cfg.hard_buffer  # the front stops before the first blocking vehicle's path
-        if d_hard <= wall - reach and not self._run_into(area, wall - reach):
+        if d_hard <= wall - reach and not self._run_into(area, wall - reach, speed):
             self._hard_at = wall - area.start
             return JunctionDecision.HARD, self._wall(area, station=wall, why=JunctionDecision.HARD)  # (3)
         return JunctionDecision.COMMIT, None  # (4)
 
-    def _run_into(self, area: _Area, station: float, wait: float = 5.0, dt: float = 0.1) -> bool:
-        """Whether a recorded vehicle (``predict_map``: it does not react) runs into the ego at
-        rest with its centroid ``station`` along the route, within ``wait`` seconds: a hard stop
-        there is no safer than going (simulated drivers react, and are predicted to stop behind)."""
-        env = self.env
-        index, s_at = self._locate_along(area.spans, station + area.offset)
-        lane = env.road.network.lane(index)
-        x, y = lane.map_points(np.array(s_at))
-        pose = (float(x), float(y), float(lane.map_heading(np.array(s_at))))
+    def _run_into(self, area: _Area, station: float, speed: float = 0.0, wait: float = 5.0, dt: float = 0.1) -> bool:
+        """Whether a recorded vehicle (``predict_map``: it does not react) comes within
+        ``run_into_gap`` of the ego's body, within ``wait`` seconds, while the ego brakes from
+        ``speed`` at ``commit_decel`` or more to rest with its centroid ``station`` along the route,
+        and at rest there: a stop there is no safer than going (simulated drivers react, and are
+        predicted to stop behind). Checked while braking too: a recorded follower 12 m behind drove
+        into the ego braking for a stop inside FRA_Anglet's junction."""
+        env, cfg = self.env, self.config
+        recorded = [v for v in env.road.vehicles if v is not env.vehicle and getattr(v, "predict_map", None) is not None
+                    and getattr(v, "lane_index", None) is not None]
+        if not recorded:
+            return False
         times = np.arange(0.0, wait + dt, dt)
-        for v in env.road.vehicles:
-            predict = getattr(v, "predict_map", None)
-            if v is env.vehicle or predict is None or getattr(v, "lane_index", None) is None:
-                continue
-            st = predict(times)
-            ok = np.isfinite(st[:, 0])
-            dx, dy, _ = map_to_ego(st[ok, 0], st[ok, 1], st[ok, 2], pose)
-            if np.any((np.abs(dx) < 0.5 * (env.vehicle.LENGTH + v.LENGTH)) & (np.abs(dy) < 0.5 * (env.vehicle.WIDTH + v.WIDTH))):
-                return True
+        along = np.full(len(times), max(station, 0.0))
+        if speed > 0.1 and station > 0.0:
+            decel = max(cfg.commit_decel, speed * speed / (2.0 * station))
+            t = np.minimum(times, speed / decel)
+            along = np.minimum(speed * t - 0.5 * decel * t * t, station)
+        poses = {}
+        for s in np.unique(along):
+            index, s_at = self._locate_along(area.spans, float(s) + area.offset)
+            lane = env.road.network.lane(index)
+            x, y = lane.map_points(np.array(s_at))
+            poses[float(s)] = (float(x), float(y), float(lane.map_heading(np.array(s_at))))
+        for v in recorded:
+            st = v.predict_map(times)
+            near_x = 0.5 * (env.vehicle.LENGTH + v.LENGTH) + cfg.run_into_gap
+            near_y = 0.5 * (env.vehicle.WIDTH + v.WIDTH)
+            for k in np.flatnonzero(np.isfinite(st[:, 0])):
+                dx, dy, _ = map_to_ego(st[k, 0], st[k, 1], st[k, 2], poses[float(along[k])])
+                if abs(dx) < near_x and abs(dy) < near_y:
+                    return True
         return False
 
     def _wall(self, area, station: float, why: JunctionDecision) -> tuple[float, ObstacleTrack]:

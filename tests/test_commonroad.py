@@ -183,11 +183,11 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})
     env.reset(seed=0)
     base = env.unwrapped
-    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=4.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
+    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=8.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
     config = planner_config_for(env)
     assert base.params == base.vehicle.params == config.upper.vehicle == config.lower.vehicle == ego
     base.configure({"vehicle": "paper", "vehicle_overrides": {"steer_rate_max": None}})
-    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=4.0)
+    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=8.0)
     env.close()
 
 
@@ -218,6 +218,11 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     # a left turn carried on in an unmarked lanelet (a 5 m radius in 3.0-3.4 m): crept through at 0.4 m/s
     # within the lanelet's own edges, short of its goal
     "USA_Peach-4_8_T-1.xml",
+    # at lat_max 8 (3 was the default): a swerve past a static obstacle into a goal 3 s away, curves
+    # ahead of a recorded follower, and a left turn before two crossing cars inside a two-step goal window
+    "ZAM_Over-1_1.xml",
+    "ESP_Ceuta-5_1_T-1.xml",
+    "ZAM_Tjunction-1_42_T-1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
@@ -429,9 +434,9 @@ def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
     from hmpc_env.runner import run_episode
     from hmpc_env.shared_control import PlannerController
 
-    # at lat_max 8 the ego gets 9 s into the scene, past some recordings' ends
+    # the ego gets 9 s into the scene, past some recordings' ends
     env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("DEU_Lohmar-13_1_T-1.xml")),
-                                               "lat_max": 8.0, "planner": {"lower": {"budget": "iterations"}}})
+                                               "planner": {"lower": {"budget": "iterations"}}})
     controller = PlannerController(env, mode="auto")
     absent = []
 
