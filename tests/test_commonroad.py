@@ -183,11 +183,11 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})
     env.reset(seed=0)
     base = env.unwrapped
-    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=4.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
+    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=3.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
     config = planner_config_for(env)
     assert base.params == base.vehicle.params == config.upper.vehicle == config.lower.vehicle == ego
     base.configure({"vehicle": "paper", "vehicle_overrides": {"steer_rate_max": None}})
-    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=4.0)
+    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=3.0)
     env.close()
 
 
@@ -218,8 +218,6 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     # a left turn carried on in an unmarked lanelet (a 5 m radius in 3.0-3.4 m): crept through at 0.4 m/s
     # within the lanelet's own edges, short of its goal
     "USA_Peach-4_8_T-1.xml",
-    # at lat_max 4 (3 was the default): a swerve past a static obstacle into a goal 3 s away
-    "ZAM_Over-1_1.xml",
 ])
 def test_recorded_scenes_are_solved_closed_loop(shared_scenario, tmp_path, name):
     from hmpc_env.commonroad.command import run_scenario
@@ -449,11 +447,13 @@ def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["FRA_Anglet-1_1_T-1.xml", "ESP_Ceuta-5_1_T-1.xml", "ZAM_Tjunction-1_42_T-1.xml"])
+@pytest.mark.parametrize("name", ["FRA_Anglet-1_1_T-1.xml", "ESP_Ceuta-5_1_T-1.xml", "ZAM_Tjunction-1_42_T-1.xml",
+                                  "ZAM_Over-1_1.xml"])
 def test_at_lat_max_8_a_stop_that_a_recorded_follower_would_run_into_is_refused(shared_scenario, tmp_path, name):
-    """Offline at lat_max 8: ESP_Ceuta's curves ahead of its recorded follower and ZAM_Tjunction-1_42's
-    turn before its crossing cars are solved, and FRA_Anglet stays solved only because the junction
-    rule refuses a stop where its recorded follower would drive into the braking ego (JunctionRule._run_into)."""
+    """Offline at lat_max 8: ZAM_Over's swerve into a goal 3 s away, ESP_Ceuta's curves ahead of its
+    recorded follower and ZAM_Tjunction-1_42's turn before its crossing cars are solved, and FRA_Anglet
+    stays solved only because the junction rule refuses a stop where its recorded follower would drive
+    into the braking ego (JunctionRule._run_into)."""
     from hmpc_env.commonroad.command import run_scenario
 
     row = run_scenario({"path": str(shared_scenario(name)), "controller": "auto", "out": str(tmp_path),
