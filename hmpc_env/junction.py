@@ -248,10 +248,11 @@ class JunctionRule:
     def _run_into(self, area: _Area, station: float, speed: float = 0.0, wait: float = 5.0, dt: float = 0.1) -> bool:
         """Whether a recorded vehicle (``predict_map``: it does not react) comes within
         ``run_into_gap`` of the ego's body, within ``wait`` seconds, while the ego brakes from
-        ``speed`` at ``commit_decel`` or more to rest with its centroid ``station`` along the route,
-        and at rest there: a stop there is no safer than going (simulated drivers react, and are
-        predicted to stop behind). Checked while braking too: a recorded follower 12 m behind drove
-        into the ego braking for a stop inside FRA_Anglet's junction."""
+        ``speed`` at ``commit_decel`` or more (more when ``station``, a centroid distance along the
+        route, needs it) and then waits where it stopped, at ``station`` at the latest: a stop there
+        is no safer than going (simulated drivers react, and are predicted to stop behind). Checked
+        while braking too: a recorded follower 12 m behind drove into the ego braking for a stop
+        inside FRA_Anglet's junction."""
         env, cfg = self.env, self.config
         recorded = [v for v in env.road.vehicles if v is not env.vehicle and getattr(v, "predict_map", None) is not None
                     and getattr(v, "lane_index", None) is not None]

@@ -361,6 +361,8 @@ class MPCC:
         # wall time of what follows the last solve of a cycle that falls back (the damped step, the
         # shifted plan's check, the braking plan), kept free at the budget's end [ms]
         self._ms_tail = 3.0
+        # (last plan, z0, its shift) of this cycle's _shifted_last
+        self._shifted_memo: tuple[Plan, np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
         self._ms_floor = 0.0  # wall time of a cycle's part no budget cuts: to its first attempt's end, then a fallback [ms]
         # the last solve's attempts: (level, start, accepted, why rejected, SQP iterations, ms)
         self.trace: list[tuple[PlanLevel, str, bool, str, int, float]] = []
@@ -370,6 +372,7 @@ class MPCC:
         """Forget the previous solution (new episode)."""
         self._warm = None
         self._last = None
+        self._shifted_memo = None
 
     def solver(self, order: int = 3, n_present: int | None = None, defer: bool = False) -> NLPSolver:
         """The solver for reference paths of polynomial ``order`` and n_present obstacles
@@ -598,6 +601,17 @@ class MPCC:
         iters, failed, last = 0, None, None
         t_solved = time.perf_counter()  # when the last solve of this cycle ended: the tail starts there
         self.trace = []
+
+        def solve_from(kind: str, start: _Guess, one_step: bool, short_solve: bool = False) -> _Attempt:
+            """One attempt at this level (lpath, data, level: the loop's), timed into the trace."""
+            nonlocal t_solved
+            t_a = time.perf_counter()
+            res = self._attempt(solver, lpath, human, data, start, z0, obs_data, active, limits, level, one_step,
+                                deadline, short_solve)
+            t_solved = time.perf_counter()
+            self.trace.append((level, kind, res.ok, res.why, res.iterations, 1e3 * (t_solved - t_a)))
+            return res
+
         for level in levels:
             w = weights if level is PlanLevel.SHARED else (auto_weights or weights.automation())
             lpath = replace(path, v_ref=0.0) if level is PlanLevel.SAFE_STOP else path
@@ -629,11 +643,7 @@ class MPCC:
                         brake_guess = (zb, np.hstack([ub, np.zeros((shape.m, NU - 2))]), None, None)
                     guess = brake_guess
                 kind = "rti" if one else ("warm" if first else ("brake" if guess is brake_guess else "failed"))
-                t_a = time.perf_counter()
-                out = self._attempt(solver, lpath, human, data, guess, z0, obs_data, active, limits, level, one, deadline,
-                                    short)
-                t_solved = time.perf_counter()
-                self.trace.append((level, kind, out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
+                out = solve_from(kind, guess, one, short)
                 if one:  # a warm real-time iteration: what every cycle spends (a cold or full solve is cut by the deadline)
                     self._ms_floor = lean_slow(self._ms_floor, 1e3 * (time.perf_counter() - t0 - built) + self._ms_tail)
                 if one and out.why == "unsafe replay" and out.guess is not None and \
@@ -644,11 +654,7 @@ class MPCC:
                     # one more step removes at a fraction of a converged rescue's cost (a step that missed
                     # by more went astray: the rescue gets the time)
                     iters += out.iterations
-                    t_a = time.perf_counter()
-                    out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
-                                        True, deadline)
-                    t_solved = time.perf_counter()
-                    self.trace.append((level, "rti2", out.ok, out.why, out.iterations, 1e3 * (time.perf_counter() - t_a)))
+                    out = solve_from("rti2", out.guess, True)
                 # a rejected real-time iteration is converged from at the same level, when two SQP
                 # iterations still fit: the deadline cuts the rescue, and one cut goes on next cycle from
                 # its iterate (the fallback serves meanwhile), so a rescue never waits for a cycle with
@@ -656,16 +662,13 @@ class MPCC:
                 if one and not out.ok and out.guess is not None and \
                         time.perf_counter() + 1e-3 * self._expected_ms(2) <= deadline:
                     iters += out.iterations
-                    t_a = time.perf_counter()
-                    out = self._attempt(solver, lpath, human, data, out.guess, z0, obs_data, active, limits, level,
-                                        False, deadline)
-                    t_solved = time.perf_counter()
-                    self.trace.append((level, "rescue", out.ok, out.why, out.iterations,
-                                       1e3 * (time.perf_counter() - t_a)))
+                    out = solve_from("rescue", out.guess, False)
                 if one and not out.ok and out.guess is not None and cfg.rti_damping:
-                    # no rescue fitted, or it was cut short: a shorter step (a few replays, ~0.5 ms)
+                    # no rescue fitted, or it was cut short: a shorter step (two replays and checks, 1-2 ms
+                    # beside CommonRoad's obstacles; part of the tail when it fails too)
+                    t_a = time.perf_counter()
                     out = self._damped(ocp, guess, out, path, z0, obs_data, active)
-                    self.trace.append((level, "damped", out.ok, out.why, 0, 0.0))
+                    self.trace.append((level, "damped", out.ok, out.why, 0, 1e3 * (time.perf_counter() - t_a)))
                 iters += out.iterations
                 last = out
                 if out.ok:
@@ -737,8 +740,13 @@ class MPCC:
         times, last = cfg.horizon.times, self._last
         if last is None or last.z.shape != (len(times), NX) or not np.all(np.isfinite(last.u)):
             return None
+        memo = self._shifted_memo  # the damped step and the fallback of one cycle ask for the same plan
+        if memo is not None and memo[0] is last and np.array_equal(memo[1], z0):
+            return memo[2]
         _, us = shift_trajectory(last.times, last.z, last.u, cfg.cycle_dt or cfg.horizon.dts[0], times)
-        return self._replay(z0, us)
+        shifted = self._replay(z0, us)
+        self._shifted_memo = (last, z0.copy(), shifted)
+        return shifted
 
     def _damped(self, ocp: OCP, start: _Guess, out: _Attempt, path: ReferencePath, z0: np.ndarray,
                 obs_data: np.ndarray, active: np.ndarray) -> _Attempt:
