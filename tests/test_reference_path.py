@@ -297,3 +297,35 @@ def test_boundary_fit_bounds_every_sample_and_follows_a_sloping_edge():
     crossing = 1.75 + 1.5 * np.tanh((s - 30.0) / 8.0)
     fl, fr = at_samples(conservative_linear(s, crossing, -crossing, breaks, 3))
     assert np.max(crossing - fl) < 0.15 and np.max(fr + crossing) < 0.15
+
+
+def test_the_path_back_to_the_route_lane_waits_until_the_passed_car_will_be_behind():
+    """Eq. (6)'s J_dynamic counts the points near where a car is now. The ego in the left lane at
+    14 m/s has nearly passed a car at 10 m/s in the route's lane to its right (its centre 2 m
+    behind the ego's): the cheapest way back cut in where the car would be about when the ego got
+    there (the CommonRoad sample, aggressive human: the lower level's ellipse of (16) kept every
+    plan off that path, and braking beside the car ran the ego into it). With a moving vehicle's
+    box moved on to the ego's arrival time, the path changes lanes once the car is behind."""
+    from dataclasses import replace
+
+    from planners.types import ObstacleTrack
+
+    view = multilane_view(n_lanes=2, ego_lane=1, width=3.5, speed_limit=16.0, length=200.0)
+    view = replace(view, lanes=(replace(view.lanes[0], lanes_to_route=np.zeros(len(view.lanes[0].station), int)),
+                                replace(view.lanes[1], lanes_to_route=np.ones(len(view.lanes[1].station), int))))
+    times = np.linspace(0.0, 5.0, 31)
+    car = ObstacleTrack(ident=1, length=4.5, width=1.8,
+                        states=np.column_stack([-2.0 + 10.0 * times, np.full(31, -3.5), np.zeros(31), np.full(31, 10.0)]))
+    inp = PlanningInput(ego=EgoState(v=14.0), road=view, obstacles=(car,))
+
+    def gap_at_cut_in(cfg: UpperConfig) -> float:
+        """How far the ego's centre is ahead of the car's front bumper where the path's centre
+        line crosses into the route's lane, the ego at 14 m/s and the car at 10."""
+        s = np.arange(0.0, 120.0, 0.1)
+        x, y = plan_upper(inp, cfg).path.evaluate(s)[:2]
+        k = int(np.argmax(y < -1.75))
+        assert y[k] < -1.75, "the path never returns to the route's lane"
+        return float(x[k] - (-2.0 + 10.0 * x[k] / 14.0 + 2.25))
+
+    assert gap_at_cut_in(UpperConfig()) > 2.25 + 2.0  # the ego's rear 2 m ahead of the car's front, at least
+    assert gap_at_cut_in(UpperConfig(blocked_headway=0.0)) < 2.25  # eq. (6) alone: the ego's rear beside the car

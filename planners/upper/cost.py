@@ -91,12 +91,30 @@ def standing_boxes(obstacles: Sequence[ObstacleTrack], grow: float) -> np.ndarra
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 
-def blocked_points(px: np.ndarray, py: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Per spiral (rows of px, py), how many of its points lie in any of ``boxes`` (standing_boxes)."""
-    if not len(boxes):
+def moving_boxes(obstacles: Sequence[ObstacleTrack], grow: float, headway: float) -> np.ndarray:
+    """(n, 6) x, y, heading, half length + grow + headway * speed, half width + grow, speed of the
+    vehicles that move (not standing_boxes') and are no follower (whose distance is its own duty)."""
+    rows = []
+    for o in obstacles:
+        st = np.asarray(o.states, dtype=float)
+        if o.follower or not np.all(np.isfinite(st[0])) or len(standing_boxes([o], grow)):
+            continue
+        v = float(st[0, 3])
+        rows.append([st[0, 0], st[0, 1], st[0, 2], 0.5 * o.length + grow + headway * abs(v), 0.5 * o.width + grow, v])
+    return np.array(rows, dtype=float).reshape(-1, 6)
+
+
+def blocked_points(px: np.ndarray, py: np.ndarray, boxes: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
+    """Per spiral (rows of px, py), how many of its points lie in any of ``boxes`` (standing_boxes;
+    with ``times``, the ego's time at each point, moving_boxes moved on at their speed and heading
+    to where they will be then)."""
+    if not len(boxes) or not len(px):
         return np.zeros(len(px))
-    dx, dy = px[:, :, None] - boxes[:, 0], py[:, :, None] - boxes[:, 1]
     c, s = np.cos(boxes[:, 2]), np.sin(boxes[:, 2])
+    bx, by = boxes[:, 0], boxes[:, 1]
+    if times is not None:
+        bx, by = bx + boxes[:, 5] * c * times[:, :, None], by + boxes[:, 5] * s * times[:, :, None]
+    dx, dy = px[:, :, None] - bx, py[:, :, None] - by
     inside = (np.abs(dx * c + dy * s) < boxes[:, 3]) & (np.abs(dy * c - dx * s) < boxes[:, 4])
     out: np.ndarray = inside.any(axis=2).sum(axis=1).astype(float)
     return out

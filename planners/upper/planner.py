@@ -26,7 +26,7 @@ from planners.types import (
     ego_vehicle_field,
 )
 from planners.upper.astar import SearchResult, astar
-from planners.upper.cost import SpiralCosts, blocked_points, spiral_costs, standing_boxes
+from planners.upper.cost import SpiralCosts, blocked_points, moving_boxes, spiral_costs, standing_boxes
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
@@ -69,6 +69,10 @@ class UpperConfig:
     alpha_blocked: float = bounded(2.0, min=0.0)
     # beyond eq. (6): the growth of that box: the ego's half width and a margin [m]
     blocked_clearance: float = bounded(1.3, min=0.0, lt=math.inf)
+    # beyond eq. (6): the same cost per point of a spiral off the ego's lane inside a moving vehicle's
+    # box, grown as well and lengthened by blocked_headway times its speed, where the vehicle will be
+    # when the ego gets there (at its pace now); 0 leaves moving vehicles to J_dynamic [s]
+    blocked_headway: float = bounded(0.5, min=0.0, lt=math.inf)
     # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     stop_decel: float = bounded(1.5, gt=0.0)
     # beyond Sec. 3.1.4: the pace to a goal's window keeps a follower this far behind [m]
@@ -178,6 +182,19 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
         boxes = standing_boxes(inp.obstacles, cfg.blocked_clearance)
         if len(boxes):
             total = total + cfg.alpha_blocked * blocked_points(pts[1][:ns], pts[2][:ns], boxes)
+        # and a change into another lane where a vehicle there will be: eq. (6) counts its position now,
+        # and the path cut back in front of the car the ego was passing, 1-4 m ahead of its bumper
+        # when the ego would get there; the lower level's ellipse of (16) kept the plan off that path,
+        # no plan passed, and braking beside the car ran the ego into it (the CommonRoad sample,
+        # aggressive human, stress seed 59013). Spirals along the ego's lane are left out: behind a
+        # slower lead the lower level keeps the distance
+        moving = moving_boxes(inp.obstacles, cfg.blocked_clearance, cfg.blocked_headway)
+        off = np.flatnonzero((lat.lane[ea[:ns]] != road.ego_lane) | (lat.lane[eb[:ns]] != road.ego_lane))
+        if cfg.blocked_headway > 0.0 and len(moving) and len(off):
+            t = np.linspace(0.0, 1.0, cfg.w)
+            st = lat.station[ea[off]][:, None] + (lat.station[eb[off]] - lat.station[ea[off]])[:, None] * t
+            times = np.clip(st / max(v0, PACE_MIN), 0.0, cfg.horizon)
+            total[off] = total[off] + cfg.alpha_blocked * blocked_points(pts[1][off], pts[2][off], moving, times)
     t3 = time.perf_counter()
 
     res = astar(lat.row, lat.edges[:ns], total, 0, lat.rows)
@@ -207,6 +224,9 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
     if timings is not None:
         timings.update(plan.timings_ms)
     return plan.path
+
+
+PACE_MIN = 1.0  # [m/s] the slowest pace a moving vehicle's box is moved on with (t clipped to the horizon)
 
 
 def _ahead_of_followers(inp: PlanningInput, cfg: UpperConfig, opens: float) -> float:
