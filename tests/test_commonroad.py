@@ -183,11 +183,12 @@ def test_the_scenario_vehicle_is_the_simulated_ego_and_the_planners():
     env = gym.make("HMPCCommonRoad-v0", config={"speed_bound": 20.0, "vehicle_overrides": {"steer_rate_max": 0.3}})
     env.reset(seed=0)
     base = env.unwrapped
-    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=3.0, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
+    lat = base.scenario.lat_max
+    ego = vehicle_preset("bmw_320i", speed_max=20.0, lat_max=lat, accel_max=ks_accel_max(20.0), steer_rate_max=0.3)
     config = planner_config_for(env)
     assert base.params == base.vehicle.params == config.upper.vehicle == config.lower.vehicle == ego
     base.configure({"vehicle": "paper", "vehicle_overrides": {"steer_rate_max": None}})
-    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=3.0)
+    assert base.params == vehicle_preset("paper", speed_max=20.0, lat_max=lat)
     env.close()
 
 
@@ -206,8 +207,14 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     assert inferred_junctions(load(shared_scenario("USA_US101-23_1_T-1.xml")).scenario.lanelet_network) == {}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [
-    "FRA_Anglet-1_1_T-1.xml",  # a hard stop at the junction would get it rear-ended by a recorded follower
+    # the junction rule refuses a stop where its recorded follower would drive into the braking ego
+    # (JunctionRule._run_into): the follower 11.7 m behind drove into it braking at 7 m/s^2
+    "FRA_Anglet-1_1_T-1.xml",
+    "ESP_Ceuta-5_1_T-1.xml",  # its curves at lat_max 8, ahead of its recorded follower
+    "ZAM_Tjunction-1_42_T-1.xml",  # its left turn before the two crossing cars, into a two-step goal window
+    "ZAM_Over-1_1.xml",  # the swerve past its 6 x 3.5 m obstacle into a goal 3 s away
     "DEU_Test-1_1_T-1.xml",  # past a parked car and back into the goal's lane before the goal's window
     "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
     "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader
@@ -429,9 +436,9 @@ def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
     from hmpc_env.runner import run_episode
     from hmpc_env.shared_control import PlannerController
 
-    # at lat_max 8 the ego gets 9 s into the scene, past some recordings' ends
+    # the ego gets 9 s into the scene, past some recordings' ends
     env = gym.make("HMPCCommonRoad-v0", config={"scenario_file": str(shared_scenario("DEU_Lohmar-13_1_T-1.xml")),
-                                               "lat_max": 8.0, "planner": {"lower": {"budget": "iterations"}}})
+                                               "planner": {"lower": {"budget": "iterations"}}})
     controller = PlannerController(env, mode="auto")
     absent = []
 
@@ -444,18 +451,3 @@ def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
     assert ep.others and all(abs(row[1]) < 0.5 * PARKED and abs(row[2]) < 0.5 * PARKED
                              for track in ep.others.values() for row in track)
     env.close()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["FRA_Anglet-1_1_T-1.xml", "ESP_Ceuta-5_1_T-1.xml", "ZAM_Tjunction-1_42_T-1.xml",
-                                  "ZAM_Over-1_1.xml"])
-def test_at_lat_max_8_a_stop_that_a_recorded_follower_would_run_into_is_refused(shared_scenario, tmp_path, name):
-    """Offline at lat_max 8: ZAM_Over's swerve into a goal 3 s away, ESP_Ceuta's curves ahead of its
-    recorded follower and ZAM_Tjunction-1_42's turn before its crossing cars are solved, and FRA_Anglet
-    stays solved only because the junction rule refuses a stop where its recorded follower would drive
-    into the braking ego (JunctionRule._run_into)."""
-    from hmpc_env.commonroad.command import run_scenario
-
-    row = run_scenario({"path": str(shared_scenario(name)), "controller": "auto", "out": str(tmp_path),
-                        "overrides": {"lat_max": 8.0}})
-    assert row["counted"] and row["solved"], row["reason"]

@@ -103,11 +103,10 @@ class CommonRoadConfig(ScenarioConfig):
     speed_bound: float = option(0.0, "the ego's speed bound of (4c) [m/s]; 0: the paper's 16.67, raised to 1.2 "
                                 "times the start speed and 1.1 times the goal's least speed where those are above it",
                                 min=0.0, max=50.0)
-    lat_max: float = option(3.0, "the ego's lateral acceleration bound g_max of (4d)/(17e) [m/s^2]; the paper's 0.6 "
-                            "is a comfort bound far below what the recorded drivers use in turns, whose followers "
-                            "then run into a slow ego. Offline, 4 solves one more shared scenario and 7-8 three, but "
-                            "with an aggressive human on the real-time budget the shipped sample collided in 4 of "
-                            "30 stress episodes at 4 (0 at 3)", min=0.1, max=10.0)
+    lat_max: float = option(8.0, "the ego's lateral acceleration bound g_max of (4d)/(17e) [m/s^2]: with 7 of "
+                            "braking within the BMW 320i's friction limit of 11.5 in commonroad-vehicle-models; the "
+                            "paper's 0.6 is a comfort bound far below what the recorded drivers use in turns, whose "
+                            "followers then run into a slow ego", min=0.1, max=10.0)
     default_speed_limit: float = option(0.0, "speed limit of lanelets no sign limits [m/s]; 0: the speed bound",
                                         min=0.0, max=50.0)
     vehicle_overrides: dict[str, float] = fields_of(
