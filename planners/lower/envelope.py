@@ -55,6 +55,9 @@ class EnvelopeConfig:
     clear_accel: float = bounded(1.0, gt=0.0, lt=np.inf)  # ... reached at this acceleration [m/s^2]
     goal_margin: float = bounded(1.0, min=0.0, lt=np.inf)  # a goal region's end the waiting ego keeps off [m]
     blocker_gap: float = bounded(0.5, min=0.0, lt=np.inf)  # the clearance floor ends this far before a vehicle in the way [m]
+    # a floor on s keeps a recorded follower's front follower_gap behind the ego's rear where the ego can
+    follower_floor: bool = True
+    follower_gap: float = bounded(1.0, min=0.0, lt=np.inf)  # [m]
     tol: float = bounded(0.3, gt=0.0, lt=np.inf)  # a solution above the envelope at its own s by more than this is solved again [m/s]
 
     def __post_init__(self) -> None:
@@ -80,6 +83,9 @@ class Limits:
     # would first take eq. (16)'s ellipse of a vehicle in the way (fallback.blocked_distance; inf:
     # none): the clearance floor stops short of it. Set by the MPCC while a conflict area binds
     blocker: np.ndarray | None = None
+    # per node 0..m, the distance along the path that keeps a recorded follower behind the ego
+    # (follower_floor; -inf: none there). Set by the MPCC
+    follower: np.ndarray | None = None
 
     def must_clear(self, v0: float, decel: float) -> float | None:
         """The distance the centroid must pass, once the ego's front is in the committed area or
@@ -159,6 +165,31 @@ def lead_on_path(path: ReferencePath, obstacles: Sequence[ObstacleTrack], vehicl
     return best
 
 
+def follower_floor(path: ReferencePath, followers: Sequence[ObstacleTrack], vehicle: VehicleParams, gap: float,
+                   ds: float = 0.5) -> np.ndarray | None:
+    """Per predicted node, the least distance along the path for the ego's centroid that keeps the
+    front of each follower whose prediction is exact (a recording, which does not react)
+    ``gap`` behind the ego's rear: the follower's centre projected on the path (behind the path's
+    start along its first heading), its half length, the ego's rear overhang and ``gap``. -inf at
+    a node where no such follower is within half the two widths of the path; None without one."""
+    recorded = [ob for ob in followers if ob.follower and ob.exact]
+    if not recorded:
+        return None
+    s = np.arange(float(path.breaks[0]), path.length + ds, ds)
+    px, py, phi = path.evaluate(s)[:3]
+    out = None
+    for ob in recorded:
+        st = np.asarray(ob.states, dtype=float)
+        k = np.argmin((st[:, 0, None] - px[None, :]) ** 2 + (st[:, 1, None] - py[None, :]) ** 2, axis=1)
+        dx, dy = st[:, 0] - px[k], st[:, 1] - py[k]
+        along = dx * np.cos(phi[k]) + dy * np.sin(phi[k])
+        across = -dx * np.sin(phi[k]) + dy * np.cos(phi[k])
+        d = s[k] + along + 0.5 * ob.length + vehicle.rear_overhang + gap
+        d = np.where((np.abs(across) < 0.5 * (vehicle.width + ob.width)) & np.isfinite(d), d, -np.inf)
+        out = d if out is None else np.maximum(out, d)
+    return out
+
+
 def _window_min(grid: np.ndarray, values: np.ndarray, lo: np.ndarray, width: float) -> np.ndarray:
     """min of values over [lo, lo + width] on a uniform grid, per entry of lo."""
     ds = grid[1] - grid[0]
@@ -214,10 +245,37 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
             # waits for it (grid, drift human, stress seed 53008: every solve needed slack to keep
             # the floor, and the shifted plan served, at rest, for 283 cycles)
             s_lo[1:] = np.minimum(s_lo[1:], np.maximum(limits.blocker - cfg.blocker_gap, 0.0))
+    if limits.follower is not None and not safe_stop:
+        # keep ahead of a recorded follower, which does not react, as far as the ego can: up to the
+        # progress of full acceleration within v_hi, and short of a stop, a goal's wait and what stands
+        # in the way (USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded
+        # behind the original driver at 3, drove into it)
+        s_lo[1:] = np.maximum(s_lo[1:], np.minimum(limits.follower[1:], _floor_room(vehicle, times, v0, v_hi, s_hi, limits)))
     s_lo[0] = 0.0
     v_hi[0] = np.inf
     s_hi[0] = np.inf
     return {"v_hi": v_hi, "s_lo": s_lo, "s_hi": s_hi}
+
+
+def _floor_room(vehicle: VehicleParams, times: np.ndarray, v0: float, v_hi: np.ndarray, s_hi: np.ndarray,
+                limits: Limits, margin: float = 0.05) -> np.ndarray:
+    """Per node 1..m, how far a floor on s may reach: the progress at full acceleration from v0 within
+    v_hi, less ``margin`` per second, and ``margin`` short of s_hi and of limits.blocker and of the lead's
+    meeting distance."""
+    t = np.asarray(times, dtype=float)
+    v, prog = v0, [0.0]
+    for k in range(1, len(t)):
+        dt = t[k] - t[k - 1]
+        nxt = min(v + vehicle.accel_max * dt, float(v_hi[k]), vehicle.speed_max)
+        prog.append(prog[-1] + 0.5 * (v + nxt) * dt)
+        v = nxt
+    room = np.asarray(prog)[1:] - margin * (1.0 + t[1:])
+    room = np.minimum(room, s_hi[1:] - margin)
+    if limits.blocker is not None:
+        room = np.minimum(room, limits.blocker - margin)
+    if limits.lead is not None:
+        room = np.minimum(room, np.asarray(limits.lead[0], dtype=float)[1:] - margin)
+    return np.maximum(room, 0.0)
 
 
 def envelope_violation(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfig, limits: Limits,

@@ -19,7 +19,14 @@ from typing import Literal
 
 import numpy as np
 
-from planners.lower.envelope import EnvelopeConfig, Limits, envelope_violation, lead_on_path, state_bounds
+from planners.lower.envelope import (
+    EnvelopeConfig,
+    Limits,
+    envelope_violation,
+    follower_floor,
+    lead_on_path,
+    state_bounds,
+)
 from planners.lower.fallback import (
     Replay,
     blocked_distance,
@@ -572,6 +579,8 @@ class MPCC:
 
         if cfg.envelope.enabled and limits.lead is None:
             limits = replace(limits, lead=lead_on_path(path, chosen, cfg.vehicle, semi_axis))
+        if cfg.envelope.enabled and cfg.envelope.follower_floor and limits.follower is None:
+            limits = replace(limits, follower=follower_floor(path, obstacles, cfg.vehicle, cfg.envelope.follower_gap))
         clear = limits.must_clear(float(z0[2]), cfg.envelope.decel) if cfg.envelope.enabled else None
         if clear is not None and limits.blocker is None and np.any(active):
             limits = replace(limits, blocker=blocked_distance(path, obs_data, active, cfg.vehicle, cfg.n_circles, clear))
