@@ -215,6 +215,8 @@ def test_a_file_without_intersections_gets_its_junctions_from_the_forks_that_cro
     "ESP_Ceuta-5_1_T-1.xml",  # its curves at lat_max 8, ahead of its recorded follower
     "ZAM_Tjunction-1_42_T-1.xml",  # its left turn before the two crossing cars, into a two-step goal window
     "ZAM_Over-1_1.xml",  # the swerve past its 6 x 3.5 m obstacle into a goal 3 s away
+    # its goal window paced at walking speed, ahead of the recorded follower (the follower floor)
+    "USA_US101-4_1_T-1.xml",
     "DEU_Test-1_1_T-1.xml",  # past a parked car and back into the goal's lane before the goal's window
     "DEU_IV21-1_1_T-1.xml",  # behind a slower lead to the map's end
     "DEU_Ibbenbueren-10_2_T-1.xml",  # in a recorded platoon 8 m behind its leader

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from planners.hierarchical import road_limits
-from planners.lower.envelope import EnvelopeConfig, Limits, lead_on_path, speed_envelope, state_bounds
+from planners.lower.envelope import EnvelopeConfig, Limits, follower_floor, lead_on_path, speed_envelope, state_bounds
 from planners.lower.mpcc import MPCC
 from planners.lower.paths import straight_path
 from planners.lower.problem import ellipse_axes, track_axes
@@ -157,3 +157,38 @@ def test_a_simulated_car_behind_in_the_next_lane_is_an_obstacle_not_a_follower()
     tracks = {tr.ident: tr for tr in PlannerAdapter(env).obstacles()}
     assert not tracks[id(beside)].follower
     assert tracks[id(behind)].follower
+
+
+def test_a_floor_keeps_a_recorded_follower_behind_where_the_ego_can() -> None:
+    """A recording behind does not react: the floor on s keeps its front follower_gap behind the
+    ego's rear, up to what full acceleration within v_hi reaches, and short of a stop; a simulated
+    follower (not exact) gets none."""
+    path = straight_path(150.0, LANE, -LANE, v_ref=2.0)
+    cfg = EnvelopeConfig()
+    follower = car(-6.0, v=3.0, follower=True, exact=True)
+    floor = follower_floor(path, (follower,), VEH, cfg.follower_gap)
+    assert floor is not None
+    need = -6.0 + 3.0 * TIMES + 4.7 / 2 + VEH.rear_overhang + cfg.follower_gap
+    assert np.allclose(floor, need, atol=0.05)
+    b = state_bounds(path, VEH, cfg, Limits(follower=floor), TIMES, 2.0, 2.0 * TIMES)
+    assert np.allclose(b["s_lo"][1:], np.maximum(need[1:], 0.0), atol=0.05)  # 2 m/s, 3 m/s^2: room enough
+    stopped = state_bounds(path, VEH, cfg, Limits(follower=floor, stop=6.0), TIMES, 2.0, 2.0 * TIMES)
+    assert stopped["s_lo"].max() < 6.0  # short of a stop: what stands ahead comes first
+    fast = follower_floor(path, (car(-6.0, v=20.0, follower=True, exact=True),), VEH, cfg.follower_gap)
+    reach = state_bounds(path, VEH, cfg, Limits(follower=fast), TIMES, 2.0, 2.0 * TIMES)["s_lo"]
+    assert np.all(reach[1:] <= 2.0 * TIMES[1:] + 0.5 * VEH.accel_max * TIMES[1:] ** 2)  # never past full acceleration
+    assert follower_floor(path, (car(-6.0, v=3.0, follower=True),), VEH, cfg.follower_gap) is None
+
+
+def test_the_plan_stays_ahead_of_a_recorded_follower_faster_than_its_pace(planner: MPCC) -> None:
+    """USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded at 3 m/s behind
+    the original driver, drove into it. The plan keeps ahead of the recording at every node."""
+    path = straight_path(200.0, LANE, -LANE, v_ref=2.0)
+    follower = car(-6.0, v=3.0, follower=True, exact=True)
+    plan = planner.solve(EgoState(v=2.0), path, (follower,), HumanInput())
+    assert plan.status is PlanLevel.SHARED, plan.solver_status
+    front = follower.states[:, 0] + 4.7 / 2
+    assert np.all(plan.z[:, 0] - VEH.rear_overhang - front > 0.5)
+    planner.reset()
+    plan = planner.solve(EgoState(v=2.0), path, (car(-6.0, v=3.0, follower=True),), HumanInput())
+    assert np.any(plan.z[:, 0] - VEH.rear_overhang - front < 0.0)  # a simulated follower: its own duty
