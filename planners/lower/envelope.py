@@ -170,8 +170,10 @@ def follower_floor(path: ReferencePath, followers: Sequence[ObstacleTrack], vehi
     """Per predicted node, the least distance along the path for the ego's centroid that keeps the
     front of each follower whose prediction is exact (a recording, which does not react)
     ``gap`` behind the ego's rear: the follower's centre projected on the path (behind the path's
-    start along its first heading), its half length, the ego's rear overhang and ``gap``. -inf at
-    a node where no such follower is within half the two widths of the path; None without one."""
+    start along its first heading), its half length, the ego's rear overhang and ``gap``, for the
+    followers on the path now (one beside it, which the path merges in front of, asks nothing: the
+    ego may as well merge behind it). -inf at a node where none is within half the two widths of
+    the path; None without one."""
     recorded = [ob for ob in followers if ob.follower and ob.exact]
     if not recorded:
         return None
@@ -186,6 +188,8 @@ def follower_floor(path: ReferencePath, followers: Sequence[ObstacleTrack], vehi
         across = -dx * np.sin(phi[k]) + dy * np.cos(phi[k])
         d = s[k] + along + 0.5 * ob.length + vehicle.rear_overhang + gap
         d = np.where((np.abs(across) < 0.5 * (vehicle.width + ob.width)) & np.isfinite(d), d, -np.inf)
+        if not np.isfinite(d[0]):  # beside the path now: it will not drive into the ego from behind
+            continue
         out = d if out is None else np.maximum(out, d)
     return out
 
