@@ -453,3 +453,16 @@ def test_the_episode_record_holds_only_vehicles_in_the_scene(shared_scenario):
     assert ep.others and all(abs(row[1]) < 0.5 * PARKED and abs(row[2]) < 0.5 * PARKED
                              for track in ep.others.values() for row in track)
     env.close()
+
+
+@pytest.mark.slow
+def test_shared_control_changes_lanes_through_dense_recorded_traffic(shared_scenario, tmp_path):
+    """USA_US101-23 with a lane-keeping human: three lane changes left through dense recorded lanes.
+    The upper level's moving boxes, lengthened by a headway times each car's own speed (22 m for a
+    car at 15 m/s), left no gap there and the ego never changed lanes; lengthened by the closing
+    time times the speed difference to the ego, the gaps of traffic at the ego's speed stay open."""
+    from hmpc_env.commonroad.command import run_scenario
+
+    row = run_scenario({"path": str(shared_scenario("USA_US101-23_1_T-1.xml")), "controller": "hmpc",
+                        "human": "lane-keep", "out": str(tmp_path)})
+    assert row["counted"] and row["solved"], row["reason"]

@@ -328,4 +328,4 @@ def test_the_path_back_to_the_route_lane_waits_until_the_passed_car_will_be_behi
         return float(x[k] - (-2.0 + 10.0 * x[k] / 14.0 + 2.25))
 
     assert gap_at_cut_in(UpperConfig()) > 2.25 + 2.0  # the ego's rear 2 m ahead of the car's front, at least
-    assert gap_at_cut_in(UpperConfig(blocked_headway=0.0)) < 2.25  # eq. (6) alone: the ego's rear beside the car
+    assert gap_at_cut_in(UpperConfig(blocked_closing_time=0.0)) < 2.25  # eq. (6) alone: the ego's rear beside the car

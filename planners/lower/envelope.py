@@ -170,7 +170,7 @@ def follower_floor(path: ReferencePath, followers: Sequence[ObstacleTrack], vehi
     """Per predicted node, the least distance along the path for the ego's centroid that keeps the
     front of each follower whose prediction is exact (a recording, which does not react)
     ``gap`` behind the ego's rear: the follower's centre projected on the path (behind the path's
-    start along its first heading), its half length, the ego's rear overhang and ``gap``, for the
+    start, its distance to the start), its half length, the ego's rear overhang and ``gap``, for the
     followers on the path now (one beside it, which the path merges in front of, asks nothing: the
     ego may as well merge behind it). -inf at a node where none is within half the two widths of
     the path; None without one."""
@@ -186,8 +186,13 @@ def follower_floor(path: ReferencePath, followers: Sequence[ObstacleTrack], vehi
         dx, dy = st[:, 0] - px[k], st[:, 1] - py[k]
         along = dx * np.cos(phi[k]) + dy * np.sin(phi[k])
         across = -dx * np.sin(phi[k]) + dy * np.cos(phi[k])
+        # behind the path's start (in a turn, off its first heading by d^2 kappa / 2) the distance to the
+        # start: the adapter flagged the vehicle a follower on the ego's lane
+        behind = (k == 0) & (along < 0.0)
+        along = np.where(behind, -np.hypot(dx, dy), along)
         d = s[k] + along + 0.5 * ob.length + vehicle.rear_overhang + gap
-        d = np.where((np.abs(across) < 0.5 * (vehicle.width + ob.width)) & np.isfinite(d), d, -np.inf)
+        on = behind | (np.abs(across) < 0.5 * (vehicle.width + ob.width))
+        d = np.where(on & np.isfinite(d), d, -np.inf)
         if not np.isfinite(d[0]):  # beside the path now: it will not drive into the ego from behind
             continue
         out = d if out is None else np.maximum(out, d)

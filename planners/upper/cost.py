@@ -91,16 +91,20 @@ def standing_boxes(obstacles: Sequence[ObstacleTrack], grow: float) -> np.ndarra
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 
-def moving_boxes(obstacles: Sequence[ObstacleTrack], grow: float, headway: float) -> np.ndarray:
-    """(n, 6) x, y, heading, half length + grow + headway * speed, half width + grow, speed of the
-    vehicles that move (not standing_boxes') and are no follower (whose distance is its own duty)."""
+def moving_boxes(obstacles: Sequence[ObstacleTrack], grow: float, closing_time: float, ego_length: float,
+                 ego_speed: float) -> np.ndarray:
+    """(n, 6) x, y, heading, half length, half width + grow, speed of the vehicles that move (not
+    standing_boxes') and are no follower (whose distance is its own duty): the half length holds
+    both half lengths (the ego's centre beside the box's end puts the two bodies end to end) and
+    ``closing_time`` times the speed difference to the ego (what a gap closes by meanwhile)."""
     rows = []
     for o in obstacles:
         st = np.asarray(o.states, dtype=float)
         if o.follower or not np.all(np.isfinite(st[0])) or len(standing_boxes([o], grow)):
             continue
         v = float(st[0, 3])
-        rows.append([st[0, 0], st[0, 1], st[0, 2], 0.5 * o.length + grow + headway * abs(v), 0.5 * o.width + grow, v])
+        half = 0.5 * (o.length + ego_length) + closing_time * abs(v - ego_speed)
+        rows.append([st[0, 0], st[0, 1], st[0, 2], half, 0.5 * o.width + grow, v])
     return np.array(rows, dtype=float).reshape(-1, 6)
 
 

@@ -70,9 +70,10 @@ class UpperConfig:
     # beyond eq. (6): the growth of that box: the ego's half width and a margin [m]
     blocked_clearance: float = bounded(1.3, min=0.0, lt=math.inf)
     # beyond eq. (6): the same cost per point of a spiral off the ego's lane inside a moving vehicle's
-    # box, grown as well and lengthened by blocked_headway times its speed, where the vehicle will be
-    # when the ego gets there (at its pace now); 0 leaves moving vehicles to J_dynamic [s]
-    blocked_headway: float = bounded(0.5, min=0.0, lt=math.inf)
+    # box where the vehicle will be when the ego gets there (at its pace now): the box as wide as
+    # the standing one, as long as both vehicles end to end and blocked_closing_time times the
+    # speed difference to the ego; 0 leaves moving vehicles to J_dynamic [s]
+    blocked_closing_time: float = bounded(1.0, min=0.0, lt=math.inf)
     # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     stop_decel: float = bounded(1.5, gt=0.0)
     # beyond Sec. 3.1.4: the pace to a goal's window keeps a follower this far behind [m]
@@ -188,9 +189,9 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
         # no plan passed, and braking beside the car ran the ego into it (the CommonRoad sample,
         # aggressive human, stress seed 59013). Spirals along the ego's lane are left out: behind a
         # slower lead the lower level keeps the distance
-        moving = moving_boxes(inp.obstacles, cfg.blocked_clearance, cfg.blocked_headway)
+        moving = moving_boxes(inp.obstacles, cfg.blocked_clearance, cfg.blocked_closing_time, cfg.vehicle.length, v0)
         off = np.flatnonzero((lat.lane[ea[:ns]] != road.ego_lane) | (lat.lane[eb[:ns]] != road.ego_lane))
-        if cfg.blocked_headway > 0.0 and len(moving) and len(off):
+        if cfg.blocked_closing_time > 0.0 and len(moving) and len(off):
             t = np.linspace(0.0, 1.0, cfg.w)
             st = lat.station[ea[off]][:, None] + (lat.station[eb[off]] - lat.station[ea[off]])[:, None] * t
             times = np.clip(st / max(v0, PACE_MIN), 0.0, cfg.horizon)
