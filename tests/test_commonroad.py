@@ -464,5 +464,5 @@ def test_shared_control_changes_lanes_through_dense_recorded_traffic(shared_scen
     from hmpc_env.commonroad.command import run_scenario
 
     row = run_scenario({"path": str(shared_scenario("USA_US101-23_1_T-1.xml")), "controller": "hmpc",
-                        "human": "lane-keep", "out": str(tmp_path)})
+                        "overrides": {"human": "lane-keep"}, "out": str(tmp_path)})
     assert row["counted"] and row["solved"], row["reason"]
