@@ -74,6 +74,9 @@ class UpperConfig:
     # the standing one, as long as both vehicles end to end and blocked_closing_time times the
     # speed difference to the ego; 0 leaves moving vehicles to J_dynamic [s]
     blocked_closing_time: float = bounded(1.0, min=0.0, lt=math.inf)
+    # ... the ego's pace for those boxes: from its speed at this acceleration up to v0 + speed_gain and
+    # the lane's limit (at its present speed a passing ego as fast as the car never got past it) [m/s^2]
+    pace_accel: float = bounded(1.0, min=0.0, lt=math.inf)
     # v_ref <= sqrt(2 stop_decel d_stop) before a stop; inf: the paper's v_ref = 0 [m/s^2]
     stop_decel: float = bounded(1.5, gt=0.0)
     # beyond Sec. 3.1.4: the pace to a goal's window keeps a follower this far behind [m]
@@ -194,7 +197,8 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
         if cfg.blocked_closing_time > 0.0 and len(moving) and len(off):
             t = np.linspace(0.0, 1.0, cfg.w)
             st = lat.station[ea[off]][:, None] + (lat.station[eb[off]] - lat.station[ea[off]])[:, None] * t
-            times = np.clip(st / max(v0, PACE_MIN), 0.0, cfg.horizon)
+            top = min(v0 + cfg.speed_gain, float(lat.speed_limit[0]), cfg.vehicle.speed_max)
+            times = np.minimum(arrival_times(st, max(v0, PACE_MIN), top, cfg.pace_accel), cfg.horizon)
             total[off] = total[off] + cfg.alpha_blocked * blocked_points(pts[1][off], pts[2][off], moving, times)
     t3 = time.perf_counter()
 
@@ -228,6 +232,18 @@ def plan_reference(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
 
 
 PACE_MIN = 1.0  # [m/s] the slowest pace a moving vehicle's box is moved on with (t clipped to the horizon)
+
+
+def arrival_times(distance: np.ndarray, v0: float, top: float, accel: float) -> np.ndarray:
+    """When an ego at v0 accelerating at ``accel`` up to ``top`` (v0 if lower) covers ``distance``."""
+    d = np.maximum(np.asarray(distance, dtype=float), 0.0)
+    if top <= v0 or accel <= 0.0:
+        out: np.ndarray = d / v0
+        return out
+    ramp = (top**2 - v0**2) / (2.0 * accel)  # covered while speeding up
+    speeding = (np.sqrt(v0**2 + 2.0 * accel * np.minimum(d, ramp)) - v0) / accel
+    out = speeding + np.maximum(d - ramp, 0.0) / top
+    return out
 
 
 def _ahead_of_followers(inp: PlanningInput, cfg: UpperConfig, opens: float) -> float:
