@@ -192,3 +192,20 @@ def test_the_plan_stays_ahead_of_a_recorded_follower_faster_than_its_pace(planne
     planner.reset()
     plan = planner.solve(EgoState(v=2.0), path, (car(-6.0, v=3.0, follower=True),), HumanInput())
     assert np.any(plan.z[:, 0] - VEH.rear_overhang - front < 0.0)  # a simulated follower: its own duty
+
+
+def test_no_wait_in_a_goal_region_that_a_recorded_follower_will_drive_through() -> None:
+    """Before its window opens the ego waits in a goal region, unless the follower floor passes the
+    region before then: braking to wait there in front of a recording, which does not react, is a
+    collision (USA_US101-23, an aggressive human: the ego arrived early and was rear-ended)."""
+    path = straight_path(150.0, LANE, -LANE, v_ref=15.0)
+    cfg = EnvelopeConfig()
+    goal = Goal(start=30.0, end=36.0, opens=4.0)
+    slow = follower_floor(path, (car(-10.0, v=5.0, follower=True, exact=True),), VEH, cfg.follower_gap)
+    fast = follower_floor(path, (car(-10.0, v=15.0, follower=True, exact=True),), VEH, cfg.follower_gap)
+    early = (TIMES > 0) & (TIMES < goal.opens)
+    waits = state_bounds(path, VEH, cfg, Limits(goal=goal, follower=slow), TIMES, 12.0, 12.0 * TIMES)
+    assert np.all(waits["s_hi"][early] <= goal.end - cfg.goal_margin + 1e-9)  # the follower stays behind: wait
+    goes = state_bounds(path, VEH, cfg, Limits(goal=goal, follower=fast), TIMES, 12.0, 12.0 * TIMES)
+    assert np.all(np.isinf(goes["s_hi"][1:]))  # it would pass the region's end: no wait
+    assert goes["s_lo"][early].max() > goal.end  # and the floor keeps the ego ahead of it

@@ -233,10 +233,6 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
         v_hi = np.minimum(v_hi, np.maximum(_window_min(grid, env, np.maximum(s_guess, 0.0), cfg.lookahead_margin), relax_v))
     if limits.stop is not None:
         s_hi = np.maximum(np.full(m1, limits.stop), relax_s + 0.05)
-    goal = limits.goal
-    if goal is not None and goal.opens > 0.0:  # in the goal region before its window opens: wait there
-        early = t < goal.opens
-        s_hi = np.where(early, np.minimum(s_hi, np.maximum(goal.end - cfg.goal_margin, relax_s + 0.05)), s_hi)
     clear = limits.must_clear(v0, cfg.decel)
     if clear is not None and not safe_stop:
         # the progress of a profile that reaches clear_speed at clear_accel (or brakes to it from
@@ -256,10 +252,19 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
             s_lo[1:] = np.minimum(s_lo[1:], np.maximum(limits.blocker - cfg.blocker_gap, 0.0))
     if limits.follower is not None and not safe_stop:
         # keep ahead of a recorded follower, which does not react, as far as the ego can: up to the
-        # progress of full acceleration within v_hi, and short of a stop, a goal's wait and what stands
-        # in the way (USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded
+        # progress of full acceleration within v_hi, and short of a stop and what stands in the way
+        # (USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded
         # behind the original driver at 3, drove into it)
         s_lo[1:] = np.maximum(s_lo[1:], np.minimum(limits.follower[1:], _floor_room(vehicle, times, v0, v_hi, s_hi, limits)))
+    goal = limits.goal
+    if goal is not None and goal.opens > 0.0:  # in the goal region before its window opens: wait there
+        # (but not in front of a recorded follower: the floors come first, and a wait that a floor
+        # later passes would brake the ego there first; an ego an aggressive human had brought early
+        # to USA_US101-23's goal braked to wait there and was rear-ended)
+        early = t < goal.opens
+        wait = np.maximum(goal.end - cfg.goal_margin, relax_s + 0.05)
+        if np.all(s_lo[early] + 0.05 <= wait[early]):  # a floor past the region at any node: no wait at all
+            s_hi = np.where(early, np.minimum(s_hi, wait), s_hi)
     s_lo[0] = 0.0
     v_hi[0] = np.inf
     s_hi[0] = np.inf
