@@ -178,6 +178,10 @@ def test_a_floor_keeps_a_recorded_follower_behind_where_the_ego_can() -> None:
     reach = state_bounds(path, VEH, cfg, Limits(follower=fast), TIMES, 2.0, 2.0 * TIMES)["s_lo"]
     assert np.all(reach[1:] <= 2.0 * TIMES[1:] + 0.5 * VEH.accel_max * TIMES[1:] ** 2)  # never past full acceleration
     assert follower_floor(path, (car(-6.0, v=3.0, follower=True),), VEH, cfg.follower_gap) is None
+    # the safe stop keeps it too: stopping in front of a recording is no safe stop (USA_US101-23, an
+    # aggressive human: the safe stop braked to 5 m/s between a recorded car that cut in and the follower)
+    stop = state_bounds(path, VEH, cfg, Limits(follower=floor), TIMES, 2.0, 2.0 * TIMES, safe_stop=True)
+    assert np.allclose(stop["s_lo"][1:], b["s_lo"][1:])
 
 
 def test_the_plan_stays_ahead_of_a_recorded_follower_faster_than_its_pace(planner: MPCC) -> None:
