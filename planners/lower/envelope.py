@@ -252,11 +252,11 @@ def state_bounds(path: ReferencePath, vehicle: VehicleParams, cfg: EnvelopeConfi
             s_lo[1:] = np.minimum(s_lo[1:], np.maximum(limits.blocker - cfg.blocker_gap, 0.0))
     if limits.follower is not None:
         # keep ahead of a recorded follower, which does not react, as far as the ego can: up to the
-        # progress of full acceleration within v_hi, and short of a stop and what stands in the way;
-        # the safe stop too, as stopping in front of a recording is none (USA_US101-23, aggressive
-        # human: it braked between a recorded car that cut in and the follower, which ran into it)
-        # (USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded
-        # behind the original driver at 3, drove into it)
+        # progress of full acceleration within v_hi, and short of a stop and what stands in the way
+        # (USA_US101-4: the ego paced its goal window at 2 m/s and its follower, recorded behind the
+        # original driver at 3, drove into it). The safe stop too: stopping in front of a recording
+        # is none (USA_US101-23, aggressive human: it braked between a recorded car that cut in and
+        # the follower, which ran into it)
         s_lo[1:] = np.maximum(s_lo[1:], np.minimum(limits.follower[1:], _floor_room(vehicle, times, v0, v_hi, s_hi, limits)))
     goal = limits.goal
     if goal is not None and goal.opens > 0.0:  # in the goal region before its window opens: wait there

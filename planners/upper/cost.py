@@ -63,9 +63,8 @@ def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
         dynamic = np.zeros(e)
     # Each point is projected onto the lane of its nearer endpoint, starting from a station
     # guess linear between the endpoint stations.
-    t = np.linspace(0.0, 1.0, w)
-    st_guess = station_a[:, None] + (station_b - station_a)[:, None] * t
-    lanes = np.where(t < 0.5, lane_a[:, None], lane_b[:, None])
+    st_guess = point_stations(station_a, station_b, w)
+    lanes = np.where(np.linspace(0.0, 1.0, w) < 0.5, lane_a[:, None], lane_b[:, None])
     arc, lat = geo.project(lanes, px, py, geo.arc_at_station(lanes, st_guess), iters=1)
     bound = (~geo.inside(lanes, arc, lat)).sum(axis=1).astype(float)
     a1, a2, a3, a4, a5 = alpha
@@ -74,20 +73,28 @@ def spiral_costs(batch: SpiralBatch, lane_a: np.ndarray, lane_b: np.ndarray,
     return SpiralCosts(dcurv, curv, lane, dynamic, bound, total)
 
 
+def point_stations(station_a: np.ndarray, station_b: np.ndarray, w: int) -> np.ndarray:
+    """(E, w) stations of each spiral's w evaluation points, linear between its endpoints' stations."""
+    out: np.ndarray = station_a[:, None] + (station_b - station_a)[:, None] * np.linspace(0.0, 1.0, w)
+    return out
+
+
 STANDING_SPEED = 0.1  # [m/s] a track no faster than this over its whole horizon stands still
 STANDING_DRIFT = 0.5  # [m] nor farther than this from where it is now
+
+
+def stands_still(o: ObstacleTrack) -> bool:
+    """Whether the whole predicted track of ``o`` stands still (a parked car, a construction site,
+    a stopped car); a follower never does: its distance is its own duty."""
+    st = np.asarray(o.states, dtype=float)
+    return bool(not o.follower and np.all(np.isfinite(st)) and np.max(np.abs(st[:, 3])) <= STANDING_SPEED
+                and np.max(np.hypot(st[:, 0] - st[0, 0], st[:, 1] - st[0, 1])) <= STANDING_DRIFT)
 
 
 def standing_boxes(obstacles: Sequence[ObstacleTrack], grow: float) -> np.ndarray:
     """(n, 5) x, y, heading, half length + grow, half width + grow of the obstacles whose whole
     predicted track stands still (a parked car, a construction site, a stopped car)."""
-    rows = []
-    for o in obstacles:
-        st = np.asarray(o.states, dtype=float)
-        if o.follower or not np.all(np.isfinite(st)) or np.max(np.abs(st[:, 3])) > STANDING_SPEED \
-                or np.max(np.hypot(st[:, 0] - st[0, 0], st[:, 1] - st[0, 1])) > STANDING_DRIFT:
-            continue
-        rows.append([st[0, 0], st[0, 1], st[0, 2], 0.5 * o.length + grow, 0.5 * o.width + grow])
+    rows = [[*o.states[0, :3], 0.5 * o.length + grow, 0.5 * o.width + grow] for o in obstacles if stands_still(o)]
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 
@@ -100,7 +107,7 @@ def moving_boxes(obstacles: Sequence[ObstacleTrack], grow: float, closing_time: 
     rows = []
     for o in obstacles:
         st = np.asarray(o.states, dtype=float)
-        if o.follower or not np.all(np.isfinite(st[0])) or len(standing_boxes([o], grow)):
+        if o.follower or not np.all(np.isfinite(st[0])) or stands_still(o):
             continue
         v = float(st[0, 3])
         half = 0.5 * (o.length + ego_length) + closing_time * abs(v - ego_speed)

@@ -26,7 +26,7 @@ from planners.types import (
     ego_vehicle_field,
 )
 from planners.upper.astar import SearchResult, astar
-from planners.upper.cost import SpiralCosts, blocked_points, moving_boxes, spiral_costs, standing_boxes
+from planners.upper.cost import SpiralCosts, blocked_points, moving_boxes, point_stations, spiral_costs, standing_boxes
 from planners.upper.fit import conservative_linear, fit_breaks, fit_operator, fit_piecewise
 from planners.upper.lattice import Lattice, build_lattice, choose_rows
 from planners.upper.path import DensePath, boundaries, compose_path
@@ -70,7 +70,7 @@ class UpperConfig:
     # beyond eq. (6): the growth of that box: the ego's half width and a margin [m]
     blocked_clearance: float = bounded(1.3, min=0.0, lt=math.inf)
     # beyond eq. (6): the same cost per point of a spiral off the ego's lane inside a moving vehicle's
-    # box where the vehicle will be when the ego gets there (at its pace now): the box as wide as
+    # box where the vehicle will be when the ego gets there (at pace_accel's pace): the box as wide as
     # the standing one, as long as both vehicles end to end and blocked_closing_time times the
     # speed difference to the ego; 0 leaves moving vehicles to J_dynamic [s]
     blocked_closing_time: float = bounded(1.0, min=0.0, lt=math.inf)
@@ -192,11 +192,11 @@ def plan_upper(inp: PlanningInput, cfg: UpperConfig = UpperConfig(),
         # no plan passed, and braking beside the car ran the ego into it (the CommonRoad sample,
         # aggressive human, stress seed 59013). Spirals along the ego's lane are left out: behind a
         # slower lead the lower level keeps the distance
-        moving = moving_boxes(inp.obstacles, cfg.blocked_clearance, cfg.blocked_closing_time, cfg.vehicle.length, v0)
         off = np.flatnonzero((lat.lane[ea[:ns]] != road.ego_lane) | (lat.lane[eb[:ns]] != road.ego_lane))
-        if cfg.blocked_closing_time > 0.0 and len(moving) and len(off):
-            t = np.linspace(0.0, 1.0, cfg.w)
-            st = lat.station[ea[off]][:, None] + (lat.station[eb[off]] - lat.station[ea[off]])[:, None] * t
+        moving = moving_boxes(inp.obstacles, cfg.blocked_clearance, cfg.blocked_closing_time, cfg.vehicle.length, v0) \
+            if cfg.blocked_closing_time > 0.0 and len(off) else np.zeros((0, 6))
+        if len(moving):
+            st = point_stations(lat.station[ea[off]], lat.station[eb[off]], cfg.w)
             top = min(v0 + cfg.speed_gain, float(lat.speed_limit[0]), cfg.vehicle.speed_max)
             times = np.minimum(arrival_times(st, max(v0, PACE_MIN), top, cfg.pace_accel), cfg.horizon)
             total[off] = total[off] + cfg.alpha_blocked * blocked_points(pts[1][off], pts[2][off], moving, times)
